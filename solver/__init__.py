@@ -1,0 +1,54 @@
+"""biaxdem solver: 2D periodic biaxial-box DEM, measurements, and the
+Magnanimo-Luding constitutive model.
+
+Public API only.  Names are imported lazily (PEP 562) so that the pure-numpy
+parts (``solver.model``, ``solver.fit``) import without the compiled kernel.
+"""
+from importlib import import_module
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    # parameter models (one source of truth for API, CLI, REST, page)
+    "Material": "config",
+    "Numerics": "config",
+    "PrepareConfig": "config",
+    "StrainLeg": "config",
+    "TestConfig": "config",
+    "default_time_step": "config",
+    "contact_time": "config",
+    # errors
+    "BiaxdemError": "errors",
+    "ConfigError": "errors",
+    "SimulationError": "errors",
+    "PackingFileError": "errors",
+    # state and protocols
+    "Packing": "state",
+    "load_packing": "state",
+    "prepare": "protocols",
+    "run_test": "protocols",
+    "run_path": "protocols",
+    "CURVE_NAMES": "measure",
+    "measure": "measure",
+    "Simulation": "simulation",
+    # model and fitting
+    "ModelParameters": "model",
+    "integrate": "model",
+    "identify": "fit",
+    "FitOptions": "fit",
+}
+
+
+def __getattr__(name):
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'solver' has no attribute {name!r}") from None
+    return getattr(import_module(f"solver.{module}"), name)
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_EXPORTS))
+
+
+__all__ = sorted(_EXPORTS) + ["__version__"]

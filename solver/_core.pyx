@@ -1,0 +1,579 @@
+# cython: language_level=3
+"""Hot loops of the periodic biaxial-box DEM: neighbour list, contact forces,
+velocity-Verlet integration with box control, contact tensor sums.
+
+Everything here runs without the GIL on typed, C-contiguous memoryviews that
+Python (``solver.kernels``) validates and preallocates.  Nothing raises: the
+kernels return status bits (``STATUS_*``) that ``solver.errors`` turns into
+exceptions with an actionable message.
+
+Conventions (METHOD.md sections 1-5)
+------------------------------------
+* Positions are real coordinates, unwrapped between neighbour-list builds.
+  The box deforms affinely: every step, ``x <- lambda * x + v * dt`` with
+  ``lambda = L(t+dt)/L(t)`` per axis, so ``v`` is the fluctuating (peculiar)
+  velocity, relative to the affine flow ``x * Ldot/L``.
+* A pair ``k`` of the half list stores its periodic image as integer shifts so
+  that the branch vector is ``l = x_i - x_j + shift * L`` (minimum image at
+  build time; valid until the next build by the displacement criterion).
+* The contact normal force (eq. 5) is ``f = (k delta + gamma_p ddelta/dt) n``
+  with ``ddelta/dt = -n . (v_i - v_j + D l)``, ``D = diag(Ldot/L)``: the affine
+  relative velocity across periodic images is included.
+"""
+from libc.math cimport sqrt, cos, sin, exp, floor, isfinite, M_PI
+
+# status bits, mirrored in solver/errors.py
+cdef enum:
+    STATUS_OK = 0
+    STATUS_NONFINITE = 1
+    STATUS_OVERLAP = 2
+    STATUS_LIST_OVERFLOW = 4
+    STATUS_BOX_TOO_SMALL = 8
+
+# indices into the box-state vector `box`
+cdef enum:
+    B_LX = 0
+    B_LY = 1
+    B_LXDOT = 2
+    B_LYDOT = 3
+    B_LX_BUILD = 4      # box lengths at the last neighbour-list build
+    B_LY_BUILD = 5
+    B_SXX = 6           # contact stress of the last force evaluation [N/m]
+    B_SYY = 7
+    B_MAXOV = 8         # largest overlap / smaller radius seen this chunk
+    B_NSIZE = 9
+
+# indices into the per-axis control rows `ctrl[a, :]`
+cdef enum:
+    C_MODE = 0          # 0 strain leg, 1 stress control, 2 fixed
+    C_LREF = 1          # box length at zero strain [m]
+    C_EPS0 = 2          # strain at leg start (compression positive)
+    C_DEPS = 3          # strain increment of the leg
+    C_T0 = 4            # leg start time [s]
+    C_T = 5             # leg duration [s]
+    C_PROFILE = 6       # 0 half-cosine, 1 linear
+    C_TARGET = 7        # target stress for stress control [N/m]
+    C_MASS = 8          # box mass m_L [kg]
+    C_DAMP = 9          # box damping gamma_L [N s/m]
+    C_NSIZE = 10
+
+# indices into the integer counters `count`
+cdef enum:
+    I_STEP = 0          # global step index (time = step * dt)
+    I_NPAIRS = 1
+    I_PENDING = 2       # 1: positions advanced, forces of this step not yet computed
+    I_REBUILDS = 3
+    I_FAIL_STEP = 4
+    I_FAIL_INDEX = 5
+    I_FORCES_READY = 6  # 1 once acc holds the forces of the current positions
+    I_NSIZE = 7
+
+
+cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
+                            double* L, double* Ldot) noexcept nogil:
+    """Box length and rate of a strain-controlled axis at time t.
+
+    eps(t) = eps0 + deps * (1 - cos(pi tau))/2 (half cosine, METHOD.md 3.2) or
+    eps0 + deps * tau (linear), tau = (t - t0)/T clipped to [0, 1];
+    L = Lref * exp(-eps): logarithmic strain, compression positive.
+    """
+    cdef double T = ctrl[a, C_T]
+    cdef double tau = (t - ctrl[a, C_T0]) / T
+    cdef double eps, epsdot
+    if tau <= 0.0:
+        eps = ctrl[a, C_EPS0]
+        epsdot = 0.0
+    elif tau >= 1.0:
+        eps = ctrl[a, C_EPS0] + ctrl[a, C_DEPS]
+        epsdot = 0.0
+    elif ctrl[a, C_PROFILE] == 0.0:
+        eps = ctrl[a, C_EPS0] + ctrl[a, C_DEPS] * 0.5 * (1.0 - cos(M_PI * tau))
+        epsdot = ctrl[a, C_DEPS] * 0.5 * M_PI / T * sin(M_PI * tau)
+    else:
+        eps = ctrl[a, C_EPS0] + ctrl[a, C_DEPS] * tau
+        epsdot = ctrl[a, C_DEPS] / T
+    L[0] = ctrl[a, C_LREF] * exp(-eps)
+    Ldot[0] = -L[0] * epsdot
+
+
+cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
+                    double[:, ::1] ref, double[::1] radius, double[::1] invm,
+                    long long[::1] ids, double[:, ::1] scratch, long long[::1] iscratch,
+                    int[::1] cell_start, int[::1] order,
+                    int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
+                    double[::1] box, double skin, double r_max,
+                    long long[::1] count) noexcept nogil:
+    """Sort particles by cell and rebuild the half Verlet list.
+
+    Particles are wrapped into the box and reordered by cell (counting sort,
+    stable) so that neighbours are close in memory; `ids` follows them.  A pair
+    (i < j) is listed if |l| < r_i + r_j + skin.  The cell size is at least the
+    list cutoff 2 r_max + skin; with fewer than three cells along an axis only
+    the distinct neighbour cells are visited, so no pair is counted twice
+    (the small-box rule of MDAnalysis' nsgrid).  Returns a status.
+    """
+    cdef Py_ssize_t n = pos.shape[0]
+    cdef double Lx = box[B_LX], Ly = box[B_LY]
+    cdef double cut = 2.0 * r_max + skin
+    cdef int ncx = <int>(Lx / cut), ncy = <int>(Ly / cut)
+    cdef int ncell, c, cx, cy, ox, oy, nox, noy, c2, a, b, q, kk
+    cdef int offx[3]
+    cdef int offy[3]
+    cdef Py_ssize_t i, j, ii, jj, npairs = 0, cap = pair_i.shape[0]
+    cdef double dx, dy, rc, d2, x, y
+    cdef signed char sx, sy
+    if Lx < 2.0 * cut or Ly < 2.0 * cut:
+        return STATUS_BOX_TOO_SMALL
+    ncell = ncx * ncy
+    if ncell + 1 > cell_start.shape[0]:
+        # more cells than the buffer: use coarser cells (still >= cut)
+        while ncx * ncy + 1 > cell_start.shape[0]:
+            if ncx >= ncy:
+                ncx = ncx // 2
+            else:
+                ncy = ncy // 2
+        ncell = ncx * ncy
+    # wrap into [0, L) and assign cells; `order` first holds the cell index
+    for i in range(n):
+        x = pos[i, 0] - Lx * floor(pos[i, 0] / Lx)
+        y = pos[i, 1] - Ly * floor(pos[i, 1] / Ly)
+        if x >= Lx:
+            x = 0.0
+        if y >= Ly:
+            y = 0.0
+        pos[i, 0] = x
+        pos[i, 1] = y
+        cx = <int>(x / Lx * ncx)
+        cy = <int>(y / Ly * ncy)
+        if cx >= ncx:
+            cx = ncx - 1
+        if cy >= ncy:
+            cy = ncy - 1
+        order[i] = cy * ncx + cx
+    for c in range(ncell + 1):
+        cell_start[c] = 0
+    for i in range(n):
+        cell_start[order[i] + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    # destination index of each particle (stable counting sort); iscratch as cursor
+    for c in range(ncell):
+        iscratch[c] = cell_start[c]
+    for i in range(n):
+        c = order[i]
+        order[i] = <int>iscratch[c]
+        iscratch[c] += 1
+    # permute the per-particle arrays: new[order[i]] = old[i]
+    _permute2(pos, scratch, order)
+    _permute2(vel, scratch, order)
+    _permute2(acc, scratch, order)
+    _permute1(radius, scratch, order)
+    _permute1(invm, scratch, order)
+    for i in range(n):
+        iscratch[order[i]] = ids[i]
+    for i in range(n):
+        ids[i] = iscratch[i]
+    for i in range(n):
+        ref[i, 0] = pos[i, 0]
+        ref[i, 1] = pos[i, 1]
+    # distinct neighbour offsets along each axis
+    if ncx >= 3:
+        nox = 3; offx[0] = -1; offx[1] = 0; offx[2] = 1
+    elif ncx == 2:
+        nox = 2; offx[0] = 0; offx[1] = 1
+    else:
+        nox = 1; offx[0] = 0
+    if ncy >= 3:
+        noy = 3; offy[0] = -1; offy[1] = 0; offy[2] = 1
+    elif ncy == 2:
+        noy = 2; offy[0] = 0; offy[1] = 1
+    else:
+        noy = 1; offy[0] = 0
+    for cy in range(ncy):
+        for cx in range(ncx):
+            c = cy * ncx + cx
+            for a in range(noy):
+                for b in range(nox):
+                    c2 = ((cy + offy[a] + ncy) % ncy) * ncx + (cx + offx[b] + ncx) % ncx
+                    for i in range(cell_start[c], cell_start[c + 1]):
+                        for j in range(cell_start[c2], cell_start[c2 + 1]):
+                            if j <= i:
+                                continue
+                            dx = pos[i, 0] - pos[j, 0]
+                            dy = pos[i, 1] - pos[j, 1]
+                            sx = 0
+                            sy = 0
+                            if dx > 0.5 * Lx:
+                                dx -= Lx
+                                sx = -1
+                            elif dx < -0.5 * Lx:
+                                dx += Lx
+                                sx = 1
+                            if dy > 0.5 * Ly:
+                                dy -= Ly
+                                sy = -1
+                            elif dy < -0.5 * Ly:
+                                dy += Ly
+                                sy = 1
+                            rc = radius[i] + radius[j] + skin
+                            d2 = dx * dx + dy * dy
+                            if d2 < rc * rc:
+                                if npairs >= cap:
+                                    count[I_NPAIRS] = npairs
+                                    return STATUS_LIST_OVERFLOW
+                                pair_i[npairs] = <int>i
+                                pair_j[npairs] = <int>j
+                                pair_shift[npairs, 0] = sx
+                                pair_shift[npairs, 1] = sy
+                                npairs += 1
+    count[I_NPAIRS] = npairs
+    count[I_REBUILDS] += 1
+    box[B_LX_BUILD] = Lx
+    box[B_LY_BUILD] = Ly
+    return STATUS_OK
+
+
+cdef inline void _permute2(double[:, ::1] arr, double[:, ::1] scratch,
+                           const int[::1] order) noexcept nogil:
+    cdef Py_ssize_t i, n = arr.shape[0]
+    for i in range(n):
+        scratch[order[i], 0] = arr[i, 0]
+        scratch[order[i], 1] = arr[i, 1]
+    for i in range(n):
+        arr[i, 0] = scratch[i, 0]
+        arr[i, 1] = scratch[i, 1]
+
+
+cdef inline void _permute1(double[::1] arr, double[:, ::1] scratch,
+                           const int[::1] order) noexcept nogil:
+    cdef Py_ssize_t i, n = arr.shape[0]
+    for i in range(n):
+        scratch[order[i], 0] = arr[i]
+    for i in range(n):
+        arr[i] = scratch[i, 0]
+
+
+cdef int contact_forces(const double[:, ::1] pos, const double[:, ::1] vel,
+                        double[:, ::1] force, const double[::1] radius,
+                        const int[::1] pair_i, const int[::1] pair_j,
+                        const signed char[:, ::1] pair_shift, Py_ssize_t npairs,
+                        double Lx, double Ly, double Dx, double Dy,
+                        double k, double gamma_p, int clip,
+                        double max_overlap, double* sxx, double* syy,
+                        double* maxov, Py_ssize_t* worst) noexcept nogil:
+    """Normal spring-dashpot forces (eq. 5) into `force`; returns a status.
+
+    Accumulates the contact stress sums sum f_x l_x and sum f_y l_y (divided by
+    the area by the caller) and the largest overlap relative to the smaller
+    radius.
+    """
+    cdef Py_ssize_t p, i, j, n = pos.shape[0]
+    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy, rmin, ov
+    cdef double sum_xx = 0.0, sum_yy = 0.0, mo = maxov[0]
+    cdef int status = STATUS_OK
+    for i in range(n):
+        force[i, 0] = 0.0
+        force[i, 1] = 0.0
+    for p in range(npairs):
+        i = pair_i[p]
+        j = pair_j[p]
+        dx = pos[i, 0] - pos[j, 0] + pair_shift[p, 0] * Lx
+        dy = pos[i, 1] - pos[j, 1] + pair_shift[p, 1] * Ly
+        rs = radius[i] + radius[j]
+        d2 = dx * dx + dy * dy
+        if d2 >= rs * rs:
+            continue
+        d = sqrt(d2)
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+        delta = rs - d
+        # normal relative velocity of i with respect to j, affine part included
+        vrn = (vel[i, 0] - vel[j, 0] + Dx * dx) * nx + (vel[i, 1] - vel[j, 1] + Dy * dy) * ny
+        fn = k * delta - gamma_p * vrn
+        if clip and fn < 0.0:
+            fn = 0.0
+        fx = fn * nx
+        fy = fn * ny
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        sum_xx += fx * dx
+        sum_yy += fy * dy
+        rmin = radius[i] if radius[i] < radius[j] else radius[j]
+        ov = delta / rmin
+        if ov > mo:
+            mo = ov
+            if ov > max_overlap:
+                status = STATUS_OVERLAP
+                worst[0] = p
+    sxx[0] = sum_xx
+    syy[0] = sum_yy
+    maxov[0] = mo
+    return status
+
+
+def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
+            double[:, ::1] ref, double[::1] radius, double[::1] invm,
+            long long[::1] ids,
+            int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
+            double[::1] box, const double[:, ::1] ctrl, long long[::1] count,
+            double[:, ::1] force, double[:, ::1] scratch, long long[::1] iscratch,
+            int[::1] cell_start, int[::1] order,
+            double dt, double k, double gamma_p, double gamma_b, int clip,
+            double skin, double r_max, double max_overlap,
+            long long nsteps, int force_rebuild):
+    """Advance the system by `nsteps` velocity-Verlet steps without the GIL.
+
+    One step (the order of hooks, as in LAMMPS' Developer_flow):
+
+    1. half kick: v += a dt/2 (a from the previous step's forces);
+    2. box: strain-controlled axes take L(t+dt) from their leg; stress-
+       controlled axes do a half kick of Ldot with
+       m_L Lx'' = -gamma_L Lx' + (sigma_xx - target) Ly (eqs. 7-8) and a drift;
+    3. drift with the affine remap: x <- (L'/L) x + v dt;
+    4. neighbour list rebuilt if any particle moved more than allowed by the
+       skin (displacement relative to the affinely advected build positions,
+       with the box's own shrinking of pair distances accounted for);
+    5. forces: contacts (eq. 5) plus background damping -gamma_b v (eq. 2);
+    6. half kick of v, and of Ldot for stress-controlled axes.
+
+    Returns the status bits; on any status the state is at a step boundary,
+    except for STATUS_LIST_OVERFLOW, where count[I_PENDING] marks the step
+    as half done so that a call with a larger list resumes it exactly.
+    """
+    cdef Py_ssize_t n = pos.shape[0], i, worst = -1
+    cdef long long s
+    cdef int status = STATUS_OK, a, rebuild
+    cdef double half = 0.5 * dt
+    cdef double Lnew[2]
+    cdef double Ldotnew[2]
+    cdef double lam[2]
+    cdef double L[2]
+    cdef double fbox, t, x, y, dx, dy, md2, lam_min, allowed, Dx, Dy, V
+    cdef double sxx = 0.0, syy = 0.0, ax, ay
+    with nogil:
+        if force_rebuild and count[I_PENDING] == 0:
+            status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
+                                cell_start, order, pair_i, pair_j, pair_shift,
+                                box, skin, r_max, count)
+        if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
+            # velocity Verlet needs the forces of the initial positions
+            Dx = box[B_LXDOT] / box[B_LX]
+            Dy = box[B_LYDOT] / box[B_LY]
+            status = contact_forces(pos, vel, force, radius, pair_i, pair_j, pair_shift,
+                                    count[I_NPAIRS], box[B_LX], box[B_LY], Dx, Dy,
+                                    k, gamma_p, clip, max_overlap, &sxx, &syy,
+                                    &box[B_MAXOV], &worst)
+            V = box[B_LX] * box[B_LY]
+            box[B_SXX] = sxx / V
+            box[B_SYY] = syy / V
+            for i in range(n):
+                acc[i, 0] = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
+                acc[i, 1] = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
+            count[I_FORCES_READY] = 1
+            if status != STATUS_OK:
+                count[I_FAIL_STEP] = count[I_STEP]
+                if worst >= 0:
+                    count[I_FAIL_INDEX] = worst
+        s = 0
+        while s < nsteps and status == STATUS_OK:
+            t = (count[I_STEP] + 1) * dt
+            if count[I_PENDING] == 0:
+                # 1. half kick
+                for i in range(n):
+                    vel[i, 0] += half * acc[i, 0]
+                    vel[i, 1] += half * acc[i, 1]
+                # 2. box
+                L[0] = box[B_LX]
+                L[1] = box[B_LY]
+                for a in range(2):
+                    if ctrl[a, C_MODE] == 0.0:
+                        strain_leg(ctrl, a, t, &Lnew[a], &Ldotnew[a])
+                    elif ctrl[a, C_MODE] == 1.0:
+                        fbox = (box[B_SXX + a] - ctrl[a, C_TARGET]) * L[1 - a] \
+                               - ctrl[a, C_DAMP] * box[B_LXDOT + a]
+                        Ldotnew[a] = box[B_LXDOT + a] + half * fbox / ctrl[a, C_MASS]
+                        Lnew[a] = L[a] + dt * Ldotnew[a]
+                    else:
+                        Lnew[a] = L[a]
+                        Ldotnew[a] = 0.0
+                    lam[a] = Lnew[a] / L[a]
+                    box[B_LX + a] = Lnew[a]
+                    box[B_LXDOT + a] = Ldotnew[a]
+                # 3. drift with affine remap; displacement since the last build
+                md2 = 0.0
+                for i in range(n):
+                    x = lam[0] * pos[i, 0] + dt * vel[i, 0]
+                    y = lam[1] * pos[i, 1] + dt * vel[i, 1]
+                    pos[i, 0] = x
+                    pos[i, 1] = y
+                    ref[i, 0] *= lam[0]
+                    ref[i, 1] *= lam[1]
+                    dx = x - ref[i, 0]
+                    dy = y - ref[i, 1]
+                    if dx * dx + dy * dy > md2:
+                        md2 = dx * dx + dy * dy
+                # 4. list validity: a pair beyond r_i+r_j+skin at build time is at
+                # least lam_min (r_i+r_j+skin) - 2 d_max apart now.
+                lam_min = box[B_LX] / box[B_LX_BUILD]
+                if box[B_LY] / box[B_LY_BUILD] < lam_min:
+                    lam_min = box[B_LY] / box[B_LY_BUILD]
+                if lam_min > 1.0:
+                    lam_min = 1.0
+                allowed = lam_min * skin - (1.0 - lam_min) * 2.0 * r_max
+                rebuild = 2.0 * sqrt(md2) >= allowed
+                if not isfinite(md2):
+                    status = STATUS_NONFINITE
+                    count[I_FAIL_STEP] = count[I_STEP] + 1
+                    break
+            else:
+                rebuild = 1
+            count[I_PENDING] = 0
+            if rebuild:
+                status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch,
+                                    iscratch, cell_start, order, pair_i, pair_j,
+                                    pair_shift, box, skin, r_max, count)
+                if status == STATUS_LIST_OVERFLOW:
+                    count[I_PENDING] = 1
+                    break
+                if status != STATUS_OK:
+                    count[I_FAIL_STEP] = count[I_STEP] + 1
+                    break
+            # 5. forces at t + dt
+            Dx = box[B_LXDOT] / box[B_LX]
+            Dy = box[B_LYDOT] / box[B_LY]
+            status = contact_forces(pos, vel, force, radius, pair_i, pair_j, pair_shift,
+                                    count[I_NPAIRS], box[B_LX], box[B_LY], Dx, Dy,
+                                    k, gamma_p, clip, max_overlap, &sxx, &syy,
+                                    &box[B_MAXOV], &worst)
+            V = box[B_LX] * box[B_LY]
+            box[B_SXX] = sxx / V
+            box[B_SYY] = syy / V
+            # 6. second half kick with background damping on the peculiar velocity
+            for i in range(n):
+                ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
+                ay = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
+                acc[i, 0] = ax
+                acc[i, 1] = ay
+                vel[i, 0] += half * ax
+                vel[i, 1] += half * ay
+            for a in range(2):
+                if ctrl[a, C_MODE] == 1.0:
+                    fbox = (box[B_SXX + a] - ctrl[a, C_TARGET]) * box[B_LX + 1 - a] \
+                           - ctrl[a, C_DAMP] * box[B_LXDOT + a]
+                    box[B_LXDOT + a] += half * fbox / ctrl[a, C_MASS]
+            count[I_STEP] += 1
+            s += 1
+            if status != STATUS_OK:
+                count[I_FAIL_STEP] = count[I_STEP]
+                if worst >= 0:
+                    count[I_FAIL_INDEX] = worst
+                break
+            if not (isfinite(sxx) and isfinite(syy) and isfinite(box[B_LX])
+                    and isfinite(box[B_LY])):
+                status = STATUS_NONFINITE
+                count[I_FAIL_STEP] = count[I_STEP]
+                break
+    return status
+
+
+def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
+                 const double[::1] radius,
+                 const int[::1] pair_i, const int[::1] pair_j,
+                 const signed char[:, ::1] pair_shift, Py_ssize_t npairs,
+                 double Lx, double Ly, double Lxdot, double Lydot,
+                 double k, double gamma_p, int clip,
+                 double[::1] out, int[::1] contacts_per_particle,
+                 int[::1] contact_i, int[::1] contact_j, double[:, ::1] contact_data):
+    """Tensor sums over the current contacts (eqs. 22-24), one pass.
+
+    out (length 14), unnormalised sums (the caller divides by the area):
+      0-3  sum f_x l_x, f_y l_y, f_x l_y, f_y l_x        stress
+      4-6  sum (V_i + V_j) n_x n_x, n_y n_y, n_x n_y     fabric
+      7-9  sum |l|^2 n_x^4, n_y^4, n_x^2 n_y^2           stiffness / k
+      10   number of contacts
+      11   elastic energy k delta^2 / 2 [J]
+      12   largest overlap / smaller radius
+      13   sum |l|^2 n_x^3 n_y (C1112 / k)
+    The contacts themselves go to contact_i/j and contact_data columns
+    (l_x, l_y, delta, f_n) when those buffers are long enough (else only the
+    sums are computed).  Returns the number of contacts.
+    """
+    cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
+    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy, rmin, vi, vj
+    cdef double Dx = Lxdot / Lx, Dy = Lydot / Ly
+    cdef double s[14]
+    cdef int q
+    for q in range(14):
+        s[q] = 0.0
+    for i in range(contacts_per_particle.shape[0]):
+        contacts_per_particle[i] = 0
+    with nogil:
+        for p in range(npairs):
+            i = pair_i[p]
+            j = pair_j[p]
+            dx = pos[i, 0] - pos[j, 0] + pair_shift[p, 0] * Lx
+            dy = pos[i, 1] - pos[j, 1] + pair_shift[p, 1] * Ly
+            rs = radius[i] + radius[j]
+            d2 = dx * dx + dy * dy
+            if d2 >= rs * rs:
+                continue
+            d = sqrt(d2)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            delta = rs - d
+            vrn = (vel[i, 0] - vel[j, 0] + Dx * dx) * nx + (vel[i, 1] - vel[j, 1] + Dy * dy) * ny
+            fn = k * delta - gamma_p * vrn
+            if clip and fn < 0.0:
+                fn = 0.0
+            fx = fn * nx
+            fy = fn * ny
+            s[0] += fx * dx
+            s[1] += fy * dy
+            s[2] += fx * dy
+            s[3] += fy * dx
+            vi = M_PI * radius[i] * radius[i]
+            vj = M_PI * radius[j] * radius[j]
+            s[4] += (vi + vj) * nx * nx
+            s[5] += (vi + vj) * ny * ny
+            s[6] += (vi + vj) * nx * ny
+            s[7] += d2 * nx * nx * nx * nx
+            s[8] += d2 * ny * ny * ny * ny
+            s[9] += d2 * nx * nx * ny * ny
+            s[13] += d2 * nx * nx * nx * ny
+            s[10] += 1.0
+            s[11] += 0.5 * k * delta * delta
+            rmin = radius[i] if radius[i] < radius[j] else radius[j]
+            if delta / rmin > s[12]:
+                s[12] = delta / rmin
+            contacts_per_particle[i] += 1
+            contacts_per_particle[j] += 1
+            if nc < cap:
+                contact_i[nc] = <int>i
+                contact_j[nc] = <int>j
+                contact_data[nc, 0] = dx
+                contact_data[nc, 1] = dy
+                contact_data[nc, 2] = delta
+                contact_data[nc, 3] = fn
+            nc += 1
+    for q in range(14):
+        out[q] = s[q]
+    return nc
+
+
+def build_pairs(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
+                double[:, ::1] ref, double[::1] radius, double[::1] invm,
+                long long[::1] ids, int[::1] pair_i, int[::1] pair_j,
+                signed char[:, ::1] pair_shift, double[::1] box,
+                long long[::1] count, double[:, ::1] scratch, long long[::1] iscratch,
+                int[::1] cell_start, int[::1] order, double skin, double r_max):
+    """Rebuild the neighbour list (sorting particles by cell); returns a status."""
+    cdef int status
+    with nogil:
+        status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
+                            cell_start, order, pair_i, pair_j, pair_shift, box, skin,
+                            r_max, count)
+    return status

@@ -1,0 +1,217 @@
+"""The parameter models: units, bounds, defaults.
+
+One source of truth for the Python API, the CLI, the REST schema and the page
+defaults.  Every model is a frozen pydantic model with ``extra="forbid"``;
+units are in the field descriptions; physical cross-checks (time step against
+the contact time, overdamping, radius order) live in model validators.
+
+Defaults are the paper's Table 1 (METHOD.md section 2).  Choices the paper
+leaves open are documented on the field that makes them.
+"""
+from __future__ import annotations
+
+import math
+from typing import Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from .errors import ConfigError
+
+__all__ = [
+    "Material",
+    "Numerics",
+    "PrepareConfig",
+    "StrainLeg",
+    "TestConfig",
+    "contact_time",
+    "default_time_step",
+    "validate",
+]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Material(_Frozen):
+    """Particles and the normal contact law (METHOD.md sections 1-2, eq. 5)."""
+
+    k: float = Field(1.0e4, gt=0, le=1e12, description="normal contact stiffness k [N/m]")
+    gamma_p: float = Field(0.2938, ge=0, le=1e6, description="normal (inter-particle) contact damping gamma_p [N s/m]")
+    gamma_b: float = Field(0.0294, ge=0, le=1e6, description="background damping gamma_b on the velocity relative to the affine flow [N s/m]")
+    rho: float = Field(20.0, gt=0, le=1e8, description="2D particle density [kg/m^2]; m_p = rho pi r_p^2")
+    r_min: float = Field(3.7e-3, gt=0, le=10.0, description="smallest radius [m] (uniform radius distribution)")
+    r_max: float = Field(7.4e-3, gt=0, le=10.0, description="largest radius [m] (uniform radius distribution)")
+    clip_attractive: bool = Field(False, description="clip the total normal force at zero (eq. 5 lets the dashpot pull; off by default)")
+
+    @model_validator(mode="after")
+    def _physics(self):
+        if self.r_min > self.r_max:
+            raise ValueError(f"material.r_min ({self.r_min} m) must be <= material.r_max ({self.r_max} m)")
+        m_r = 0.5 * self.rho * math.pi * self.r_min**2
+        if self.k / m_r <= (self.gamma_p / (2.0 * m_r)) ** 2:
+            raise ValueError(
+                "material.gamma_p: the smallest contact is overdamped "
+                f"(gamma_p must be < 2 sqrt(k m_r) = {2.0 * math.sqrt(self.k * m_r):.4g} N s/m)"
+            )
+        return self
+
+    @property
+    def m_min(self) -> float:
+        """Mass of the smallest particle [kg]."""
+        return self.rho * math.pi * self.r_min**2
+
+    @property
+    def d_mean(self) -> float:
+        """Mean diameter of the radius distribution [m]."""
+        return self.r_min + self.r_max
+
+
+def contact_time(material: Material) -> float:
+    """Half period t_c of the smallest pair [s] (eq. 6).
+
+    t_c = pi / sqrt(k/m_r - (gamma_p/(2 m_r))^2), m_r = m_min/2.
+    """
+    m_r = 0.5 * material.m_min
+    return math.pi / math.sqrt(material.k / m_r - (material.gamma_p / (2.0 * m_r)) ** 2)
+
+
+def default_time_step(material: Material, divisor: float = 50.0) -> float:
+    """dt = t_c / divisor [s]; the paper's eq. 6 uses divisor 50."""
+    return contact_time(material) / divisor
+
+
+class Numerics(_Frozen):
+    """Integration and neighbour-search settings."""
+
+    dt: Optional[float] = Field(None, gt=0, description="time step [s]; default t_c/dt_divisor (eq. 6). Must be <= t_c/10")
+    dt_divisor: float = Field(50.0, ge=10.0, le=1e6, description="t_c/dt when dt is not given (eq. 6: 50)")
+    skin: float = Field(0.2, gt=0, le=2.0, description="Verlet-list skin as a fraction of the mean diameter (LAMMPS-style, 0.2)")
+    max_overlap: float = Field(0.3, gt=0, le=1.0, description="blow-up threshold: largest overlap / smaller radius of the pair")
+    chunk_steps: int = Field(5000, ge=1, le=10**8, description="steps per compiled call (GIL released for a whole chunk)")
+
+    def time_step(self, material: Material) -> float:
+        """The time step in force for this material [s]."""
+        return self.dt if self.dt is not None else default_time_step(material, self.dt_divisor)
+
+    def check(self, material: Material) -> None:
+        """Cross-check against the material: dt within the stability margin."""
+        t_c = contact_time(material)
+        if self.time_step(material) > t_c / 10.0:
+            raise ConfigError(
+                f"numerics.dt = {self.time_step(material):.4g} s is above the stability limit: allowed range "
+                f"(0, {t_c / 10.0:.4g}] s, i.e. at most t_c/10 with t_c = {t_c:.4g} s (eq. 6)"
+            )
+
+
+class PrepareConfig(_Frozen):
+    """Preparation of an isotropic packing at pressure p0 (METHOD.md 3.1).
+
+    A random, overlap-free gas at ``gas_packing_fraction`` is compressed by the
+    stress-controlled box of eqs. 7-8 until (all three hold, checked every
+    ``check_every`` steps after at least one box relaxation time):
+    |sigma_xx - p0| and |sigma_yy - p0| <= pressure_rtol p0, and the kinetic
+    energy <= kinetic_rtol times the elastic energy.  Since each axis is
+    controlled separately, isotropy follows from the pressure tolerance:
+    |sigma_xx - sigma_yy| <= 2 pressure_rtol p0.
+    """
+
+    n_particles: int = Field(1000, ge=2, le=200_000, description="number of disks N")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of the radii, positions and velocities")
+    p0: float = Field(100.0, gt=0, le=1e9, description="target pressure p0 [N/m]")
+    gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping gamma_L [N s/m] (eqs. 7-8)")
+    box_mass: Optional[float] = Field(
+        None, gt=0, le=1e9,
+        description="box mass m_L [kg]; default: the total particle mass (the paper gives none)",
+    )
+    gas_packing_fraction: float = Field(0.3, gt=0.01, le=0.5, description="packing fraction of the initial random gas")
+    initial_speed: float = Field(0.0, ge=0, le=100.0, description="rms speed of the initial gas velocities [m/s]")
+    pressure_rtol: float = Field(1e-3, gt=0, le=0.5, description="tolerance on |sigma_aa - p0|/p0 for each axis")
+    kinetic_rtol: float = Field(1e-6, gt=0, le=1.0, description="tolerance on kinetic energy / elastic energy")
+    check_every: int = Field(500, ge=1, le=10**7, description="steps between convergence checks")
+    max_time: float = Field(30.0, gt=0, le=1e4, description="simulated time [s] after which the preparation fails")
+    material: Material = Field(default_factory=Material)
+    numerics: Numerics = Field(default_factory=Numerics)
+
+    def model_post_init(self, __context) -> None:
+        self.numerics.check(self.material)
+
+
+class StrainLeg(_Frozen):
+    """One leg of a diagonal deformation path.
+
+    Each axis is either strain-controlled (``d_eps_xx`` given: the logarithmic
+    strain increment, compression positive, following the profile) or
+    stress-controlled (``sigma_xx`` given: target stress [N/m] for the box
+    dynamics of eqs. 7-8) or held fixed (neither given).
+    """
+
+    d_eps_xx: Optional[float] = Field(None, ge=-2.0, le=2.0, description="strain increment of the x axis (compression positive)")
+    d_eps_yy: Optional[float] = Field(None, ge=-2.0, le=2.0, description="strain increment of the y axis (compression positive)")
+    sigma_xx: Optional[float] = Field(None, ge=0, le=1e9, description="target sigma_xx for a stress-controlled x axis [N/m]")
+    sigma_yy: Optional[float] = Field(None, ge=0, le=1e9, description="target sigma_yy for a stress-controlled y axis [N/m]")
+    duration: float = Field(..., gt=0, le=1e5, description="duration T of the leg [s]")
+    profile: Literal["half_cosine", "linear"] = Field("half_cosine", description="strain profile: eps_max (1 - cos(pi t/T))/2 or linear")
+
+    @model_validator(mode="after")
+    def _one_control_per_axis(self):
+        for axis in ("xx", "yy"):
+            if getattr(self, f"d_eps_{axis}") is not None and getattr(self, f"sigma_{axis}") is not None:
+                raise ValueError(f"axis {axis}: give either d_eps_{axis} or sigma_{axis}, not both")
+        return self
+
+
+TestName = Literal["isotropic", "pure_shear"]
+
+#: Quasi-static defaults.  Inertial number I = gamma_dot d_mean sqrt(rho/p):
+#: with the peak rate of the half cosine, pi/2 * strain/T, the pure shear
+#: default gives I = 1.6e-4 at p = 100 N/m and the isotropic one 8e-5.
+DEFAULT_STRAIN = {"isotropic": 0.01, "pure_shear": 0.1}
+DEFAULT_DURATION = {"isotropic": 1.0, "pure_shear": 5.0}
+
+
+class TestConfig(_Frozen):
+    """A strain-controlled element test from a prepared packing (METHOD.md 3.2).
+
+    ``isotropic``: eps_xx = eps_yy = eps_v(t); ``pure_shear``: eps_xx = -eps_yy
+    = gamma(t) (horizontal compression, gamma > 0, constant area).  ``legs``,
+    when given, replace the single leg: any sequence of diagonal legs
+    (loading, unloading, cycles, mixed control).
+    """
+
+    __test__ = False  # not a pytest class
+
+    test: TestName = Field("pure_shear", description="element test")
+    strain: Optional[float] = Field(
+        None, ge=-1.0, le=1.0,
+        description="target eps_v (isotropic) or gamma (pure shear); default 0.01 / 0.1",
+    )
+    duration: Optional[float] = Field(
+        None, gt=0, le=1e5,
+        description="time T to reach the target strain [s]; default 1 s / 5 s (quasi-static)",
+    )
+    legs: Optional[list[StrainLeg]] = Field(None, min_length=1, max_length=1000, description="explicit strain path (overrides test/strain/duration)")
+    n_records: int = Field(200, ge=1, le=100_000, description="number of recorded points over the whole path (evenly spaced in time)")
+    box_mass: float = Field(2.0, gt=0, le=1e9, description="box mass m_L for stress-controlled axes [kg]")
+    gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping for stress-controlled axes [N s/m]")
+
+    def resolved_legs(self) -> list[StrainLeg]:
+        """The strain path as legs."""
+        if self.legs is not None:
+            return list(self.legs)
+        strain = self.strain if self.strain is not None else DEFAULT_STRAIN[self.test]
+        duration = self.duration if self.duration is not None else DEFAULT_DURATION[self.test]
+        if self.test == "isotropic":
+            return [StrainLeg(d_eps_xx=strain, d_eps_yy=strain, duration=duration)]
+        return [StrainLeg(d_eps_xx=strain, d_eps_yy=-strain, duration=duration)]
+
+
+def validate(model_cls, **fields):
+    """Build ``model_cls(**fields)``; pydantic errors become a ConfigError
+    whose message names each field, the value and the allowed range."""
+    from pydantic import ValidationError
+
+    try:
+        return model_cls(**fields)
+    except ValidationError as exc:
+        raise ConfigError.from_validation(exc, model_cls.__name__) from None

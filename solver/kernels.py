@@ -1,0 +1,190 @@
+"""Thin facade over the compiled kernel: coerce, call, check status.
+
+This is where Python objects stop: callers pass a ``State``, a ``Material``
+and plain numbers; the facade owns the scratch buffers, grows the neighbour
+list when it overflows (resuming the half-done step exactly), and turns
+status bits into exceptions (``solver.errors.raise_for_status``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _core
+from .config import Material, Numerics
+from .errors import STATUS_LIST_OVERFLOW, SimulationError, raise_for_status
+from .state import B_LXDOT, B_LYDOT, B_MAXOV, I_FAIL_STEP, I_FORCES_READY, I_PENDING, State
+
+__all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums", "brute_force_pairs"]
+
+# control-row layout, mirrored from solver/_core.pyx
+C_MODE, C_LREF, C_EPS0, C_DEPS, C_T0, C_T, C_PROFILE, C_TARGET, C_MASS, C_DAMP = range(10)
+C_NSIZE = 10
+MODE_STRAIN, MODE_STRESS, MODE_FIXED = 0.0, 1.0, 2.0
+
+
+class BoxControl:
+    """Per-axis box control rows for the kernel (a (2, 10) float64 array)."""
+
+    def __init__(self):
+        self.rows = np.zeros((2, C_NSIZE))
+        self.rows[:, C_MODE] = MODE_FIXED
+        self.rows[:, C_T] = 1.0
+        self.rows[:, C_MASS] = 1.0
+
+    def strain(self, axis: int, L_ref: float, eps0: float, deps: float, t0: float,
+               duration: float, profile: str = "half_cosine") -> "BoxControl":
+        """Axis follows eps(t) = eps0 + deps * shape((t - t0)/T), L = L_ref exp(-eps)."""
+        row = self.rows[axis]
+        row[:] = 0.0
+        row[C_MODE] = MODE_STRAIN
+        row[[C_LREF, C_EPS0, C_DEPS, C_T0, C_T]] = [L_ref, eps0, deps, t0, duration]
+        row[C_PROFILE] = 0.0 if profile == "half_cosine" else 1.0
+        row[C_MASS] = 1.0
+        return self
+
+    def stress(self, axis: int, target: float, box_mass: float, gamma_L: float) -> "BoxControl":
+        """Axis obeys m_L L'' = -gamma_L L' + (sigma_aa - target) L_other (eqs. 7-8)."""
+        row = self.rows[axis]
+        row[:] = 0.0
+        row[C_MODE] = MODE_STRESS
+        row[[C_TARGET, C_MASS, C_DAMP]] = [target, box_mass, gamma_L]
+        row[C_T] = 1.0
+        return self
+
+    def fixed(self, axis: int) -> "BoxControl":
+        self.rows[axis, :] = 0.0
+        self.rows[axis, C_MODE] = MODE_FIXED
+        self.rows[axis, C_T] = 1.0
+        self.rows[axis, C_MASS] = 1.0
+        return self
+
+
+class Kernel:
+    """Owns the scratch buffers of one state and advances it.
+
+    Parameters
+    ----------
+    state : State
+    material : Material
+    numerics : Numerics
+    """
+
+    def __init__(self, state: State, material: Material, numerics: Numerics):
+        numerics.check(material)
+        self.state = state
+        self.material = material
+        self.numerics = numerics
+        self.dt = numerics.time_step(material)
+        self.skin = numerics.skin * material.d_mean
+        n = state.n
+        self.force = np.zeros((n, 2))
+        self.scratch = np.zeros((n, 2))
+        ncell_cap = 2 * n + 16
+        self.iscratch = np.zeros(max(n, ncell_cap), np.int64)
+        self.cell_start = np.zeros(ncell_cap + 1, np.int32)
+        self.order = np.zeros(n, np.int32)
+        r_max = float(state.radius.max())
+        if r_max > material.r_max * (1 + 1e-12):
+            raise SimulationError(
+                f"the packing holds a radius {r_max} m above material.r_max = {material.r_max} m")
+        self.r_max = material.r_max
+        self._needs_build = state.npairs == 0 and int(state.count[I_PENDING]) == 0
+
+    def invalidate(self) -> None:
+        """Rebuild the neighbour list and recompute the forces before the next
+        step: call after changing positions, velocities or the box by hand."""
+        self._needs_build = True
+        self.state.count[I_FORCES_READY] = 0
+
+    def advance(self, nsteps: int, control: BoxControl) -> None:
+        """Advance ``nsteps`` steps under ``control``; raises SimulationError."""
+        s = self.state
+        m = self.material
+        done_before = s.step
+        target = done_before + int(nsteps)
+        s.box[B_MAXOV] = 0.0
+        force_rebuild = 1 if self._needs_build else 0
+        while s.step < target or force_rebuild:
+            status = _core.advance(
+                s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids,
+                s.pair_i, s.pair_j, s.pair_shift, s.box, control.rows, s.count,
+                self.force, self.scratch, self.iscratch, self.cell_start, self.order,
+                self.dt, m.k, m.gamma_p, m.gamma_b, int(m.clip_attractive),
+                self.skin, self.r_max, self.numerics.max_overlap,
+                target - s.step, force_rebuild)
+            force_rebuild = 0
+            if status == STATUS_LIST_OVERFLOW:
+                s.grow_pairs(int(s.pair_i.shape[0] * 1.6) + 64)
+                # an overflow in the initial build leaves no half-done step
+                force_rebuild = 0 if s.count[I_PENDING] else 1
+                continue
+            self._needs_build = False
+            if status:
+                detail = ""
+                if status & 2:
+                    detail = f" (largest overlap {s.box[B_MAXOV]:.3g} of the smaller radius)"
+                raise_for_status(status, int(s.count[I_FAIL_STEP]), self.dt, detail)
+
+    def build(self) -> None:
+        """Rebuild the neighbour list now (sorting particles by cell)."""
+        s = self.state
+        while True:
+            status = _core.build_pairs(
+                s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids, s.pair_i, s.pair_j,
+                s.pair_shift, s.box, s.count, self.scratch, self.iscratch, self.cell_start,
+                self.order, self.skin, self.r_max)
+            if status == STATUS_LIST_OVERFLOW:
+                s.grow_pairs(int(s.pair_i.shape[0] * 1.6) + 64)
+                continue
+            raise_for_status(status, s.step, self.dt)
+            self._needs_build = False
+            return
+
+
+class ContactSums:
+    """Raw contact sums of one configuration (see ``_core.contact_sums``)."""
+
+    __slots__ = ("sums", "contacts_per_particle", "contact_i", "contact_j", "contact_data", "n_contacts")
+
+    def __init__(self, sums, cpp, ci, cj, cdata, nc):
+        self.sums = sums
+        self.contacts_per_particle = cpp
+        self.contact_i = ci
+        self.contact_j = cj
+        self.contact_data = cdata
+        self.n_contacts = nc
+
+
+def contact_sums(state: State, material: Material, with_contacts: bool = True) -> ContactSums:
+    """Stress, fabric, stiffness sums and the contact list of the current state.
+
+    The list must be valid (true after any completed ``Kernel.advance``).
+    """
+    n = state.n
+    cap = state.npairs if with_contacts else 0
+    out = np.zeros(14)
+    cpp = np.zeros(n, np.int32)
+    ci = np.zeros(cap, np.int32)
+    cj = np.zeros(cap, np.int32)
+    cdata = np.zeros((cap, 4))
+    nc = _core.contact_sums(
+        state.pos, state.vel, state.radius, state.pair_i, state.pair_j, state.pair_shift,
+        state.npairs, state.Lx, state.Ly, float(state.box[B_LXDOT]), float(state.box[B_LYDOT]),
+        material.k, material.gamma_p, int(material.clip_attractive), out, cpp, ci, cj, cdata)
+    if with_contacts:
+        ci, cj, cdata = ci[:nc], cj[:nc], cdata[:nc]
+    return ContactSums(out, cpp, ci, cj, cdata, nc)
+
+
+def brute_force_pairs(pos: np.ndarray, radius: np.ndarray, Lx: float, Ly: float, cutoff_extra: float):
+    """All pairs i < j with minimum-image distance < r_i + r_j + cutoff_extra,
+    O(n^2) numpy oracle for the neighbour search (tests only)."""
+    d = pos[:, None, :] - pos[None, :, :]
+    d[..., 0] -= Lx * np.round(d[..., 0] / Lx)
+    d[..., 1] -= Ly * np.round(d[..., 1] / Ly)
+    dist2 = np.einsum("ijk,ijk->ij", d, d)
+    rc = radius[:, None] + radius[None, :] + cutoff_extra
+    i, j = np.nonzero(np.triu(dist2 < rc**2, k=1))
+    return set(zip(i.tolist(), j.tolist()))

@@ -1,0 +1,126 @@
+"""Measurements on a state: stress, fabric, stiffness, coordination, energies
+(METHOD.md section 4, eqs. 22-24) and their volumetric/deviatoric split
+(section 5, eqs. 12-17).
+
+Conventions
+-----------
+* Compression positive: sigma_ij = (1/V) sum_c f_i^c l_j^c with f^c the force
+  on particle i of contact (i, j) and l^c = x_i - x_j, so a repulsive contact
+  contributes positively.  Strains are logarithmic, eps_aa = -ln(L_a/L_a0).
+* The stress is the contact (virial) stress, dashpot included, evaluated with
+  the velocities at the measurement time; the kinetic (streaming) part is not
+  included (it is below 1e-3 of p in quasi-static runs; ``kinetic_energy`` is
+  recorded to check this).
+* The stiffness length is the branch length |l^c| (METHOD.md allows
+  r_p + r_q; the two differ by the overlap):
+  C_ijkl = (k/V) sum_c |l^c|^2 n_i n_j n_k n_l.
+* Fabric: F_ij = (1/V) sum_p V_p sum_{c in p} n_i n_j, V_p = pi r_p^2.
+* Rattlers: particles with fewer than 3 contacts (d + 1 in 2D, frictionless),
+  removed iteratively; ``coordination_nonrattler`` = 2 C' / N' over the rest.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import Material
+from .kernels import contact_sums
+from .state import State
+
+__all__ = ["CURVE_NAMES", "measure", "nonrattler_mask"]
+
+#: Recorded curves, in order (units: s, m, -, N/m, N/m, -, J, -).
+CURVE_NAMES = (
+    "time", "Lx", "Ly", "eps_xx", "eps_yy", "eps_v", "gamma",
+    "sigma_xx", "sigma_yy", "sigma_xy", "sigma_v", "sigma_dev",
+    "F_xx", "F_yy", "F_xy",
+    "C1111", "C2222", "C1122", "B_c", "G_c", "A_c", "A_over_2B",
+    "coordination", "coordination_nonrattler",
+    "kinetic_energy", "elastic_energy", "packing_fraction", "max_overlap",
+)
+
+CURVE_UNITS = {
+    "time": "s", "Lx": "m", "Ly": "m", "eps_xx": "1", "eps_yy": "1", "eps_v": "1", "gamma": "1",
+    "sigma_xx": "N/m", "sigma_yy": "N/m", "sigma_xy": "N/m", "sigma_v": "N/m", "sigma_dev": "N/m",
+    "F_xx": "1", "F_yy": "1", "F_xy": "1", "C1111": "N/m", "C2222": "N/m", "C1122": "N/m",
+    "B_c": "N/m", "G_c": "N/m", "A_c": "N/m", "A_over_2B": "1", "coordination": "1",
+    "coordination_nonrattler": "1", "kinetic_energy": "J", "elastic_energy": "J",
+    "packing_fraction": "1", "max_overlap": "1 (overlap / smaller radius)",
+}
+
+
+def nonrattler_mask(n: int, contact_i: np.ndarray, contact_j: np.ndarray, min_contacts: int = 3):
+    """Particles left after iteratively removing those with < min_contacts.
+
+    Returns
+    -------
+    mask : ndarray, shape (n,), bool
+    n_contacts : int
+        contacts among the remaining particles.
+    """
+    keep = np.ones(n, bool)
+    ci, cj = contact_i, contact_j
+    while True:
+        alive = keep[ci] & keep[cj]
+        ci, cj = ci[alive], cj[alive]
+        deg = np.bincount(ci, minlength=n) + np.bincount(cj, minlength=n)
+        drop = keep & (deg < min_contacts)
+        if not drop.any():
+            return keep, int(ci.size)
+        keep &= ~drop
+
+
+def measure(state: State, material: Material, L0: tuple[float, float], time: float) -> dict:
+    """All recorded quantities of the current state (names: ``CURVE_NAMES``).
+
+    Parameters
+    ----------
+    state : State
+    material : Material
+    L0 : (Lx0, Ly0) [m]
+        box lengths at zero strain.
+    time : float [s]
+        time since the start of the test.
+    """
+    cs = contact_sums(state, material, with_contacts=True)
+    s = cs.sums
+    Lx, Ly = state.Lx, state.Ly
+    V = Lx * Ly
+    sxx, syy = s[0] / V, s[1] / V
+    sxy = 0.5 * (s[2] + s[3]) / V  # f parallel to l: the two halves are equal
+    k = material.k
+    C1111, C2222, C1122 = k * s[7] / V, k * s[8] / V, k * s[9] / V
+    B_c = (C1111 + C2222 + 2 * C1122) / 4.0
+    G_c = (C1111 + C2222 - 2 * C1122) / 4.0
+    A_c = (C1111 - C2222) / 2.0
+    eps_xx = -math.log(Lx / L0[0])
+    eps_yy = -math.log(Ly / L0[1])
+    n = state.n
+    mask, nc_nr = nonrattler_mask(n, cs.contact_i, cs.contact_j)
+    n_nr = int(mask.sum())
+    mass = state.mass
+    return {
+        "time": time, "Lx": Lx, "Ly": Ly,
+        "eps_xx": eps_xx, "eps_yy": eps_yy,
+        "eps_v": 0.5 * (eps_xx + eps_yy), "gamma": 0.5 * (eps_xx - eps_yy),
+        "sigma_xx": sxx, "sigma_yy": syy, "sigma_xy": sxy,
+        "sigma_v": 0.5 * (sxx + syy), "sigma_dev": 0.5 * (sxx - syy),
+        "F_xx": s[4] / V, "F_yy": s[5] / V, "F_xy": s[6] / V,
+        "C1111": C1111, "C2222": C2222, "C1122": C1122,
+        "B_c": B_c, "G_c": G_c, "A_c": A_c,
+        "A_over_2B": A_c / (2.0 * B_c) if B_c > 0 else 0.0,
+        "coordination": 2.0 * cs.n_contacts / n,
+        "coordination_nonrattler": 2.0 * nc_nr / n_nr if n_nr else 0.0,
+        "kinetic_energy": 0.5 * float(np.sum(mass[:, None] * state.vel**2)),
+        "elastic_energy": float(s[11]),
+        "packing_fraction": float(math.pi * np.sum(state.radius**2) / V),
+        "max_overlap": float(s[12]),
+    }
+
+
+def stress_tensor(state: State, material: Material) -> np.ndarray:
+    """Full contact stress tensor [[s_xx, s_xy], [s_yx, s_yy]] [N/m]."""
+    s = contact_sums(state, material, with_contacts=False).sums
+    V = state.Lx * state.Ly
+    return np.array([[s[0], s[2]], [s[3], s[1]]]) / V

@@ -1,0 +1,233 @@
+"""The Magnanimo-Luding constitutive model, integrated along a diagonal strain path.
+
+One job: given model parameters and a path (eps_v, gamma) sampled at points,
+return the model's sigma_v, sigma_dev, anisotropy A and stress isotropy S at
+those points (METHOD.md section 6).  Pure numpy; no compiled code.
+
+Conventions (METHOD.md section 5): 2D, SI, compression positive,
+eps_v = (eps_xx + eps_yy)/2, gamma = (eps_xx - eps_yy)/2,
+sigma_v = (sigma_xx + sigma_yy)/2, sigma_dev = (sigma_xx - sigma_yy)/2.
+Stresses and moduli are in N/m (force per unit length).
+"""
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from .errors import BiaxdemError
+
+__all__ = [
+    "ModelParameters",
+    "ModelError",
+    "integrate",
+    "anisotropy_closed_form",
+]
+
+
+class ModelError(BiaxdemError, ValueError):
+    """The model cannot be integrated along the given path (e.g. sigma_v <= 0)."""
+
+
+class ModelParameters(BaseModel):
+    """Parameters of the incremental model (METHOD.md section 6, eqs. 14-21).
+
+    The anisotropy evolution is dA/d|gamma| = f beta_a (sign(d gamma) A_max - A);
+    ``anisotropy_rate_factor`` selects f: ``"one"`` (f = 1, the paper's choice
+    everywhere) or ``"S"`` (f = S, the stress isotropy; the paper mentions
+    arguments for it but does not use it).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    B: float = Field(..., gt=0, description="bulk modulus B [N/m] (eq. 15): d sigma_v = 2B d eps_v + ...")
+    G: float = Field(..., gt=0, description="shear modulus G [N/m] (eq. 16): d sigma_dev = ... + 2G S d gamma")
+    s_max: float = Field(..., gt=0, description="largest deviatoric stress ratio sigma_dev/sigma_v (critical state) [-]")
+    A_max: float = Field(..., description="saturated anisotropy A_max [N/m] (eq. 21); reached with the sign of d gamma")
+    beta_a: float = Field(..., ge=0, description="growth rate beta_a of the anisotropy per unit |gamma| [-] (eq. 21)")
+    A0: float = Field(0.0, description="anisotropy A at the start of the path [N/m] (prepared state; paper: about 0)")
+    anisotropy_rate_factor: Literal["one", "S"] = Field(
+        "one",
+        description="factor f on the rate beta_a: 'one' (f = 1, paper) or 'S' (f = stress isotropy S)",
+    )
+
+
+def anisotropy_closed_form(gamma, A_max: float, beta_a: float, A0: float = 0.0) -> np.ndarray:
+    """Anisotropy along one monotonic shear leg from gamma = 0 (METHOD.md eq. 21).
+
+    A(gamma) = sign(gamma) A_max (1 - exp(-beta_a |gamma|)) + A0 exp(-beta_a |gamma|)
+
+    This is the exact solution of dA/d|gamma| = beta_a (sign(d gamma) A_max - A)
+    with f = 1 and d gamma of constant sign; gamma is measured from the start of
+    the leg, so sign(gamma) = sign(d gamma).
+
+    Parameters
+    ----------
+    gamma : array_like, float64 [-]
+        Shear strain since the start of the leg.
+    A_max : float [N/m]
+        Saturated anisotropy (any units: the result has the units of A_max and A0,
+        so A/(2B) curves work as well).
+    beta_a : float [-]
+        Growth rate per unit |gamma|, >= 0.
+    A0 : float [N/m]
+        Anisotropy at gamma = 0.
+
+    Returns
+    -------
+    ndarray, same shape as gamma, float64 [N/m]
+    """
+    gamma = np.asarray(gamma, dtype=float)
+    decay = np.exp(-beta_a * np.abs(gamma))
+    return np.sign(gamma) * A_max * (1.0 - decay) + A0 * decay
+
+
+def _phi(x: float) -> float:
+    """(1 - exp(-x))/x, continuous at x = 0; the mean of exp(-x t) over t in [0, 1]."""
+    if abs(x) < 1e-8:
+        return 1.0 - 0.5 * x
+    return -math.expm1(-x) / x
+
+
+def _as_path(name: str, values) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    if arr.size == 0:
+        raise ValueError(f"{name} must have at least one point")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ValueError(f"{name} must be finite; {name}[{bad}] = {arr[bad]}")
+    return arr
+
+
+def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0: float,
+              substeps: int = 1) -> dict[str, np.ndarray]:
+    """Integrate the model along a diagonal strain path (METHOD.md eqs. 14, 18-21).
+
+    The rate form, with s = sigma_dev/sigma_v:
+
+        d sigma_v   = 2B d eps_v + A d gamma                            (eq. 14)
+        d sigma_dev = A d eps_v  + 2G S d gamma,  S = 1 - sign(d gamma) s/s_max
+        dA/d|gamma| = f beta_a (sign(d gamma) A_max - A),  f = 1 or S     (eq. 20)
+
+    Each increment between consecutive points is split into ``substeps`` equal
+    sub-increments (d eps_v, d gamma), with sign(d gamma) that of the increment,
+    so a reversal switches S and the anisotropy target at once and the rates
+    use |d gamma| (stable on unloading and cycles).  Each sub-increment is
+    advanced by an exponential midpoint scheme (second order in the
+    sub-increment size), in the path parameter t in [0, 1]:
+
+    * A relaxes exponentially to sign(d gamma) A_max with rate
+      r = f beta_a |d gamma|: A(t) = a* + (A_start - a*) exp(-r t).  With f = 1
+      this is the exact solution (the closed form of eq. 21 over the
+      sub-increment); with f = S the factor is taken at the midpoint.
+    * sigma_v uses the exact mean of that A(t) over the sub-increment, so with
+      f = 1 it is exact as well.
+    * sigma_dev obeys the linear equation d sigma_dev/dt = q - lam sigma_dev with
+      q = A d eps_v + 2G d gamma and lam = 2G |d gamma| / (s_max sigma_v);
+      q and lam are frozen at the midpoint and the equation is solved exactly,
+      so sigma_dev relaxes towards sign(d gamma) s_max sigma_v without overshoot
+      for any step size, and a path with A = 0 and d eps_v = 0 is exact.
+
+    Parameters
+    ----------
+    params : ModelParameters
+        B, G, s_max, A_max, beta_a, A0 and the anisotropy rate factor.
+    eps_v : array_like, shape (m,), float64 [-]
+        Volumetric strain at the points (compression positive).
+    gamma : array_like, shape (m,), float64 [-]
+        Shear strain at the points (same length as ``eps_v``).
+    sigma_v0 : float [N/m]
+        sigma_v at the first point; must be > 0 (s and S need it).
+    sigma_dev0 : float [N/m]
+        sigma_dev at the first point.
+    substeps : int
+        Sub-increments per increment, >= 1.  The error falls as substeps**-2.
+
+    Returns
+    -------
+    dict of ndarray, each shape (m,), float64
+        ``sigma_v`` [N/m], ``sigma_dev`` [N/m], ``A`` [N/m] and ``S`` [-].
+        ``S[k]`` is the isotropy with the sign of the increment that arrives at
+        point k (``S[0]``: of the first increment; S = 1 where d gamma = 0).
+
+    Raises
+    ------
+    ValueError
+        Inputs of different lengths, not one-dimensional, non-finite,
+        ``sigma_v0 <= 0`` or ``substeps < 1`` (the message names the argument).
+    ModelError
+        sigma_v becomes non-positive along the path (the model is undefined there).
+    """
+    if not isinstance(params, ModelParameters):
+        raise ValueError(f"params must be a ModelParameters, got {type(params).__name__}")
+    eps_v = _as_path("eps_v", eps_v)
+    gamma = _as_path("gamma", gamma)
+    if gamma.shape != eps_v.shape:
+        raise ValueError(f"gamma and eps_v must have the same length, got {gamma.size} and {eps_v.size}")
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+    substeps = int(substeps)
+    sigma_v0 = float(sigma_v0)
+    sigma_dev0 = float(sigma_dev0)
+    if not math.isfinite(sigma_v0) or sigma_v0 <= 0.0:
+        raise ValueError(f"sigma_v0 must be finite and > 0 [N/m], got {sigma_v0}")
+    if not math.isfinite(sigma_dev0):
+        raise ValueError(f"sigma_dev0 must be finite [N/m], got {sigma_dev0}")
+
+    B, G, s_max = params.B, params.G, params.s_max
+    A_max, beta_a = params.A_max, params.beta_a
+    rate_is_S = params.anisotropy_rate_factor == "S"
+
+    m = eps_v.size
+    out_sv = np.empty(m)
+    out_sd = np.empty(m)
+    out_A = np.empty(m)
+    out_S = np.empty(m)
+    sv, sd, A = sigma_v0, sigma_dev0, float(params.A0)
+    out_sv[0], out_sd[0], out_A[0] = sv, sd, A
+    first_sign = float(np.sign(gamma[1] - gamma[0])) if m > 1 else 0.0
+    out_S[0] = 1.0 - first_sign * sd / (s_max * sv)
+
+    d_eps = np.diff(eps_v) / substeps
+    d_gam = np.diff(gamma) / substeps
+    for k in range(m - 1):
+        de, dg = float(d_eps[k]), float(d_gam[k])
+        sgn = math.copysign(1.0, dg) if dg != 0.0 else 0.0
+        abs_dg = abs(dg)
+        target = sgn * A_max
+        for _ in range(substeps):
+            # stage 1: first-order state at the midpoint, coefficients from the start
+            S0 = 1.0 - sgn * sd / (s_max * sv)
+            r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
+            mean_A_half = target + (A - target) * _phi(0.5 * r0)
+            sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half)
+            lam0 = 2.0 * G * abs_dg / (s_max * sv)
+            q0 = de * mean_A_half + 2.0 * G * dg
+            sd_half = sd + 0.5 * (q0 - lam0 * sd) * _phi(0.5 * lam0)
+            if sv_half <= 0.0:
+                raise ModelError(_nonpositive_message(k, sv_half))
+
+            # stage 2: full sub-increment with coefficients frozen at the midpoint
+            S_half = 1.0 - sgn * sd_half / (s_max * sv_half)
+            r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
+            mean_A = target + (A - target) * _phi(r)
+            lam = 2.0 * G * abs_dg / (s_max * sv_half)
+            q = de * mean_A + 2.0 * G * dg
+            sd = sd + (q - lam * sd) * _phi(lam)
+            sv = sv + 2.0 * B * de + dg * mean_A
+            A = target + (A - target) * math.exp(-r)
+            if sv <= 0.0:
+                raise ModelError(_nonpositive_message(k, sv))
+        out_sv[k + 1], out_sd[k + 1], out_A[k + 1] = sv, sd, A
+        out_S[k + 1] = 1.0 - sgn * sd / (s_max * sv)
+    return {"sigma_v": out_sv, "sigma_dev": out_sd, "A": out_A, "S": out_S}
+
+
+def _nonpositive_message(k: int, sigma_v: float) -> str:
+    return (f"sigma_v reached {sigma_v:.6g} N/m in the increment to point {k + 1}: the model needs "
+            "sigma_v > 0 (s = sigma_dev/sigma_v); the path extends (eps_v < 0) too far for B, "
+            "or the anisotropy lowers the pressure too much; shorten the path or check B and A_max")

@@ -438,6 +438,16 @@ def _fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, op
         return (0.5 * line.slope, 0.5 * line.slope_stderr, line.r2), (s_plateau, s_err, plateau_quality)
 
     int_s = _cumulative_integral(s, g)
+
+    def plateau_s_max(G: float):
+        line = _fit_line(int_s[plateau], sd[plateau] - 2.0 * G * g[plateau])
+        q = -line.slope
+        if not q > 0.0:
+            raise FitError(f"pure shear: on the plateau sigma_dev grows faster than 2G (= {2 * G:.6g} N/m) "
+                           "per unit gamma, so no s_max fits; the curve has not saturated: raise the shear "
+                           "strain, or use shear_method='paper'")
+        return 2.0 * G / q, line.slope_stderr / q
+
     s_max = s_plateau
     G = math.nan
     for _ in range(_MAX_SHEAR_ITERATIONS):
@@ -447,13 +457,7 @@ def _fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, op
             raise FitError(f"pure shear: non-positive initial slope 2G = {line_G.slope:.6g} N/m; "
                            "widen shear_initial_window or check the sign convention")
         G_new = 0.5 * line_G.slope
-        line_q = _fit_line(int_s[plateau], sd[plateau] - 2.0 * G_new * g[plateau])
-        q = -line_q.slope
-        if not q > 0.0:
-            raise FitError(f"pure shear: on the plateau sigma_dev grows faster than 2G (= {2 * G_new:.6g} N/m) "
-                           "per unit gamma, so no s_max fits; the curve has not saturated: raise the shear "
-                           "strain, or use shear_method='paper'")
-        s_max_new = 2.0 * G_new / q
+        s_max_new, s_rel_err = plateau_s_max(G_new)
         converged = (abs(s_max_new - s_max) <= _SHEAR_RTOL * s_max
                      and abs(G_new - G) <= _SHEAR_RTOL * G_new)
         s_max, G = s_max_new, G_new
@@ -463,7 +467,11 @@ def _fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, op
         raise FitError("pure shear: G and s_max did not converge; the curve does not follow the model's "
                        "shear law; try shear_method='paper'")
     G_err = 0.5 * line_G.slope_stderr
-    s_err = s_max * math.hypot(G_err / G, line_q.slope_stderr / q)
+    # s_max = 2G/q with q nearly proportional to G: their errors cancel to first
+    # order, so propagate G's error through the plateau fit, not as a ratio
+    h = 1e-6 * G
+    ds_dG = (plateau_s_max(G + h)[0] - plateau_s_max(G - h)[0]) / (2.0 * h)
+    s_err = math.hypot(s_max * s_rel_err, ds_dG * G_err)
     return (G, G_err, line_G.r2), (s_max, s_err, plateau_quality)
 
 

@@ -527,11 +527,21 @@ def _fit_anisotropy(gamma: np.ndarray, a_curve: np.ndarray, options: FitOptions)
         raise FitError(f"anisotropy has not saturated: beta_a * gamma range = {saturation:.3g} < "
                        f"anisotropy_min_saturation = {options.anisotropy_min_saturation:.3g}, so A_max and "
                        "beta_a are not separable; raise the shear strain (or lower anisotropy_min_saturation)")
-    stderr = np.sqrt(np.clip(np.diag(pcov), 0.0, None)) if np.all(np.isfinite(pcov)) else np.full(len(popt), np.nan)
+    if not np.all(np.isfinite(pcov)):
+        pcov = np.full((len(popt), len(popt)), np.nan)
     a0 = float(popt[2]) if options.a0_mode == "free" else a0_prepared
-    # a single realization gives no spread of the prepared value: the residual
-    # RMS of eq. 21 stands in for the noise of one point
-    a0_err = float(stderr[2]) if options.a0_mode == "free" else float(np.sqrt(np.mean(residual ** 2)))
+    if options.a0_mode == "free":
+        a0_err = math.sqrt(max(float(pcov[2, 2]), 0.0))
+    else:
+        # the prepared a0 is one point of the mean curve: the residual RMS of
+        # eq. 21 stands in for its noise, and since the fit holds a0 fixed its
+        # error moves a_max and beta_a along dp/da0 = -(J^T J)^-1 J^T df/da0
+        a0_err = float(np.sqrt(np.mean(residual ** 2)))
+        decay = np.exp(-popt[1] * g_w)
+        jac = np.column_stack((1.0 - decay, g_w * decay * (popt[0] - a0)))
+        dp_da0 = -np.linalg.lstsq(jac, decay, rcond=None)[0]
+        pcov = pcov + np.outer(dp_da0, dp_da0) * a0_err ** 2
+    stderr = np.sqrt(np.clip(np.diag(pcov), 0.0, None))
     return {
         "a_max": float(popt[0]), "a_max_err": float(stderr[0]),
         "beta_a": float(popt[1]), "beta_a_err": float(stderr[1]),

@@ -106,7 +106,7 @@ class Kernel:
         target = done_before + int(nsteps)
         s.box[B_MAXOV] = 0.0
         force_rebuild = 1 if self._needs_build else 0
-        while s.step < target or force_rebuild:
+        while s.step < target or force_rebuild or not s.count[I_FORCES_READY]:
             status = _core.advance(
                 s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids,
                 s.pair_i, s.pair_j, s.pair_shift, s.box, control.rows, s.count,
@@ -126,6 +126,11 @@ class Kernel:
                 if status & 2:
                     detail = f" (largest overlap {s.box[B_MAXOV]:.3g} of the smaller radius)"
                 raise_for_status(status, int(s.count[I_FAIL_STEP]), self.dt, detail)
+
+    def ready(self) -> None:
+        """Make the neighbour list and forces valid for the current state
+        (a zero-step advance), e.g. before measuring a fresh state."""
+        self.advance(0, BoxControl())
 
     def build(self) -> None:
         """Rebuild the neighbour list now (sorting particles by cell)."""

@@ -101,8 +101,10 @@ class Simulation:
             deps = getattr(leg, f"d_eps_{name}")
             target = getattr(leg, f"sigma_{name}")
             if deps is not None:
+                # the leg lasts a whole number of steps: its profile ends exactly at its last step
+                duration = (self.leg_ends[leg_index] - (self.leg_ends[leg_index - 1] if leg_index else 0)) * self.dt
                 control.strain(axis, self.L0[axis], self.leg_eps0[axis], deps, start * self.dt,
-                               leg.duration, leg.profile)
+                               duration, leg.profile)
             elif target is not None:
                 control.stress(axis, target, self.test.box_mass, self.test.gamma_L)
             else:
@@ -115,6 +117,7 @@ class Simulation:
         test are done, at a record point) and return the curves so far."""
         chunk_steps = self.packing.numerics.chunk_steps
         if not self.records and self.steps_done == 0:
+            self.kernel.ready()
             self._record()
         while self.leg_index < len(self.legs):
             control = self._control(self.leg_index)

@@ -1,0 +1,112 @@
+"""Service settings: where the store lives, what the service may run, who may write.
+
+One frozen model; every field can be set from the environment as
+``BIAXDEM_<FIELD>`` (``BIAXDEM_DATA_DIR``, ``BIAXDEM_TOKEN``,
+``BIAXDEM_MAX_PARTICLES``, ...), explicit arguments winning over the
+environment.  The caps bound what one request can make the machine do; the
+solver's own models bound what is physically valid.
+"""
+from __future__ import annotations
+
+import ipaddress
+import os
+from pathlib import Path
+from typing import Optional
+
+from pydantic import BaseModel, ConfigDict, Field, SecretStr, model_validator
+
+__all__ = ["Settings", "ENV_PREFIX", "is_loopback", "default_data_dir"]
+
+ENV_PREFIX = "BIAXDEM_"
+
+
+def default_data_dir() -> Path:
+    """``$XDG_DATA_HOME/biaxdem``, else ``~/.local/share/biaxdem``."""
+    base = os.environ.get("XDG_DATA_HOME") or os.path.join(os.path.expanduser("~"), ".local", "share")
+    return Path(base) / "biaxdem"
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and loopback addresses (127.0.0.0/8, ::1)."""
+    if host.strip().lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+class Settings(BaseModel):
+    """Everything the service needs to know about its deployment."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    data_dir: Path = Field(default_factory=default_data_dir,
+                           description="directory of the SQLite store (runs.sqlite3) and the run results")
+    host: str = Field("127.0.0.1", description="bind address; any non-loopback address requires a token")
+    port: int = Field(8000, ge=0, le=65535, description="bind port")
+    token: Optional[SecretStr] = Field(
+        None, description="bearer token for writes (POST); required when host is not a loopback address")
+
+    max_particles: int = Field(20_000, ge=2, description="cap on n_particles of a submitted run")
+    max_realizations: int = Field(200, ge=1, description="cap on iso_realizations and shear_realizations")
+    max_test_steps: int = Field(
+        20_000_000, ge=1,
+        description="cap on the time steps of one strain test (its duration / dt), so a request cannot "
+                    "ask for years of computing through a long duration or a tiny time step")
+    max_records: int = Field(10_000, ge=1, description="cap on n_records of each test")
+    max_queued_runs: int = Field(100, ge=1, description="queued runs beyond which POST /api/runs answers 429")
+    max_body_bytes: int = Field(65_536, ge=1024, description="largest accepted request body; beyond: 413")
+
+    max_parallel_runs: int = Field(1, ge=1, description="runs executing at the same time (one child process each)")
+    workers_per_run: Optional[int] = Field(
+        None, ge=1, description="local worker processes per run for its realizations; default: the ensemble's")
+    dask_address: Optional[str] = Field(
+        None, description="address of an existing Dask scheduler that runs the realizations (tcp://host:8786)")
+
+    lease_seconds: float = Field(
+        30.0, gt=0, description="a running run whose lease is not renewed within this time is retried")
+    tick_seconds: float = Field(0.2, gt=0, le=10, description="dispatcher poll interval (progress, leases, queue)")
+    max_attempts: int = Field(3, ge=1, description="interrupted runs are retried up to this many attempts")
+    cancel_grace_seconds: float = Field(
+        5.0, ge=0, description="time a cancelled run has to stop by itself before its processes are killed")
+    dispatch: bool = Field(True, description="start the dispatcher with the app (off: queue only, nothing runs)")
+
+    @model_validator(mode="after")
+    def _token_off_loopback(self):
+        if not is_loopback(self.host) and not self.token_value:
+            raise ValueError(
+                f"host {self.host!r} is not a loopback address: set a write token "
+                f"({ENV_PREFIX}TOKEN) or bind 127.0.0.1")
+        return self
+
+    @property
+    def token_value(self) -> Optional[str]:
+        """The token in clear, or None when unset or empty."""
+        value = self.token.get_secret_value() if self.token is not None else ""
+        return value or None
+
+    @property
+    def writes_need_token(self) -> bool:
+        """Writes are authenticated whenever a token is configured (always, off loopback)."""
+        return self.token_value is not None
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "runs.sqlite3"
+
+    @property
+    def runs_dir(self) -> Path:
+        return self.data_dir / "runs"
+
+    @classmethod
+    def from_env(cls, environ=None, **overrides) -> "Settings":
+        """Settings from ``BIAXDEM_*`` variables, then ``overrides`` (None values ignored)."""
+        environ = os.environ if environ is None else environ
+        fields = {}
+        for name in cls.model_fields:
+            value = environ.get(ENV_PREFIX + name.upper())
+            if value is not None and value != "":
+                fields[name] = value
+        fields.update({k: v for k, v in overrides.items() if v is not None})
+        return cls.model_validate(fields)

@@ -1,0 +1,264 @@
+"""The run store: one SQLite table that is the record of every run and the queue.
+
+At-least-once execution with queryable status, in the manner of procrastinate:
+
+* ``submit`` inserts a ``queued`` row (refusing beyond the queue cap, counted
+  in the same transaction);
+* ``lease`` moves the oldest queued row to ``running`` under ``BEGIN
+  IMMEDIATE`` (the one writer lock of SQLite, so two dispatchers never lease
+  the same run), stamps the owner and a lease expiry, and counts the attempt;
+* the owner renews the lease with ``heartbeat`` while the run's process lives;
+* ``requeue_stalled`` puts runs whose lease expired (their dispatcher died)
+  back in the queue, or fails them after ``max_attempts``;
+* ``finish`` records the outcome, only for the current lease owner, so a
+  dispatcher that lost its lease cannot overwrite a newer attempt.
+
+Status moves only along queued -> running -> {succeeded, failed, cancelled},
+queued -> cancelled, and running -> queued (stalled or released).  The
+database is in WAL mode, so readers never wait for the writer; connections
+are short-lived, one per operation, which makes the store safe to share
+between the event loop's thread pool and the dispatcher thread.
+"""
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator, Optional
+
+__all__ = ["RunStore", "QueueFull", "STATUSES", "TERMINAL"]
+
+STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
+
+_SCHEMA_VERSION = 1
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    seq              INTEGER PRIMARY KEY AUTOINCREMENT,
+    id               TEXT    NOT NULL UNIQUE,
+    name             TEXT    NOT NULL DEFAULT '',
+    kind             TEXT    NOT NULL,
+    config           TEXT    NOT NULL,
+    status           TEXT    NOT NULL CHECK (status IN ('queued','running','succeeded','failed','cancelled')),
+    progress         REAL    NOT NULL DEFAULT 0,
+    attempts         INTEGER NOT NULL DEFAULT 0,
+    cancel_requested INTEGER NOT NULL DEFAULT 0,
+    lease_owner      TEXT,
+    lease_expires    REAL,
+    created_at       REAL    NOT NULL,
+    started_at       REAL,
+    finished_at      REAL,
+    updated_at       REAL    NOT NULL,
+    error_type       TEXT,
+    error_message    TEXT
+);
+CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, seq);
+"""
+
+_COLUMNS = ("seq", "id", "name", "kind", "config", "status", "progress", "attempts", "cancel_requested",
+            "lease_owner", "lease_expires", "created_at", "started_at", "finished_at", "updated_at",
+            "error_type", "error_message")
+
+
+class QueueFull(Exception):
+    """The queue holds ``max_queued`` runs already."""
+
+    def __init__(self, queued: int, limit: int):
+        super().__init__(f"the queue is full ({queued} queued runs, limit {limit}); retry later")
+        self.queued = queued
+        self.limit = limit
+
+
+def _row(row: Optional[sqlite3.Row]) -> Optional[dict]:
+    if row is None:
+        return None
+    out = dict(zip(_COLUMNS, row))
+    out["config"] = json.loads(out["config"])
+    out["cancel_requested"] = bool(out["cancel_requested"])
+    return out
+
+
+class RunStore:
+    """The SQLite record of runs at ``path`` (created with its schema if missing)."""
+
+    def __init__(self, path, busy_timeout_s: float = 30.0):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.busy_timeout_s = busy_timeout_s
+        with self._connect() as db:
+            # WAL is a property of the database file: set once, kept across connections
+            db.execute("PRAGMA journal_mode=WAL")
+            version = db.execute("PRAGMA user_version").fetchone()[0]
+            if version > _SCHEMA_VERSION:
+                raise RuntimeError(f"{self.path}: store schema version {version} is newer than this "
+                                   f"biaxdem ({_SCHEMA_VERSION}); upgrade biaxdem")
+            db.executescript(_SCHEMA)
+            db.execute(f"PRAGMA user_version={_SCHEMA_VERSION}")
+
+    @contextmanager
+    def _connect(self) -> Iterator[sqlite3.Connection]:
+        db = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None)
+        try:
+            db.execute("PRAGMA synchronous=NORMAL")
+            db.execute("PRAGMA foreign_keys=ON")
+            yield db
+        finally:
+            db.close()
+
+    @contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """A write transaction that holds the writer lock from its first statement."""
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+            db.execute("COMMIT")
+
+    @staticmethod
+    def _select(db, where: str = "", params=(), suffix: str = "") -> list[dict]:
+        sql = f"SELECT {', '.join(_COLUMNS)} FROM runs {where} {suffix}"
+        return [_row(r) for r in db.execute(sql, params).fetchall()]
+
+    # -- API side -----------------------------------------------------------------
+    def submit(self, kind: str, config: dict, name: str = "", max_queued: Optional[int] = None) -> dict:
+        """Queue a run; raises ``QueueFull`` when ``max_queued`` runs are queued already."""
+        now = time.time()
+        run_id = uuid.uuid4().hex
+        with self._write() as db:
+            if max_queued is not None:
+                queued = db.execute("SELECT COUNT(*) FROM runs WHERE status = 'queued'").fetchone()[0]
+                if queued >= max_queued:
+                    raise QueueFull(queued, max_queued)
+            db.execute(
+                "INSERT INTO runs (id, name, kind, config, status, created_at, updated_at) "
+                "VALUES (?, ?, ?, ?, 'queued', ?, ?)",
+                (run_id, name, kind, json.dumps(config), now, now))
+            return self._select(db, "WHERE id = ?", (run_id,))[0]
+
+    def get(self, run_id: str) -> Optional[dict]:
+        with self._connect() as db:
+            rows = self._select(db, "WHERE id = ?", (run_id,))
+        return rows[0] if rows else None
+
+    def page(self, offset: int = 0, limit: int = 20, status: Optional[str] = None) -> tuple[list[dict], int]:
+        """Runs newest first, and the total count (of that status, if given)."""
+        where, params = ("WHERE status = ?", (status,)) if status else ("", ())
+        with self._connect() as db:
+            total = db.execute(f"SELECT COUNT(*) FROM runs {where}", params).fetchone()[0]
+            rows = self._select(db, where, params + (limit, offset), "ORDER BY seq DESC LIMIT ? OFFSET ?")
+        return rows, total
+
+    def counts(self) -> dict[str, int]:
+        """Number of runs per status."""
+        with self._connect() as db:
+            found = dict(db.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
+        return {status: int(found.get(status, 0)) for status in STATUSES}
+
+    def request_cancel(self, run_id: str) -> Optional[dict]:
+        """Cancel a queued run at once; flag a running one for its dispatcher.
+
+        Returns the row after the change (unchanged when already terminal),
+        or None for an unknown id.
+        """
+        now = time.time()
+        with self._write() as db:
+            db.execute("UPDATE runs SET status = 'cancelled', cancel_requested = 1, finished_at = ?, "
+                       "updated_at = ?, error_type = 'Cancelled', error_message = 'cancelled while queued' "
+                       "WHERE id = ? AND status = 'queued'", (now, now, run_id))
+            db.execute("UPDATE runs SET cancel_requested = 1, updated_at = ? WHERE id = ? AND status = 'running'",
+                       (now, run_id))
+            rows = self._select(db, "WHERE id = ?", (run_id,))
+        return rows[0] if rows else None
+
+    # -- dispatcher side ----------------------------------------------------------
+    def lease(self, owner: str, lease_seconds: float) -> Optional[dict]:
+        """Move the oldest queued run to running for ``owner``; None if the queue is empty."""
+        now = time.time()
+        with self._write() as db:
+            rows = self._select(db, "WHERE status = 'queued'", (), "ORDER BY seq LIMIT 1")
+            if not rows:
+                return None
+            run_id = rows[0]["id"]
+            db.execute("UPDATE runs SET status = 'running', lease_owner = ?, lease_expires = ?, "
+                       "attempts = attempts + 1, progress = 0, started_at = ?, updated_at = ? WHERE id = ?",
+                       (owner, now + lease_seconds, now, now, run_id))
+            return self._select(db, "WHERE id = ?", (run_id,))[0]
+
+    def heartbeat(self, run_id: str, owner: str, progress: float, lease_seconds: float) -> Optional[bool]:
+        """Renew the lease and record progress.
+
+        Returns whether cancellation was requested, or None when ``owner`` no
+        longer holds the run (its lease expired and it was requeued).
+        """
+        now = time.time()
+        progress = min(max(float(progress), 0.0), 1.0)
+        with self._write() as db:
+            cur = db.execute("UPDATE runs SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
+                             "WHERE id = ? AND status = 'running' AND lease_owner = ?",
+                             (now + lease_seconds, progress, now, run_id, owner))
+            if cur.rowcount == 0:
+                return None
+            return bool(db.execute("SELECT cancel_requested FROM runs WHERE id = ?", (run_id,)).fetchone()[0])
+
+    def finish(self, run_id: str, owner: str, status: str, error_type: Optional[str] = None,
+               error_message: Optional[str] = None) -> bool:
+        """Record the outcome of ``owner``'s attempt; False if it lost the lease."""
+        if status not in TERMINAL:
+            raise ValueError(f"finish: status must be one of {sorted(TERMINAL)}, got {status!r}")
+        now = time.time()
+        progress_sql = ", progress = 1" if status == "succeeded" else ""
+        with self._write() as db:
+            cur = db.execute(
+                f"UPDATE runs SET status = ?, finished_at = ?, updated_at = ?, error_type = ?, "
+                f"error_message = ?, lease_owner = NULL, lease_expires = NULL{progress_sql} "
+                "WHERE id = ? AND status = 'running' AND lease_owner = ?",
+                (status, now, now, error_type, error_message, run_id, owner))
+            return cur.rowcount == 1
+
+    def release(self, run_id: str, owner: str) -> bool:
+        """Give a running run back to the queue without counting the attempt
+        (graceful shutdown: the run will start again after the restart)."""
+        now = time.time()
+        with self._write() as db:
+            cur = db.execute(
+                "UPDATE runs SET status = 'queued', lease_owner = NULL, lease_expires = NULL, progress = 0, "
+                "attempts = MAX(attempts - 1, 0), started_at = NULL, updated_at = ? "
+                "WHERE id = ? AND status = 'running' AND lease_owner = ?", (now, run_id, owner))
+            return cur.rowcount == 1
+
+    def requeue_stalled(self, max_attempts: int, now: Optional[float] = None) -> list[tuple[str, str]]:
+        """Requeue running runs whose lease expired before ``now`` (default: the
+        current time; ``float('inf')`` takes every running run, for a dispatcher
+        that holds the data directory's lock at start-up).
+
+        A stalled run that was flagged for cancellation is cancelled; one that
+        has used ``max_attempts`` attempts fails.  Returns ``(id, new status)``.
+        """
+        now_wall = time.time()
+        cutoff = now_wall if now is None else now
+        changed = []
+        with self._write() as db:
+            for row in self._select(db, "WHERE status = 'running' AND (lease_expires IS NULL OR lease_expires < ?)",
+                                    (cutoff,)):
+                if row["cancel_requested"]:
+                    new, etype, msg = "cancelled", "Cancelled", "cancelled; its worker was lost before it stopped"
+                elif row["attempts"] >= max_attempts:
+                    new, etype = "failed", "Interrupted"
+                    msg = (f"the run was interrupted {row['attempts']} times (service restart or lost worker) "
+                           f"and max_attempts is {max_attempts}; resubmit it to try again")
+                else:
+                    new, etype, msg = "queued", None, None
+                finished = None if new == "queued" else now_wall
+                db.execute(
+                    "UPDATE runs SET status = ?, lease_owner = NULL, lease_expires = NULL, progress = "
+                    "CASE WHEN ? = 'queued' THEN 0 ELSE progress END, finished_at = ?, updated_at = ?, "
+                    "error_type = ?, error_message = ? WHERE id = ?",
+                    (new, new, finished, now_wall, etype, msg, row["id"]))
+                changed.append((row["id"], new))
+        return changed

@@ -1,0 +1,67 @@
+"""The performance workload of issue 2: pure shear of the paper's dense state.
+
+``run_bench`` prepares (or loads) a packing at p0 = 100 N/m and times
+``steps`` steps of pure shear at a constant true strain rate (each axis
++-rate, constant area: the LAMMPS ``fix deform ... trate`` workload of
+shared/bench/lammps/shear.in) on one thread, excluding measurement.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from .config import PrepareConfig
+from .kernels import BoxControl, Kernel
+from .protocols import prepare, tile
+from .state import load_packing
+
+__all__ = ["run_bench", "dense_packing"]
+
+
+def dense_packing(particles: int, seed: int = 0):
+    """A packing at p0 = 100 N/m with ``particles`` disks.
+
+    Above 1000 particles, a 1000-disk packing is tiled periodically (a square
+    number of copies), which keeps the state dense and at the same pressure
+    without paying a long preparation.
+    """
+    reps = int(round(math.sqrt(particles / 1000)))
+    if reps >= 2 and 1000 * reps * reps == particles:
+        base = 1000
+    else:
+        reps, base = 1, particles
+    packing = prepare(PrepareConfig(n_particles=base, seed=seed))
+    return tile(packing, reps, reps) if reps > 1 else packing
+
+
+def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed: int = 0,
+              packing_path=None) -> dict:
+    """Time pure shear; returns figures including ``particle_steps_per_s``."""
+    packing = load_packing(packing_path) if packing_path else dense_packing(particles, seed)
+    state = packing.state
+    kernel = Kernel(state, packing.material, packing.numerics)
+    kernel.invalidate()
+    dt = kernel.dt
+    T = steps * dt
+    control = BoxControl()
+    t0 = state.step * dt
+    control.strain(0, state.Lx, 0.0, rate * T, t0, T, "linear")
+    control.strain(1, state.Ly, 0.0, -rate * T, t0, T, "linear")
+    kernel.advance(1, control)  # list build and first forces outside the timing
+    rebuilds0 = int(state.count[3])
+    t = time.perf_counter()
+    kernel.advance(steps - 1, control)
+    wall = time.perf_counter() - t
+    n = state.n
+    return {
+        "particles": n,
+        "steps": steps - 1,
+        "wall_seconds": wall,
+        "particle_steps_per_s": n * (steps - 1) / wall,
+        "ns_per_particle_step": 1e9 * wall / (n * (steps - 1)),
+        "us_per_step": 1e6 * wall / (steps - 1),
+        "rebuilds": int(state.count[3]) - rebuilds0,
+        "pairs": state.npairs,
+        "dt": dt,
+        "true_strain": rate * T,
+    }

@@ -1,0 +1,222 @@
+"""Command line: ``biaxdem prepare | run | bench | reproduce | serve``.
+
+Options map onto the fields of ``solver.config`` models (the one source of
+truth); invalid values exit with status 2 and a message naming the field.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+
+__all__ = ["main"]
+
+
+class _Progress:
+    """A tqdm bar on stderr that only appears for runs longer than ~2 s."""
+
+    def __init__(self, desc: str):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=1000, desc=desc, file=sys.stderr, delay=2.0, unit="‰",
+                        bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
+
+    def __call__(self, fraction: float) -> None:
+        self.bar.update(int(1000 * min(max(fraction, 0.0), 1.0)) - self.bar.n)
+
+    def close(self):
+        self.bar.close()
+
+
+def _to_jsonable(obj):
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {k: _to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def _cmd_prepare(args) -> int:
+    from .config import Material, Numerics, PrepareConfig, validate
+    from .protocols import prepare
+
+    material = validate(Material, **_material_fields(args))
+    numerics = validate(Numerics, **_numerics_fields(args))
+    fields = {"n_particles": args.particles, "seed": args.seed, "material": material, "numerics": numerics}
+    if args.p0 is not None:
+        fields["p0"] = args.p0
+    config = validate(PrepareConfig, **fields)
+    bar = _Progress("prepare")
+    try:
+        packing = prepare(config, progress=bar)
+    finally:
+        bar.close()
+    packing.save(args.out)
+    d = packing.provenance["diagnostics"]
+    print(f"wrote {args.out}: N={packing.n} phi={d['packing_fraction']:.4f} "
+          f"p={d['pressure']:.4f} N/m sigma_xx={d['sigma_xx']:.4f} sigma_yy={d['sigma_yy']:.4f} "
+          f"steps={d['steps']} ({d['wall_seconds']:.1f} s)")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .config import TestConfig, validate
+    from .protocols import run_test
+    from .state import load_packing
+
+    packing = load_packing(args.packing)
+    fields = {"test": args.test, "n_records": args.records}
+    if args.strain is not None:
+        fields["strain"] = args.strain
+    if args.duration is not None:
+        fields["duration"] = args.duration
+    test = validate(TestConfig, **fields)
+    bar = _Progress(args.test)
+    t0 = time.perf_counter()
+    try:
+        curves = run_test(packing, test, progress=bar)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    out = {
+        "curves": _to_jsonable(curves),
+        "parameters": {
+            "test": test.model_dump(mode="json"),
+            "material": packing.material.model_dump(mode="json"),
+            "numerics": packing.numerics.model_dump(mode="json"),
+        },
+        "provenance": {
+            "biaxdem_version": __version__,
+            "packing_file": str(args.packing),
+            "packing": _to_jsonable(packing.provenance),
+            "wall_seconds": wall,
+        },
+    }
+    tmp = Path(str(args.out) + ".tmp")
+    tmp.write_text(json.dumps(out))
+    tmp.replace(args.out)
+    c = curves
+    print(f"wrote {args.out}: {len(c['time'])} records; final eps_v={c['eps_v'][-1]:.5g} "
+          f"gamma={c['gamma'][-1]:.5g} sigma_v={c['sigma_v'][-1]:.5g} N/m "
+          f"sigma_dev={c['sigma_dev'][-1]:.5g} N/m ({wall:.1f} s)")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    result = run_bench(args.particles, args.steps, rate=args.rate, seed=args.seed,
+                       packing_path=args.packing)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"N={result['particles']} steps={result['steps']} wall={result['wall_seconds']:.3f} s "
+              f"-> {result['particle_steps_per_s']:.4g} particle-steps/s "
+              f"({result['ns_per_particle_step']:.2f} ns per particle-step), "
+              f"{result['rebuilds']} list rebuilds")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .experiment import reproduce
+
+    reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
+              shear_realizations=args.shear_realizations, workers=args.workers,
+              dask_address=args.dask, quick=args.quick, progress=True)
+    return 0
+
+
+def _cmd_serve(args) -> int:
+    from service.__main__ import main as serve_main
+
+    argv = ["--host", args.host, "--port", str(args.port)]
+    if args.data_dir is not None:
+        argv += ["--data-dir", str(args.data_dir)]
+    return serve_main(argv) or 0
+
+
+def _material_fields(args) -> dict:
+    return {name: getattr(args, name) for name in ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max")
+            if getattr(args, name, None) is not None}
+
+
+def _numerics_fields(args) -> dict:
+    return {name: getattr(args, name) for name in ("dt",) if getattr(args, name, None) is not None}
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="biaxdem", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"biaxdem {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    pp = sub.add_parser("prepare", help="prepare an isotropic packing at p0 and save it")
+    pp.add_argument("--particles", type=int, default=1000, help="number of disks N")
+    pp.add_argument("--seed", type=int, default=0)
+    pp.add_argument("--p0", type=float, default=None, help="target pressure [N/m] (default 100)")
+    for name, help_ in (("k", "contact stiffness [N/m]"), ("gamma_p", "contact damping [N s/m]"),
+                        ("gamma_b", "background damping [N s/m]"), ("rho", "2D density [kg/m^2]"),
+                        ("r_min", "smallest radius [m]"), ("r_max", "largest radius [m]"),
+                        ("dt", "time step [s] (default t_c/50)")):
+        pp.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None, help=help_)
+    pp.add_argument("--out", type=Path, required=True, help="output packing (.npz)")
+    pp.set_defaults(func=_cmd_prepare)
+
+    pr = sub.add_parser("run", help="run an element test from a packing")
+    pr.add_argument("--packing", type=Path, required=True)
+    pr.add_argument("--test", choices=["isotropic", "pure_shear"], required=True)
+    pr.add_argument("--strain", type=float, default=None, help="target eps_v or gamma (default 0.01 / 0.1)")
+    pr.add_argument("--duration", type=float, default=None, help="time T to reach it [s] (default 1 / 5)")
+    pr.add_argument("--records", type=int, default=200, help="recorded points")
+    pr.add_argument("--out", type=Path, required=True, help="output JSON")
+    pr.set_defaults(func=_cmd_run)
+
+    pb = sub.add_parser("bench", help="time pure shear of the paper's dense state")
+    pb.add_argument("--particles", type=int, default=1000)
+    pb.add_argument("--steps", type=int, default=50000)
+    pb.add_argument("--rate", type=float, default=0.2, help="true strain rate of each axis [1/s]")
+    pb.add_argument("--seed", type=int, default=0)
+    pb.add_argument("--packing", type=Path, default=None, help="use this packing instead of preparing one")
+    pb.add_argument("--json", action="store_true", help="one JSON line with particle_steps_per_s")
+    pb.set_defaults(func=_cmd_bench)
+
+    px = sub.add_parser("reproduce", help="the paper's whole experiment, with report")
+    px.add_argument("--out", type=Path, required=True)
+    px.add_argument("--particles", type=int, default=1000)
+    px.add_argument("--iso-realizations", type=int, default=10)
+    px.add_argument("--shear-realizations", type=int, default=100)
+    px.add_argument("--workers", type=int, default=None)
+    px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
+    px.set_defaults(func=_cmd_reproduce)
+
+    ps = sub.add_parser("serve", help="start the service (run queue, API and page)")
+    ps.add_argument("--host", default="127.0.0.1")
+    ps.add_argument("--port", type=int, default=8000)
+    ps.add_argument("--data-dir", type=Path, default=None)
+    ps.set_defaults(func=_cmd_serve)
+    return p
+
+
+def main(argv=None) -> int:
+    from .errors import BiaxdemError
+
+    args = _parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except BiaxdemError as exc:
+        print(f"biaxdem {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

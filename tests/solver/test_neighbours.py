@@ -1,0 +1,89 @@
+"""Neighbour search against an O(n^2) brute-force oracle (freud-style
+exhaustive tests), including boxes only 2-3 cutoffs wide and particles on
+edges and corners, and validity of the Verlet list during deformation."""
+import math
+
+import numpy as np
+import pytest
+
+from solver.config import Material, Numerics, TestConfig, StrainLeg
+from solver.errors import SimulationError
+from solver.kernels import BoxControl, Kernel, brute_force_pairs, contact_sums
+from solver.simulation import Simulation
+from solver.state import State
+
+MAT = Material()
+NUM = Numerics()
+SKIN = NUM.skin * MAT.d_mean
+CUT = 2 * MAT.r_max + SKIN
+
+
+def listed_pairs(state):
+    """Pairs of the kernel's list as original-id pairs (i < j)."""
+    i = state.ids[state.pair_i[: state.npairs]]
+    j = state.ids[state.pair_j[: state.npairs]]
+    pairs = list(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
+    assert len(pairs) == len(set(pairs)), "a pair is listed twice"
+    return set(pairs)
+
+
+def random_config(rng, n, Lx, Ly, edges=False):
+    pos = np.column_stack([rng.uniform(0, Lx, n), rng.uniform(0, Ly, n)])
+    if edges:
+        special = [(0.0, 0.0), (0.0, Ly * 0.5), (Lx * 0.5, 0.0),
+                   (np.nextafter(Lx, 0), np.nextafter(Ly, 0)), (np.nextafter(Lx, 0), 0.0),
+                   (0.0, np.nextafter(Ly, 0)), (Lx * 0.999999, Ly * 1e-7)]
+        pos[: len(special)] = special
+    radius = rng.uniform(MAT.r_min, MAT.r_max, n)
+    return pos, radius
+
+
+@pytest.mark.parametrize("cutoffs", [(2.05, 2.05), (2.5, 3.0), (3.0, 2.2), (4.7, 6.3), (12.0, 9.5)])
+def test_list_equals_brute_force(cutoffs):
+    rng = np.random.default_rng(int(100 * cutoffs[0] + cutoffs[1]))
+    Lx, Ly = cutoffs[0] * CUT, cutoffs[1] * CUT
+    for trial in range(25):
+        n = int(rng.integers(8, 60))
+        pos, radius = random_config(rng, n, Lx, Ly, edges=trial % 2 == 0)
+        st = State.new(pos, radius, np.ones(n), Lx, Ly, capacity=4)  # tiny: exercises growth
+        Kernel(st, MAT, NUM).build()
+        oracle = brute_force_pairs(pos, radius, Lx, Ly, SKIN)
+        assert listed_pairs(st) == oracle
+
+
+def test_list_equals_brute_force_unwrapped_input():
+    """Positions outside the box (unwrapped by many periods) give the same list."""
+    rng = np.random.default_rng(5)
+    Lx, Ly = 3.3 * CUT, 2.4 * CUT
+    pos, radius = random_config(rng, 40, Lx, Ly)
+    st = State.new(pos, radius, np.ones(40), Lx, Ly)
+    st.pos[:] = pos + rng.integers(-5, 6, size=pos.shape) * [Lx, Ly]
+    Kernel(st, MAT, NUM).build()
+    assert listed_pairs(st) == brute_force_pairs(pos, radius, Lx, Ly, SKIN)
+
+
+def test_box_below_two_cutoffs_is_refused():
+    st = State.new([[0.01, 0.01], [0.02, 0.02]], [MAT.r_min] * 2, [1.0, 1.0], 1.9 * CUT, 5 * CUT)
+    with pytest.raises(SimulationError, match="two neighbour cutoffs"):
+        Kernel(st, MAT, NUM).build()
+
+
+def test_contacts_stay_exact_during_shear(small_packing):
+    """At every record of a fast pure shear, the kernel's contacts equal the
+    brute-force contacts: the displacement criterion never misses a pair."""
+    sim = Simulation(small_packing, TestConfig(
+        legs=[StrainLeg(d_eps_xx=0.08, d_eps_yy=-0.08, duration=0.05),
+              StrainLeg(d_eps_xx=-0.03, d_eps_yy=0.05, duration=0.03)], n_records=40))
+    st = sim.state
+    checked = 0
+    for stop in sim.record_steps[1:]:
+        sim.run(stop_after_step=stop)
+        cs = contact_sums(st, small_packing.material)
+        got = set(zip(np.minimum(st.ids[cs.contact_i], st.ids[cs.contact_j]).tolist(),
+                      np.maximum(st.ids[cs.contact_i], st.ids[cs.contact_j]).tolist()))
+        pos = st.by_id(st.wrapped_positions())
+        want = brute_force_pairs(pos, st.by_id(st.radius), st.Lx, st.Ly, 0.0)
+        assert got == want
+        checked += 1
+    assert checked == 40
+    assert st.count[3] > 5  # the list was rebuilt along the way

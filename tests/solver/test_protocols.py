@@ -1,0 +1,101 @@
+"""Preparation, determinism, checkpoint/resume, and strain paths."""
+import numpy as np
+import pytest
+
+from solver.config import PrepareConfig, StrainLeg, TestConfig, Numerics
+from solver.measure import CURVE_NAMES
+from solver.protocols import prepare, run_test
+from solver.simulation import Simulation
+from solver.state import load_packing
+
+
+def test_preparation_reaches_p0_isotropically(small_packing):
+    cfg = PrepareConfig(**small_packing.provenance["prepare"])
+    d = small_packing.provenance["diagnostics"]
+    assert abs(d["sigma_xx"] - cfg.p0) <= cfg.pressure_rtol * cfg.p0
+    assert abs(d["sigma_yy"] - cfg.p0) <= cfg.pressure_rtol * cfg.p0
+    assert d["kinetic_ratio"] <= cfg.kinetic_rtol
+    # independent re-measurement of the saved state
+    c = run_test(small_packing, TestConfig(test="isotropic", strain=1e-9, duration=1e-4, n_records=1))
+    assert c["sigma_v"][0] == pytest.approx(cfg.p0, rel=2 * cfg.pressure_rtol)
+    assert abs(c["sigma_dev"][0]) <= 2 * cfg.pressure_rtol * cfg.p0
+    assert 0.8 < c["packing_fraction"][0] < 0.9  # dense, frictionless jammed state
+    assert c["coordination_nonrattler"][0] >= 4.0  # isostatic bound for frictionless disks
+
+
+def test_preparation_other_pressure():
+    p = prepare(PrepareConfig(n_particles=100, seed=11, p0=30.0))
+    d = p.provenance["diagnostics"]
+    assert abs(d["pressure"] - 30.0) <= 1e-3 * 30.0
+
+
+def test_same_seed_bit_identical_and_seeds_differ():
+    cfg = PrepareConfig(n_particles=80, seed=5)
+    a, b = prepare(cfg), prepare(cfg)
+    assert np.array_equal(a.state.pos, b.state.pos)
+    test = TestConfig(test="pure_shear", strain=0.02, duration=0.02, n_records=10)
+    ca, cb = run_test(a, test), run_test(b, test)
+    for name in CURVE_NAMES:
+        assert np.array_equal(ca[name], cb[name]), name
+    c = prepare(PrepareConfig(n_particles=80, seed=6))
+    assert not np.array_equal(c.state.pos, a.state.pos)
+
+
+def test_save_load_packing_roundtrip(tiny_packing, tmp_path):
+    path = tiny_packing.save(tmp_path / "pack.npz")
+    back = load_packing(path)
+    assert back.provenance["seed"] == 3
+    assert back.material == tiny_packing.material
+    test = TestConfig(test="isotropic", strain=0.005, duration=0.02, n_records=5)
+    ca, cb = run_test(tiny_packing, test), run_test(back, test)
+    for name in CURVE_NAMES:
+        assert np.array_equal(ca[name], cb[name]), name
+
+
+def test_resume_midway_equals_uninterrupted(small_packing, tmp_path):
+    legs = [StrainLeg(d_eps_xx=0.02, d_eps_yy=-0.02, duration=0.03),
+            StrainLeg(d_eps_xx=-0.01, sigma_yy=100.0, duration=0.02)]
+    test = TestConfig(legs=legs, n_records=20)
+    full = Simulation(small_packing, test).run()
+    first = Simulation(small_packing, test)
+    first.run(stop_after_step=first.record_steps[13])   # inside the second leg
+    assert not first.finished
+    first.save(tmp_path / "ck.npz")
+    resumed = Simulation.load(tmp_path / "ck.npz").run()
+    for name in CURVE_NAMES:
+        assert np.array_equal(full[name], resumed[name]), name
+
+
+def test_chunk_size_does_not_change_results(tiny_packing):
+    test = TestConfig(test="pure_shear", strain=0.02, duration=0.02, n_records=4)
+    a = run_test(tiny_packing, test)
+    p = tiny_packing.copy()
+    p.numerics = Numerics(chunk_steps=7)
+    b = run_test(p, test)
+    for name in CURVE_NAMES:
+        assert np.array_equal(a[name], b[name]), name
+
+
+def test_mixed_control_and_cycle(small_packing):
+    """x strain-controlled while y holds sigma_yy = p0 (stress control), then
+    a load-unload cycle in pure shear returns the box to its start."""
+    p0 = 100.0
+    mixed = run_test(small_packing, TestConfig(
+        legs=[StrainLeg(d_eps_xx=0.005, sigma_yy=p0, duration=0.2)], n_records=10))
+    assert mixed["eps_xx"][-1] == pytest.approx(0.005, rel=1e-12)
+    assert mixed["sigma_yy"][-1] == pytest.approx(p0, rel=0.03)
+    assert mixed["eps_yy"][-1] < 0  # the free axis extends under lateral compression
+    cycle = run_test(small_packing, TestConfig(
+        legs=[StrainLeg(d_eps_xx=0.01, d_eps_yy=-0.01, duration=0.02),
+              StrainLeg(d_eps_xx=-0.01, d_eps_yy=0.01, duration=0.02)], n_records=8))
+    assert abs(cycle["gamma"][-1]) < 1e-15
+    assert cycle["gamma"].max() == pytest.approx(0.01, rel=1e-12)
+
+
+def test_isotropic_compression_raises_pressure(small_packing):
+    c = run_test(small_packing, TestConfig(test="isotropic", strain=0.004, duration=0.1, n_records=10))
+    assert np.all(np.diff(c["sigma_v"]) > 0)
+    np.testing.assert_allclose(c["eps_xx"], c["eps_yy"], rtol=0, atol=1e-15)
+    slope = np.polyfit(c["eps_v"], c["sigma_v"], 1)[0]  # = 2B
+    # order of magnitude of the contact stiffness tensor's bulk modulus (2 B_c)
+    assert 0.3 < slope / (2 * c["B_c"][0]) < 1.2

@@ -40,8 +40,7 @@ cdef enum:
     B_LY_BUILD = 5
     B_SXX = 6           # contact stress of the last force evaluation [N/m]
     B_SYY = 7
-    B_MAXOV = 8         # largest overlap / smaller radius seen this chunk
-    B_NSIZE = 9
+    B_NSIZE = 8
 
 # indices into the per-axis control rows `ctrl[a, :]`
 cdef enum:
@@ -101,7 +100,7 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                     long long[::1] ids, double[:, ::1] scratch, long long[::1] iscratch,
                     int[::1] cell_start, int[::1] order,
                     int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
-                    double[::1] box, double skin, double r_max,
+                    int[::1] pair_start, double[::1] box, double skin, double r_max,
                     long long[::1] count) noexcept nogil:
     """Sort particles by cell and rebuild the half Verlet list.
 
@@ -189,13 +188,16 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
         noy = 2; offy[0] = 0; offy[1] = 1
     else:
         noy = 1; offy[0] = 0
+    # particles are now sorted by cell, so visiting cells in order visits i in
+    # increasing order: the list comes out grouped by i (CSR, pair_start)
     for cy in range(ncy):
         for cx in range(ncx):
             c = cy * ncx + cx
-            for a in range(noy):
-                for b in range(nox):
-                    c2 = ((cy + offy[a] + ncy) % ncy) * ncx + (cx + offx[b] + ncx) % ncx
-                    for i in range(cell_start[c], cell_start[c + 1]):
+            for i in range(cell_start[c], cell_start[c + 1]):
+                pair_start[i] = <int>npairs
+                for a in range(noy):
+                    for b in range(nox):
+                        c2 = ((cy + offy[a] + ncy) % ncy) * ncx + (cx + offx[b] + ncx) % ncx
                         for j in range(cell_start[c2], cell_start[c2 + 1]):
                             if j <= i:
                                 continue
@@ -226,6 +228,7 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                                 pair_shift[npairs, 0] = sx
                                 pair_shift[npairs, 1] = sy
                                 npairs += 1
+    pair_start[n] = <int>npairs
     count[I_NPAIRS] = npairs
     count[I_REBUILDS] += 1
     box[B_LX_BUILD] = Lx
@@ -253,64 +256,74 @@ cdef inline void _permute1(double[::1] arr, double[:, ::1] scratch,
         arr[i] = scratch[i, 0]
 
 
-cdef int contact_forces(const double[:, ::1] pos, const double[:, ::1] vel,
-                        double[:, ::1] force, const double[::1] radius,
-                        const int[::1] pair_i, const int[::1] pair_j,
-                        const signed char[:, ::1] pair_shift, Py_ssize_t npairs,
+cdef int contact_forces(const double* pos, const double* vel, double* force,
+                        const double* radius, const int* pair_j, const int* pair_start,
+                        const signed char* pair_shift, Py_ssize_t n,
                         double Lx, double Ly, double Dx, double Dy,
                         double k, double gamma_p, int clip,
                         double max_overlap, double* sxx, double* syy,
-                        double* maxov, Py_ssize_t* worst) noexcept nogil:
+                        Py_ssize_t* worst) noexcept nogil:
     """Normal spring-dashpot forces (eq. 5) into `force`; returns a status.
 
-    Accumulates the contact stress sums sum f_x l_x and sum f_y l_y (divided by
-    the area by the caller) and the largest overlap relative to the smaller
-    radius.
+    Arrays are raw pointers to C-contiguous (n, 2) / (n,) / (npairs, 2)
+    buffers, so that the compiler sees plain address arithmetic.  Walks the
+    CSR half list so that particle i's position, velocity and force stay in
+    registers.  Accumulates the contact stress sums sum f_x l_x and
+    sum f_y l_y (the caller divides by the area).  An overlap beyond
+    max_overlap of the pair's mean radius (r_i + r_j)/2 sets STATUS_OVERLAP
+    (pair in `worst`).
     """
-    cdef Py_ssize_t p, i, j, n = pos.shape[0]
-    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy, rmin, ov
-    cdef double sum_xx = 0.0, sum_yy = 0.0, mo = maxov[0]
+    cdef Py_ssize_t p, i, j, pend
+    cdef double xi, yi, vxi, vyi, ri, rj, fxi, fyi
+    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy
+    cdef double sum_xx = 0.0, sum_yy = 0.0
+    cdef double overlap_limit = 0.5 * max_overlap  # times r_i + r_j
     cdef int status = STATUS_OK
+    for i in range(2 * n):
+        force[i] = 0.0
     for i in range(n):
-        force[i, 0] = 0.0
-        force[i, 1] = 0.0
-    for p in range(npairs):
-        i = pair_i[p]
-        j = pair_j[p]
-        dx = pos[i, 0] - pos[j, 0] + pair_shift[p, 0] * Lx
-        dy = pos[i, 1] - pos[j, 1] + pair_shift[p, 1] * Ly
-        rs = radius[i] + radius[j]
-        d2 = dx * dx + dy * dy
-        if d2 >= rs * rs:
-            continue
-        d = sqrt(d2)
-        inv = 1.0 / d
-        nx = dx * inv
-        ny = dy * inv
-        delta = rs - d
-        # normal relative velocity of i with respect to j, affine part included
-        vrn = (vel[i, 0] - vel[j, 0] + Dx * dx) * nx + (vel[i, 1] - vel[j, 1] + Dy * dy) * ny
-        fn = k * delta - gamma_p * vrn
-        if clip and fn < 0.0:
-            fn = 0.0
-        fx = fn * nx
-        fy = fn * ny
-        force[i, 0] += fx
-        force[i, 1] += fy
-        force[j, 0] -= fx
-        force[j, 1] -= fy
-        sum_xx += fx * dx
-        sum_yy += fy * dy
-        rmin = radius[i] if radius[i] < radius[j] else radius[j]
-        ov = delta / rmin
-        if ov > mo:
-            mo = ov
-            if ov > max_overlap:
+        xi = pos[2 * i]
+        yi = pos[2 * i + 1]
+        vxi = vel[2 * i]
+        vyi = vel[2 * i + 1]
+        ri = radius[i]
+        fxi = 0.0
+        fyi = 0.0
+        pend = pair_start[i + 1]
+        for p in range(pair_start[i], pend):
+            j = pair_j[p]
+            dx = xi - pos[2 * j] + pair_shift[2 * p] * Lx
+            dy = yi - pos[2 * j + 1] + pair_shift[2 * p + 1] * Ly
+            rj = radius[j]
+            rs = ri + rj
+            d2 = dx * dx + dy * dy
+            if d2 >= rs * rs:
+                continue
+            d = sqrt(d2)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            delta = rs - d
+            # normal relative velocity of i with respect to j, affine part included
+            vrn = (vxi - vel[2 * j] + Dx * dx) * nx + (vyi - vel[2 * j + 1] + Dy * dy) * ny
+            fn = k * delta - gamma_p * vrn
+            if clip and fn < 0.0:
+                fn = 0.0
+            fx = fn * nx
+            fy = fn * ny
+            fxi += fx
+            fyi += fy
+            force[2 * j] -= fx
+            force[2 * j + 1] -= fy
+            sum_xx += fx * dx
+            sum_yy += fy * dy
+            if delta > overlap_limit * rs:
                 status = STATUS_OVERLAP
                 worst[0] = p
+        force[2 * i] += fxi
+        force[2 * i + 1] += fyi
     sxx[0] = sum_xx
     syy[0] = sum_yy
-    maxov[0] = mo
     return status
 
 
@@ -318,7 +331,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             double[:, ::1] ref, double[::1] radius, double[::1] invm,
             long long[::1] ids,
             int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
-            double[::1] box, const double[:, ::1] ctrl, long long[::1] count,
+            int[::1] pair_start, double[::1] box, const double[:, ::1] ctrl, long long[::1] count,
             double[:, ::1] force, double[:, ::1] scratch, long long[::1] iscratch,
             int[::1] cell_start, int[::1] order,
             double dt, double k, double gamma_p, double gamma_b, int clip,
@@ -357,15 +370,15 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
         if force_rebuild and count[I_PENDING] == 0:
             status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
                                 cell_start, order, pair_i, pair_j, pair_shift,
-                                box, skin, r_max, count)
+                                pair_start, box, skin, r_max, count)
         if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
             # velocity Verlet needs the forces of the initial positions
             Dx = box[B_LXDOT] / box[B_LX]
             Dy = box[B_LYDOT] / box[B_LY]
-            status = contact_forces(pos, vel, force, radius, pair_i, pair_j, pair_shift,
-                                    count[I_NPAIRS], box[B_LX], box[B_LY], Dx, Dy,
-                                    k, gamma_p, clip, max_overlap, &sxx, &syy,
-                                    &box[B_MAXOV], &worst)
+            status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
+                                    &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
+                                    box[B_LX], box[B_LY], Dx, Dy,
+                                    k, gamma_p, clip, max_overlap, &sxx, &syy, &worst)
             V = box[B_LX] * box[B_LY]
             box[B_SXX] = sxx / V
             box[B_SYY] = syy / V
@@ -434,7 +447,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             if rebuild:
                 status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch,
                                     iscratch, cell_start, order, pair_i, pair_j,
-                                    pair_shift, box, skin, r_max, count)
+                                    pair_shift, pair_start, box, skin, r_max, count)
                 if status == STATUS_LIST_OVERFLOW:
                     count[I_PENDING] = 1
                     break
@@ -444,10 +457,10 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             # 5. forces at t + dt
             Dx = box[B_LXDOT] / box[B_LX]
             Dy = box[B_LYDOT] / box[B_LY]
-            status = contact_forces(pos, vel, force, radius, pair_i, pair_j, pair_shift,
-                                    count[I_NPAIRS], box[B_LX], box[B_LY], Dx, Dy,
-                                    k, gamma_p, clip, max_overlap, &sxx, &syy,
-                                    &box[B_MAXOV], &worst)
+            status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
+                                    &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
+                                    box[B_LX], box[B_LY], Dx, Dy,
+                                    k, gamma_p, clip, max_overlap, &sxx, &syy, &worst)
             V = box[B_LX] * box[B_LY]
             box[B_SXX] = sxx / V
             box[B_SYY] = syy / V
@@ -495,14 +508,14 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
       7-9  sum |l|^2 n_x^4, n_y^4, n_x^2 n_y^2           stiffness / k
       10   number of contacts
       11   elastic energy k delta^2 / 2 [J]
-      12   largest overlap / smaller radius
+      12   largest overlap / mean radius of the pair, 2 delta / (r_i + r_j)
       13   sum |l|^2 n_x^3 n_y (C1112 / k)
     The contacts themselves go to contact_i/j and contact_data columns
     (l_x, l_y, delta, f_n) when those buffers are long enough (else only the
     sums are computed).  Returns the number of contacts.
     """
     cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
-    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy, rmin, vi, vj
+    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy, vi, vj
     cdef double Dx = Lxdot / Lx, Dy = Lydot / Ly
     cdef double s[14]
     cdef int q
@@ -546,9 +559,8 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
             s[13] += d2 * nx * nx * nx * ny
             s[10] += 1.0
             s[11] += 0.5 * k * delta * delta
-            rmin = radius[i] if radius[i] < radius[j] else radius[j]
-            if delta / rmin > s[12]:
-                s[12] = delta / rmin
+            if 2.0 * delta / rs > s[12]:
+                s[12] = 2.0 * delta / rs
             contacts_per_particle[i] += 1
             contacts_per_particle[j] += 1
             if nc < cap:
@@ -567,13 +579,13 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
 def build_pairs(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 double[:, ::1] ref, double[::1] radius, double[::1] invm,
                 long long[::1] ids, int[::1] pair_i, int[::1] pair_j,
-                signed char[:, ::1] pair_shift, double[::1] box,
+                signed char[:, ::1] pair_shift, int[::1] pair_start, double[::1] box,
                 long long[::1] count, double[:, ::1] scratch, long long[::1] iscratch,
                 int[::1] cell_start, int[::1] order, double skin, double r_max):
     """Rebuild the neighbour list (sorting particles by cell); returns a status."""
     cdef int status
     with nogil:
         status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
-                            cell_start, order, pair_i, pair_j, pair_shift, box, skin,
-                            r_max, count)
+                            cell_start, order, pair_i, pair_j, pair_shift, pair_start,
+                            box, skin, r_max, count)
     return status

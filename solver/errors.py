@@ -66,7 +66,7 @@ def raise_for_status(status: int, step: int, dt: float, detail: str = "") -> Non
         msg = (f"non-finite positions or stress {when}: the integration diverged; "
                "reduce numerics.dt (raise numerics.dt_divisor) or the strain rate")
     elif status & STATUS_OVERLAP:
-        msg = (f"overlap beyond numerics.max_overlap of the smaller radius {when}{detail}: "
+        msg = (f"overlap beyond numerics.max_overlap of the mean pair radius {when}{detail}: "
                "the contacts are too soft for this loading; raise material.k, lower the "
                "strain rate (longer duration) or the pressure, or reduce numerics.dt")
     elif status & STATUS_BOX_TOO_SMALL:

@@ -9,19 +9,25 @@ model's own curves is stated on the function that does it):
 
 * B: slope 2B of sigma_v against eps_v in isotropic compression (linear).
 * G: initial slope 2G S of sigma_dev against gamma in pure shear, S = 1 at the
-  isotropic start.
-* s_max: saturated sigma_dev/sigma_v in pure shear.
+  isotropic start.  By default (``shear_method="model"``) the slope is taken
+  against int S d gamma instead of gamma, which removes the bias of the
+  curvature inside any finite window (a straight line over gamma <= 0.005
+  underestimates 2G by ~20% at 2G/(s_max sigma_v) = 100).
+* s_max: saturated sigma_dev/sigma_v in pure shear; by default corrected for
+  the growth of sigma_dev that a still-rising sigma_v (A != 0) drives, without
+  which the plateau ratio is s_max/(1 + A_max s_max/(2G)).
 * A_max, beta_a: nonlinear least-squares fit of eq. 21 to A/(2B) measured with
   the stiffness tensor (eq. 24); A0 from the prepared state.
 
 Uncertainties: when both ensembles have at least two realizations, every
 standard error is the standard deviation of the estimates over a bootstrap
 over realizations (realizations resampled with replacement, each ensemble on
-its own, the whole identification repeated on the resampled mean curves).
-Otherwise every standard error comes from the covariance of the fits of the
-mean curves (linear least squares, ``scipy.optimize.curve_fit``); those treat
-the points of a curve as independent and so are a lower bound when the noise
-is correlated along the curve, as it is in DEM.
+its own, the whole identification repeated on the resampled mean curves); like
+any bootstrap of a mean it is biased low by about sqrt((R-1)/R).  Otherwise
+every standard error comes from the covariance of the fits of the mean curves
+(linear least squares, ``scipy.optimize.curve_fit``, propagated to derived
+parameters); those treat the points of a curve as independent and so are a
+lower bound when the noise is correlated along the curve, as it is in DEM.
 """
 from __future__ import annotations
 
@@ -32,7 +38,6 @@ from typing import Literal, Optional, Union
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from scipy.integrate import cumulative_simpson
 from scipy.optimize import OptimizeWarning, curve_fit
 
 from .errors import BiaxdemError
@@ -52,9 +57,9 @@ __all__ = [
 
 PARAMETER_NAMES = ("B", "G", "s_max", "A_max", "beta_a", "A0")
 
-# the G <-> s_max coupling of the "model" shear method is a contraction with a
-# factor of order s/s_max in the initial window times sigma_dev'/(2G) on the
-# plateau, so a few iterations reach round-off; the cap only guards bad data
+# in the "model" shear method G depends on s_max only through S in the initial
+# window and s_max on G only through sigma_dev'/(2G) on the plateau, so the
+# fixed-point iteration contracts fast; the cap only guards against bad data
 _MAX_SHEAR_ITERATIONS = 200
 _SHEAR_RTOL = 1e-13
 
@@ -158,7 +163,7 @@ def _grid(name: str, values) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class IsotropicData:
     """Ensemble of isotropic compression curves on a common strain grid.
 
@@ -193,7 +198,7 @@ class IsotropicData:
         return self.sigma_v.shape[0]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PureShearData:
     """Ensemble of pure shear curves (eps_v = 0) on a common strain grid.
 
@@ -324,6 +329,8 @@ def _fit_line(x: np.ndarray, y: np.ndarray) -> _Line:
     x_mean = x.mean()
     dx = x - x_mean
     sxx = float(dx @ dx)
+    if not sxx > 0.0:
+        raise FitError("a fit window has no spread in its abscissa; widen the window")
     slope = float(dx @ (y - y.mean())) / sxx
     intercept = float(y.mean() - slope * x_mean)
     residual = y - (intercept + slope * x)
@@ -355,9 +362,18 @@ def _window(name: str, option: str, mask: np.ndarray, options: FitOptions) -> np
 
 
 def _cumulative_integral(y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """int_{x0}^{x} y dx' at every point; Simpson (fourth order on smooth data, any spacing)."""
-    if x.size < 3:
+    """int_{x0}^{x} y dx' at every point, fourth order on smooth data with any spacing.
+
+    Simpson's rule (scipy >= 1.12); on older scipy the antiderivative of the
+    interpolating cubic spline, of the same order.
+    """
+    if x.size < 4:
         return np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))))
+    try:
+        from scipy.integrate import cumulative_simpson
+    except ImportError:
+        from scipy.interpolate import CubicSpline
+        return CubicSpline(x, y).antiderivative()(x)
     return cumulative_simpson(y, x=x, initial=0.0)
 
 
@@ -572,7 +588,7 @@ def _estimate(iso_eps_v, iso_sigma_v, shear_gamma, shear_sv, shear_sd, shear_a, 
                   aniso["r2"], "r2"),
         "beta_a": (aniso["beta_a"], aniso["beta_a_err"], aniso["r2"], "r2"),
         "A0": (A0, 2.0 * math.hypot(B_a * aniso["a0_err"], aniso["a0"] * B_a_err), aniso["r2"], "r2"),
-        "_a_max": aniso["a_max"], "_a0": aniso["a0"], "_B_a": B_a,
+        "_a_max": aniso["a_max"], "_a0": aniso["a0"], "_B_a": B_a, "_window": aniso["window"],
     }
 
 
@@ -625,8 +641,7 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
     if options.B_source == "tensor" and R_shear >= 2:
         # spread of the per-realization window means; the covariance path has no
         # other handle on the scatter of the tensor bulk modulus
-        window = _fit_anisotropy(shear.gamma, shear.A_over_2B.mean(axis=0), options)["window"]
-        B_a_err = float(np.std(shear.B_c[:, window].mean(axis=1), ddof=1)) / math.sqrt(R_shear)
+        B_a_err = float(np.std(shear.B_c[:, point["_window"]].mean(axis=1), ddof=1)) / math.sqrt(R_shear)
         for name, ratio in (("A_max", "_a_max"), ("A0", "_a0")):
             stderr[name] = math.hypot(stderr[name], 2.0 * point[ratio] * B_a_err)
 

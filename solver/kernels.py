@@ -13,8 +13,8 @@ import numpy as np
 
 from . import _core
 from .config import Material, Numerics
-from .errors import STATUS_LIST_OVERFLOW, SimulationError, raise_for_status
-from .state import B_LXDOT, B_LYDOT, B_MAXOV, I_FAIL_STEP, I_FORCES_READY, I_PENDING, State
+from .errors import STATUS_LIST_OVERFLOW, STATUS_OVERLAP, SimulationError, raise_for_status
+from .state import B_LXDOT, B_LYDOT, I_FAIL_STEP, I_FORCES_READY, I_PENDING, State
 
 __all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums", "brute_force_pairs"]
 
@@ -104,12 +104,11 @@ class Kernel:
         m = self.material
         done_before = s.step
         target = done_before + int(nsteps)
-        s.box[B_MAXOV] = 0.0
         force_rebuild = 1 if self._needs_build else 0
         while s.step < target or force_rebuild or not s.count[I_FORCES_READY]:
             status = _core.advance(
                 s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids,
-                s.pair_i, s.pair_j, s.pair_shift, s.box, control.rows, s.count,
+                s.pair_i, s.pair_j, s.pair_shift, s.pair_start, s.box, control.rows, s.count,
                 self.force, self.scratch, self.iscratch, self.cell_start, self.order,
                 self.dt, m.k, m.gamma_p, m.gamma_b, int(m.clip_attractive),
                 self.skin, self.r_max, self.numerics.max_overlap,
@@ -123,8 +122,9 @@ class Kernel:
             self._needs_build = False
             if status:
                 detail = ""
-                if status & 2:
-                    detail = f" (largest overlap {s.box[B_MAXOV]:.3g} of the smaller radius)"
+                if status & STATUS_OVERLAP:
+                    worst = contact_sums(s, m, with_contacts=False).sums[12]
+                    detail = f" (largest overlap {worst:.3g} of the mean pair radius)"
                 raise_for_status(status, int(s.count[I_FAIL_STEP]), self.dt, detail)
 
     def ready(self) -> None:
@@ -138,7 +138,7 @@ class Kernel:
         while True:
             status = _core.build_pairs(
                 s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids, s.pair_i, s.pair_j,
-                s.pair_shift, s.box, s.count, self.scratch, self.iscratch, self.cell_start,
+                s.pair_shift, s.pair_start, s.box, s.count, self.scratch, self.iscratch, self.cell_start,
                 self.order, self.skin, self.r_max)
             if status == STATUS_LIST_OVERFLOW:
                 s.grow_pairs(int(s.pair_i.shape[0] * 1.6) + 64)

@@ -46,7 +46,7 @@ CURVE_UNITS = {
     "F_xx": "1", "F_yy": "1", "F_xy": "1", "C1111": "N/m", "C2222": "N/m", "C1122": "N/m",
     "B_c": "N/m", "G_c": "N/m", "A_c": "N/m", "A_over_2B": "1", "coordination": "1",
     "coordination_nonrattler": "1", "kinetic_energy": "J", "elastic_energy": "J",
-    "packing_fraction": "1", "max_overlap": "1 (overlap / smaller radius)",
+    "packing_fraction": "1", "max_overlap": "1 (overlap / mean pair radius)",
 }
 
 

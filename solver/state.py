@@ -26,14 +26,14 @@ __all__ = ["State", "Packing", "load_packing", "FORMAT_VERSION"]
 FORMAT_VERSION = 1
 
 # box vector layout, mirrored from solver/_core.pyx
-B_LX, B_LY, B_LXDOT, B_LYDOT, B_LX_BUILD, B_LY_BUILD, B_SXX, B_SYY, B_MAXOV = range(9)
-B_NSIZE = 9
+B_LX, B_LY, B_LXDOT, B_LYDOT, B_LX_BUILD, B_LY_BUILD, B_SXX, B_SYY = range(8)
+B_NSIZE = 8
 # counters, mirrored from solver/_core.pyx
 I_STEP, I_NPAIRS, I_PENDING, I_REBUILDS, I_FAIL_STEP, I_FAIL_INDEX, I_FORCES_READY = range(7)
 I_NSIZE = 7
 
 _ARRAYS = ("pos", "vel", "acc", "ref", "radius", "invm", "ids",
-           "pair_i", "pair_j", "pair_shift", "box", "count")
+           "pair_i", "pair_j", "pair_shift", "pair_start", "box", "count")
 
 
 @dataclass
@@ -57,9 +57,11 @@ class State:
         half neighbour list; the first ``npairs`` entries are valid.
     pair_shift : ndarray, shape (capacity, 2), int8
         periodic image of each pair: l = x_i - x_j + shift * L.
-    box : ndarray, shape (9,), float64
+    pair_start : ndarray, shape (n + 1,), int32
+        the list grouped by i (CSR): pairs of i are pair_start[i]:pair_start[i+1].
+    box : ndarray, shape (8,), float64
         Lx, Ly [m], Lxdot, Lydot [m/s], lengths at the last build, last
-        contact stress sigma_xx, sigma_yy [N/m], largest overlap ratio.
+        contact stress sigma_xx, sigma_yy [N/m].
     count : ndarray, shape (7,), int64
         step, npairs, pending-step flag, rebuilds, failure step and pair,
         forces-ready flag.
@@ -75,6 +77,7 @@ class State:
     pair_i: np.ndarray
     pair_j: np.ndarray
     pair_shift: np.ndarray
+    pair_start: np.ndarray
     box: np.ndarray
     count: np.ndarray
 
@@ -104,7 +107,7 @@ class State:
             pos=pos, vel=vel, acc=np.zeros((n, 2)), ref=pos.copy(),
             radius=radius.copy(), invm=1.0 / mass, ids=np.arange(n, dtype=np.int64),
             pair_i=np.zeros(capacity, np.int32), pair_j=np.zeros(capacity, np.int32),
-            pair_shift=np.zeros((capacity, 2), np.int8), box=box,
+            pair_shift=np.zeros((capacity, 2), np.int8), pair_start=np.zeros(n + 1, np.int32), box=box,
             count=np.zeros(I_NSIZE, np.int64),
         )
 
@@ -167,16 +170,17 @@ class State:
 
     @classmethod
     def from_arrays(cls, data) -> "State":
-        try:
-            fields = {name: np.ascontiguousarray(data[name]) for name in _ARRAYS}
-            capacity = int(data["pair_capacity"])
-        except KeyError as exc:
-            raise PackingFileError(f"packing file lacks the array {exc.args[0]!r}") from None
+        missing = [name for name in _ARRAYS + ("pair_capacity",) if name not in data]
+        if missing:
+            raise PackingFileError(f"packing file lacks the arrays {missing}")
+        fields = {name: np.ascontiguousarray(data[name]) for name in _ARRAYS}
+        capacity = int(data["pair_capacity"])
         n = fields["pos"].shape[0]
         expect = {
             "pos": ((n, 2), np.float64), "vel": ((n, 2), np.float64), "acc": ((n, 2), np.float64),
             "ref": ((n, 2), np.float64), "radius": ((n,), np.float64), "invm": ((n,), np.float64),
             "ids": ((n,), np.int64), "box": ((B_NSIZE,), np.float64), "count": ((I_NSIZE,), np.int64),
+            "pair_start": ((n + 1,), np.int32),
         }
         for name, (shape, dtype) in expect.items():
             arr = fields[name]
@@ -192,6 +196,9 @@ class State:
                 raise PackingFileError(f"packing array {name!r} does not match npairs = {npairs}")
         if npairs and (fields["pair_i"].min() < 0 or max(fields["pair_i"].max(), fields["pair_j"].max()) >= n):
             raise PackingFileError("packing neighbour list refers to particles that do not exist")
+        start = fields["pair_start"]
+        if npairs and (start[0] != 0 or start[-1] != npairs or np.any(np.diff(start) < 0)):
+            raise PackingFileError("packing neighbour list offsets (pair_start) are inconsistent")
         if n < 1 or not (np.all(fields["radius"] > 0) and np.all(fields["invm"] > 0)):
             raise PackingFileError("packing radii and masses must be > 0")
         if not (fields["box"][B_LX] > 0 and fields["box"][B_LY] > 0):

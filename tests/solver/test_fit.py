@@ -140,42 +140,53 @@ def noisy_ensemble(p, rng, R_iso, R_shear, noise=1.0, a_noise=0.002):
     return iso, shear
 
 
-def coverage_study(R_iso, R_shear, seeds, n_bootstrap=50):
+def coverage_study(R_iso, R_shear, seeds, n_bootstrap=30):
+    """z = (estimate - truth)/stderr per seed and parameter, shape (seeds, 6)."""
     p = true_params(A0=0.0)
     truth = np.array([getattr(p, name) for name in NAMES])
-    estimates, stderrs = [], []
+    z = []
     for seed in seeds:
         iso, shear = noisy_ensemble(p, np.random.default_rng(seed), R_iso, R_shear)
         result = identify(iso, shear, FitOptions(n_bootstrap=n_bootstrap, seed=seed))
-        estimates.append([getattr(result, name).value for name in NAMES])
-        stderrs.append([getattr(result, name).stderr for name in NAMES])
-    estimates, stderrs = np.array(estimates), np.array(stderrs)
-    inside = np.abs(estimates - truth) <= 2.0 * stderrs
-    spread_ratio = estimates.std(axis=0, ddof=1) / stderrs.mean(axis=0)
-    return result, inside, spread_ratio
+        z.append([(getattr(result, name).value - truth[i]) / getattr(result, name).stderr
+                  for i, name in enumerate(NAMES)])
+    return result, np.array(z)
+
+
+def check_calibration(z, min_inside):
+    """Calibrated stderrs: |z| <= 2 in ~95% of cases, and median |z| = 0.674.
+
+    With 20 seeds the median |z| of one parameter is known to +-0.18 and the
+    pooled one (120 values) to +-0.07; the bounds below are more than 3 of those
+    away, so they catch stderrs off by a factor ~2 either way, not chance.  The
+    median, not the RMS: seed 0 holds a 4.5-sigma draw for s_max (the largest
+    of 2000 seeds), which says nothing about the stderr.
+    """
+    inside = np.abs(z) <= 2.0
+    median_z = np.median(np.abs(z), axis=0)
+    assert inside.sum() >= min_inside, inside.sum(axis=0)
+    assert np.all((median_z > 0.15) & (median_z < 1.5)), dict(zip(NAMES, median_z))
+    assert 0.45 < np.median(np.abs(z)) < 1.0, np.median(np.abs(z))
 
 
 def test_bootstrap_standard_errors_cover_the_truth_for_ensembles():
     # Each seed is an independent experiment with R = 8 and 16 realizations.  A
     # two-standard-error interval covers the truth with probability ~0.95 (a
     # little less: the bootstrap spread of small R is biased low by
-    # sqrt((R-1)/R)); over 10 seeds x 6 parameters that is ~56 of 60, and fewer
-    # than 48 has probability ~1e-4.  The stderr must also match the actual
-    # scatter of the estimates over seeds (10 seeds: the ratio is known to ~25%).
-    result, inside, spread_ratio = coverage_study(8, 16, seeds=range(10))
+    # sqrt((R-1)/R)); over 20 seeds x 6 parameters that is ~112 of 120, and
+    # fewer than 102 is a 4-sigma event.
+    result, z = coverage_study(8, 16, seeds=range(20))
     assert result.uncertainty == "bootstrap" and result.bootstrap_failures == 0
-    assert inside.sum() >= 48, inside
-    assert np.all((spread_ratio > 0.5) & (spread_ratio < 2.0)), dict(zip(NAMES, spread_ratio))
+    check_calibration(z, min_inside=102)
 
 
 def test_covariance_standard_errors_cover_the_truth_for_single_realizations():
     # R = 1: stderrs from the fit covariances.  The noise of s enters both sides
     # of the shear regressions, so G and s_max are ~20-30% optimistic; the
-    # expected coverage is ~0.9, and fewer than 44 of 60 is very unlikely.
-    result, inside, spread_ratio = coverage_study(1, 1, seeds=range(100, 110))
+    # expected coverage is ~0.92, ~110 of 120; fewer than 98 is very unlikely.
+    result, z = coverage_study(1, 1, seeds=range(20))
     assert result.uncertainty == "covariance"
-    assert inside.sum() >= 44, inside
-    assert np.all((spread_ratio > 0.4) & (spread_ratio < 2.5)), dict(zip(NAMES, spread_ratio))
+    check_calibration(z, min_inside=98)
 
 
 # ------------------------------------------------------------------------ failures

@@ -38,16 +38,26 @@ def energy_series(packing, dt, total_time, samples):
     return np.array(energies)
 
 
-def test_energy_conservation_and_dt_squared_fluctuation(small_packing):
-    p = undamped(small_packing)
+def test_energy_conservation_without_damping(small_packing):
+    """Vigorous motion (contacts open and close): drift below 1e-4 over 1e4 steps."""
+    p = undamped(small_packing, rms_speed=0.05)
     dt = p.numerics.time_step(p.material)
-    e1 = energy_series(p, dt, 10_000 * dt, 200)
-    drift = abs(e1[-1] - e1[0]) / e1[0]
-    assert drift < 1e-4
-    assert np.max(np.abs(e1 - e1[0])) / e1[0] < 1e-3
-    e2 = energy_series(p, dt / 2, 10_000 * dt, 200)
-    ratio = np.std(e1) / np.std(e2)
-    assert 3.0 < ratio < 5.3, ratio  # second order: 4
+    e = energy_series(p, dt, 10_000 * dt, 200)
+    assert abs(e[-1] - e[0]) / e[0] < 1e-4
+    assert np.max(np.abs(e - e[0])) / e[0] < 1e-3
+
+
+def test_energy_fluctuation_scales_as_dt_squared(small_packing):
+    """Velocity Verlet is second order: halving dt divides the energy
+    fluctuation by 4.  Small vibrations about the packed state, so that the
+    smooth part of the error dominates; with many contact openings per
+    trajectory (kinks of the force law) the ratio becomes noisy, chaos
+    making the dt and dt/2 trajectories differ."""
+    p = undamped(small_packing, rms_speed=0.003)
+    dt = p.numerics.time_step(p.material)
+    stds = [np.std(energy_series(p, h, 10_000 * dt, 200)) for h in (dt, dt / 2, dt / 4)]
+    for coarse, fine in zip(stds, stds[1:]):
+        assert 3.3 < coarse / fine < 4.8, stds
 
 
 def test_momentum_conserved_with_contact_damping_and_deforming_box(small_packing):

@@ -15,7 +15,7 @@ from .kernels import BoxControl, Kernel
 from .protocols import prepare, tile
 from .state import load_packing
 
-__all__ = ["run_bench", "dense_packing"]
+__all__ = ["run_bench", "dense_packing", "packing_from_lammps_dump"]
 
 
 def dense_packing(particles: int, seed: int = 0):
@@ -34,10 +34,37 @@ def dense_packing(particles: int, seed: int = 0):
     return tile(packing, reps, reps) if reps > 1 else packing
 
 
+def packing_from_lammps_dump(path, material=None):
+    """The packed state of shared/bench/lammps (``write_dump ... id radius
+    mass x y vx vy``) as a Packing, so that both codes shear the same state."""
+    import numpy as np
+
+    from .config import Material, Numerics
+    from .state import Packing, State
+
+    lines = open(path).read().split("\n")
+    b = lines.index(next(line for line in lines if line.startswith("ITEM: BOX BOUNDS")))
+    (xlo, xhi), (ylo, yhi) = (map(float, lines[b + k].split()[:2]) for k in (1, 2))
+    h = lines.index(next(line for line in lines if line.startswith("ITEM: ATOMS")))
+    cols = lines[h].split()[2:]
+    rows = np.array([[float(v) for v in line.split()] for line in lines[h + 1:] if line.strip()])
+    col = {name: rows[:, k] for k, name in enumerate(cols)}
+    order = np.argsort(col["id"])
+    pos = np.column_stack([col["x"] - xlo, col["y"] - ylo])[order]
+    vel = np.column_stack([col["vx"], col["vy"]])[order]
+    state = State.new(pos, col["radius"][order], col["mass"][order], xhi - xlo, yhi - ylo, velocities=vel)
+    return Packing(state, material or Material(), Numerics(), {"kind": "lammps-dump", "file": str(path)})
+
+
 def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed: int = 0,
               packing_path=None) -> dict:
     """Time pure shear; returns figures including ``particle_steps_per_s``."""
-    packing = load_packing(packing_path) if packing_path else dense_packing(particles, seed)
+    if packing_path and str(packing_path).endswith(".dump"):
+        packing = packing_from_lammps_dump(packing_path)
+    elif packing_path:
+        packing = load_packing(packing_path)
+    else:
+        packing = dense_packing(particles, seed)
     state = packing.state
     kernel = Kernel(state, packing.material, packing.numerics)
     kernel.invalidate()

@@ -99,3 +99,33 @@ def test_isotropic_compression_raises_pressure(small_packing):
     slope = np.polyfit(c["eps_v"], c["sigma_v"], 1)[0]  # = 2B
     # order of magnitude of the contact stiffness tensor's bulk modulus (2 B_c)
     assert 0.3 < slope / (2 * c["B_c"][0]) < 1.2
+
+
+def test_shear_of_lammps_packing_matches_lammps():
+    """Golden file from another code: the LAMMPS anchor's packed state,
+    sheared at true strain rate 0.2/s with LAMMPS's dt = 1.3e-5 s, gives the
+    same stress after 5000 steps (tolerance 1e-3 of p).  Later rows are not
+    compared: round-off differences grow chaotically (our own runs differing
+    only in the round-off of L(t) part by 0.03 N/m within 10000 steps)."""
+    import json
+    from pathlib import Path
+
+    from solver.bench import packing_from_lammps_dump
+
+    dump = Path(__file__).resolve().parents[3] / "shared" / "bench" / "lammps" / "packed.dump"
+    if not dump.is_file():
+        pytest.skip(f"LAMMPS packed state not found at {dump}")
+    golden = json.loads((Path(__file__).parent / "golden" / "lammps_shear_thermo.json").read_text())
+    rows = {int(r["Step"]) - 300000: r for r in golden["rows"]}
+    p = packing_from_lammps_dump(dump)
+    p.numerics = Numerics(dt=1.3e-5)
+    T = 5000 * 1.3e-5
+    c = run_test(p, TestConfig(legs=[StrainLeg(d_eps_xx=0.2 * T, d_eps_yy=-0.2 * T, duration=T,
+                                               profile="linear")], n_records=1))
+    for k, step in enumerate((0, 5000)):
+        ref = rows[step]
+        assert c["sigma_xx"][k] == pytest.approx(ref["v_pxx"], abs=1e-3 * 100), step
+        assert c["sigma_yy"][k] == pytest.approx(ref["v_pyy"], abs=1e-3 * 100), step
+        assert c["sigma_v"][k] == pytest.approx(ref["v_P"], abs=1e-3 * 100), step
+        assert c["Lx"][k] == pytest.approx(ref["Lx"], rel=1e-7)
+        assert c["coordination"][k] == pytest.approx(ref["c_zavg"], abs=0.011)

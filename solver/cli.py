@@ -75,7 +75,7 @@ def _cmd_run(args) -> int:
     from .state import load_packing
 
     packing = load_packing(args.packing)
-    fields = {"test": args.test, "n_records": args.records}
+    fields = {"test": args.test, "n_records": args.records, "snapshots": args.snapshots}
     if args.strain is not None:
         fields["strain"] = args.strain
     if args.duration is not None:
@@ -84,12 +84,18 @@ def _cmd_run(args) -> int:
     bar = _Progress(args.test)
     t0 = time.perf_counter()
     try:
-        curves = run_test(packing, test, progress=bar)
+        curves, snapshots = run_test(packing, test, progress=bar, return_snapshots=True)
     finally:
         bar.close()
     wall = time.perf_counter() - t0
+    if args.vtk is not None:
+        from .export import write_vtk
+
+        files = write_vtk(snapshots, args.vtk, time_key="gamma" if args.test == "pure_shear" else "eps_v")
+        print(f"wrote {len(files['particles'])} VTK snapshots and {files['pvd'][0]} to {args.vtk}")
     out = {
         "curves": _to_jsonable(curves),
+        "snapshots": _to_jsonable(snapshots),
         "parameters": {
             "test": test.model_dump(mode="json"),
             "material": packing.material.model_dump(mode="json"),
@@ -177,6 +183,8 @@ def _parser() -> argparse.ArgumentParser:
     pr.add_argument("--strain", type=float, default=None, help="target eps_v or gamma (default 0.01 / 0.1)")
     pr.add_argument("--duration", type=float, default=None, help="time T to reach it [s] (default 1 / 5)")
     pr.add_argument("--records", type=int, default=200, help="recorded points")
+    pr.add_argument("--snapshots", type=int, default=0, help="packing snapshots K, evenly spaced (<= 50)")
+    pr.add_argument("--vtk", type=Path, default=None, metavar="DIR", help="write the snapshots for ParaView here")
     pr.add_argument("--out", type=Path, required=True, help="output JSON")
     pr.set_defaults(func=_cmd_run)
 

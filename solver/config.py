@@ -163,6 +163,11 @@ class StrainLeg(_Frozen):
 
 TestName = Literal["isotropic", "pure_shear"]
 
+#: Snapshot bound: a snapshot costs about 40 bytes per particle plus 60 per
+#: contact (~0.2 MB for 1000 disks as JSON), so at most 0.2 * 50 = 10 MB per
+#: 1000-disk realization.
+MAX_SNAPSHOTS = 50
+
 #: Quasi-static defaults.  Inertial number I = gamma_dot d_mean sqrt(rho/p):
 #: with the peak rate of the half cosine, pi/2 * strain/T, the pure shear
 #: default gives I = 1.6e-4 at p = 100 N/m and the isotropic one 8e-5.
@@ -192,6 +197,10 @@ class TestConfig(_Frozen):
     )
     legs: Optional[list[StrainLeg]] = Field(None, min_length=1, max_length=1000, description="explicit strain path (overrides test/strain/duration)")
     n_records: int = Field(200, ge=1, le=100_000, description="number of recorded points over the whole path (evenly spaced in time)")
+    snapshots: int = Field(
+        0, ge=0, le=MAX_SNAPSHOTS,
+        description="number of packing snapshots (positions, radii, contacts and forces), evenly spaced over the records",
+    )
     box_mass: float = Field(2.0, gt=0, le=1e9, description="box mass m_L for stress-controlled axes [kg]")
     gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping for stress-controlled axes [N s/m]")
 

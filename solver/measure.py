@@ -28,7 +28,7 @@ from .config import Material
 from .kernels import contact_sums
 from .state import State
 
-__all__ = ["CURVE_NAMES", "measure", "nonrattler_mask"]
+__all__ = ["CURVE_NAMES", "measure", "measure_with_snapshot", "nonrattler_mask", "stress_tensor"]
 
 #: Recorded curves, in order (units: s, m, -, N/m, N/m, -, J, -).
 CURVE_NAMES = (
@@ -83,6 +83,28 @@ def measure(state: State, material: Material, L0: tuple[float, float], time: flo
     time : float [s]
         time since the start of the test.
     """
+    return measure_with_snapshot(state, material, L0, time, snapshot=False)[0]
+
+
+def measure_with_snapshot(state: State, material: Material, L0, time: float, snapshot: bool = True):
+    """``measure`` plus, if asked, a snapshot of the same configuration.
+
+    The snapshot comes from the same contact pass as the recorded values, so
+    its contacts sum exactly to the recorded stress.  Per-particle arrays are
+    in the original particle order; contacts refer to original ids.
+
+    Snapshot fields
+    ---------------
+    time [s], Lx, Ly [m], eps_v, gamma, sigma_xx, sigma_yy, sigma_xy [N/m];
+    pos (n, 2) [m], wrapped into the box; radius (n,) [m];
+    contacts_per_particle (n,); rattler (n,) bool (not in the non-rattler
+    backbone); pressure (n,) [N/m], the particle stress
+    p_p = (1/(2 V_p)) sum_{c in p} f^c . (r_p n^c) with the contact point on
+    the particle's surface (a share of the total by the branch fraction);
+    contact_i, contact_j (m,) original ids; branch (m, 2) [m], l = x_i - x_j
+    across the periodic image in contact; overlap (m,) [m]; force (m,) [N],
+    the normal force (eq. 5, positive repulsive).
+    """
     cs = contact_sums(state, material, with_contacts=True)
     s = cs.sums
     Lx, Ly = state.Lx, state.Ly
@@ -100,7 +122,7 @@ def measure(state: State, material: Material, L0: tuple[float, float], time: flo
     mask, nc_nr = nonrattler_mask(n, cs.contact_i, cs.contact_j)
     n_nr = int(mask.sum())
     mass = state.mass
-    return {
+    values = {
         "time": time, "Lx": Lx, "Ly": Ly,
         "eps_xx": eps_xx, "eps_yy": eps_yy,
         "eps_v": 0.5 * (eps_xx + eps_yy), "gamma": 0.5 * (eps_xx - eps_yy),
@@ -117,6 +139,34 @@ def measure(state: State, material: Material, L0: tuple[float, float], time: flo
         "packing_fraction": float(math.pi * np.sum(state.radius**2) / V),
         "max_overlap": float(s[12]),
     }
+    if not snapshot:
+        return values, None
+    ids = state.ids
+    ci, cj = cs.contact_i, cs.contact_j
+    branch = cs.contact_data[:, :2].copy()
+    force = cs.contact_data[:, 3].copy()
+    # particle stress trace: contact point at r_p along -n from particle p
+    r = state.radius
+    share_i = force * r[ci]       # f . (r_i n), n from j to i, f along n
+    share_j = force * r[cj]
+    trace = np.bincount(ci, share_i, minlength=n) + np.bincount(cj, share_j, minlength=n)
+    pressure = trace / (2.0 * math.pi * r**2)
+    snap = {
+        "time": time, "Lx": Lx, "Ly": Ly,
+        "eps_v": values["eps_v"], "gamma": values["gamma"],
+        "sigma_xx": sxx, "sigma_yy": syy, "sigma_xy": sxy,
+        "pos": state.by_id(state.wrapped_positions()),
+        "radius": state.by_id(r),
+        "contacts_per_particle": state.by_id(cs.contacts_per_particle.astype(np.int32)),
+        "rattler": state.by_id(~mask),
+        "pressure": state.by_id(pressure),
+        "contact_i": ids[ci].astype(np.int32),
+        "contact_j": ids[cj].astype(np.int32),
+        "branch": branch,
+        "overlap": cs.contact_data[:, 2].copy(),
+        "force": force,
+    }
+    return values, snap
 
 
 def stress_tensor(state: State, material: Material) -> np.ndarray:

@@ -156,16 +156,22 @@ def default_box_mass(total_particle_mass: float) -> float:
 
 def run_test(packing: Packing, test: TestConfig = TestConfig(),
              progress: Optional[Callable[[float], None]] = None,
-             cancel: Optional[Callable[[], bool]] = None) -> Curves:
+             cancel: Optional[Callable[[], bool]] = None,
+             return_snapshots: bool = False):
     """Run a strain-controlled test (or any strain path) from ``packing``.
 
     Returns
     -------
-    dict
+    curves : dict
         curves keyed by ``CURVE_NAMES`` (float64 arrays of n_records + 1
         points, the first at the start of the test).
+    snapshots : list of dict, only if ``return_snapshots``
+        ``test.snapshots`` packing snapshots (see
+        ``solver.measure.measure_with_snapshot``), for ``solver.export.write_vtk``.
     """
-    return Simulation(packing, test, progress=progress, cancel=cancel).run()
+    sim = Simulation(packing, test, progress=progress, cancel=cancel)
+    curves = sim.run()
+    return (curves, sim.snapshots) if return_snapshots else curves
 
 
 def tile(packing: Packing, nx: int, ny: int) -> Packing:

@@ -29,7 +29,7 @@ import numpy as np
 from .config import StrainLeg, TestConfig
 from .errors import Cancelled, PackingFileError
 from .kernels import BoxControl, Kernel
-from .measure import CURVE_NAMES, measure
+from .measure import CURVE_NAMES, measure_with_snapshot
 from .state import B_LXDOT, B_LYDOT, Packing, State, load_packing
 
 __all__ = ["Simulation", "Curves"]
@@ -67,6 +67,7 @@ class Simulation:
         self.leg_index = 0
         self.leg_eps0 = None  # strains at the start of the current leg
         self.records: list[dict] = []
+        self.snapshots: list[dict] = []
         self.state.box[B_LXDOT] = 0.0
         self.state.box[B_LYDOT] = 0.0
 
@@ -78,6 +79,10 @@ class Simulation:
         total = self.leg_ends[-1]
         n = min(self.test.n_records, total)
         self.record_steps = sorted(set(int(round(i * total / n)) for i in range(n + 1)))
+        k = self.test.snapshots
+        last = len(self.record_steps) - 1
+        # k snapshots evenly spaced over the records, first and last included (k = 1: the last)
+        self.snapshot_records = sorted(set(int(round(i * last / (k - 1))) for i in range(k))) if k > 1 else [last] * k
 
     @property
     def total_steps(self) -> int:
@@ -141,7 +146,12 @@ class Simulation:
 
     def _record(self) -> None:
         t = self.steps_done * self.dt
-        self.records.append(measure(self.state, self.packing.material, self.L0, t))
+        take = len(self.records) in self.snapshot_records
+        values, snap = measure_with_snapshot(self.state, self.packing.material, self.L0, t, snapshot=take)
+        self.records.append(values)
+        if take:
+            snap["record"] = len(self.records) - 1
+            self.snapshots.append(snap)
 
     def curves(self) -> Curves:
         """Recorded curves as float64 arrays keyed by ``CURVE_NAMES``."""
@@ -159,6 +169,8 @@ class Simulation:
             "leg_index": self.leg_index,
             "leg_eps0": self.leg_eps0,
             "records": self.records,
+            "snapshots": [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in snap.items()}
+                          for snap in self.snapshots],
         }
         return self.packing.save(path)
 
@@ -184,4 +196,6 @@ class Simulation:
         sim.leg_index = int(ck["leg_index"])
         sim.leg_eps0 = ck["leg_eps0"]
         sim.records = list(ck["records"])
+        sim.snapshots = [{k: (np.asarray(v) if isinstance(v, list) else v) for k, v in snap.items()}
+                         for snap in ck.get("snapshots", [])]
         return sim

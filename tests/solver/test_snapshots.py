@@ -1,0 +1,111 @@
+"""Snapshots agree with the recorded curves; VTK export opens in VTK."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from solver.config import TestConfig
+from solver.export import write_vtk
+from solver.protocols import run_test
+from solver.simulation import Simulation
+
+
+@pytest.fixture(scope="module")
+def sheared(small_packing):
+    test = TestConfig(test="pure_shear", strain=0.03, duration=0.03, n_records=12, snapshots=4)
+    return run_test(small_packing, test, return_snapshots=True)
+
+
+def test_snapshot_contacts_reproduce_recorded_stress(sheared):
+    curves, snaps = sheared
+    assert [s["record"] for s in snaps] == [0, 4, 8, 12]
+    for snap in snaps:
+        k = snap["record"]
+        V = snap["Lx"] * snap["Ly"]
+        l = snap["branch"]
+        dist = np.hypot(l[:, 0], l[:, 1])
+        fx = snap["force"] * l[:, 0] / dist
+        fy = snap["force"] * l[:, 1] / dist
+        for name, value in (("sigma_xx", np.sum(fx * l[:, 0]) / V), ("sigma_yy", np.sum(fy * l[:, 1]) / V),
+                            ("sigma_xy", np.sum(fx * l[:, 1]) / V)):
+            assert value == pytest.approx(curves[name][k], rel=1e-12, abs=1e-12 * curves["sigma_v"][k]), name
+        # the geometry is consistent: overlap = r_i + r_j - |l|, contacts from positions
+        r = snap["radius"]
+        np.testing.assert_allclose(snap["overlap"], r[snap["contact_i"]] + r[snap["contact_j"]] - dist, atol=1e-15)
+        d = snap["pos"][snap["contact_i"]] - snap["pos"][snap["contact_j"]]
+        d -= np.round(d / [snap["Lx"], snap["Ly"]]) * [snap["Lx"], snap["Ly"]]
+        np.testing.assert_allclose(d, l, atol=1e-12)
+        assert snap["contacts_per_particle"].sum() == 2 * len(snap["force"])
+        assert 2 * len(snap["force"]) / len(r) == pytest.approx(curves["coordination"][k])
+        # particle pressures add up to the total: sum V_p p_p = (1/2) sum_c f (r_i + r_j)
+        # = V sigma_v + (1/2) sum_c f delta, since |l| = r_i + r_j - delta
+        Vp = np.pi * r**2
+        assert np.sum(Vp * snap["pressure"]) == pytest.approx(
+            V * curves["sigma_v"][k] + 0.5 * np.sum(snap["force"] * snap["overlap"]), rel=1e-12)
+        assert np.all(snap["pressure"][snap["rattler"] & (snap["contacts_per_particle"] == 0)] == 0)
+
+
+def test_snapshots_survive_checkpoint(small_packing, tmp_path):
+    test = TestConfig(test="pure_shear", strain=0.02, duration=0.02, n_records=6, snapshots=3)
+    full = Simulation(small_packing, test)
+    full.run()
+    part = Simulation(small_packing, test)
+    part.run(stop_after_step=part.record_steps[4])
+    part.save(tmp_path / "ck.npz")
+    resumed = Simulation.load(tmp_path / "ck.npz")
+    resumed.run()
+    assert len(resumed.snapshots) == 3
+    for a, b in zip(full.snapshots, resumed.snapshots):
+        for key in ("pos", "force", "branch", "contact_i"):
+            assert np.array_equal(np.asarray(a[key]), np.asarray(b[key])), key
+
+
+def read_vtu(path):
+    import vtk
+
+    reader = vtk.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    return reader.GetOutput()
+
+
+def test_vtk_files_open_with_vtk_and_carry_counts(sheared, tmp_path):
+    pytest.importorskip("vtk")
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    curves, snaps = sheared
+    files = write_vtk(snaps, tmp_path, prefix="shear")
+    assert len(files["particles"]) == 4 and len(files["contacts"]) == 4
+    for snap, pfile, cfile in zip(snaps, files["particles"], files["contacts"]):
+        grid = read_vtu(pfile)
+        assert grid.GetNumberOfPoints() == len(snap["radius"])
+        np.testing.assert_allclose(vtk_to_numpy(grid.GetPointData().GetArray("radius")), snap["radius"])
+        np.testing.assert_allclose(vtk_to_numpy(grid.GetPointData().GetArray("pressure")), snap["pressure"])
+        lines = read_vtu(cfile)
+        assert lines.GetNumberOfCells() == len(snap["force"])
+        np.testing.assert_allclose(vtk_to_numpy(lines.GetCellData().GetArray("force")), snap["force"])
+        # each line spans the contact's branch vector (periodic image drawn whole)
+        pts = vtk_to_numpy(lines.GetPoints().GetData())
+        np.testing.assert_allclose(pts[0::2, :2] - pts[1::2, :2], snap["branch"], atol=1e-12)
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    datasets = ET.parse(files["pvd"][0]).getroot().iter("DataSet")
+    entries = [(float(d.get("timestep")), d.get("file")) for d in datasets]
+    np.testing.assert_allclose([t for t, _ in entries], [s["gamma"] for s in snaps])
+    assert all((Path(files["pvd"][0]).parent / f).is_file() or Path(f).is_file() for _, f in entries)
+
+
+def test_cli_snapshots_and_vtk(small_packing, tmp_path):
+    pack = small_packing.save(tmp_path / "p.npz")
+    out = tmp_path / "run.json"
+    r = subprocess.run([sys.executable, "-m", "solver", "run", "--packing", str(pack), "--test", "pure_shear",
+                        "--strain", "0.01", "--duration", "0.01", "--records", "4", "--snapshots", "2",
+                        "--vtk", str(tmp_path / "vtk"), "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert len(doc["snapshots"]) == 2 and len(doc["snapshots"][1]["pos"]) == 200
+    assert (tmp_path / "vtk" / "packing_particles.pvd").is_file()
+    assert len(list((tmp_path / "vtk").glob("packing_contacts_*.vtu"))) == 2

@@ -50,17 +50,23 @@ class Settings(BaseModel):
 
     max_particles: int = Field(20_000, ge=2, description="cap on n_particles of a submitted run")
     max_realizations: int = Field(200, ge=1, description="cap on iso_realizations and shear_realizations")
-    max_test_steps: int = Field(
+    max_stage_steps: int = Field(
         20_000_000, ge=1,
-        description="cap on the time steps of one strain test (its duration / dt), so a request cannot "
-                    "ask for years of computing through a long duration or a tiny time step")
+        description="cap on the time steps of one stage of a realization: each strain test (duration / dt) "
+                    "and the preparation (up to its max_time / dt), so a long duration or a tiny time step "
+                    "cannot ask for years of computing")
+    max_particle_steps: float = Field(
+        1e12, gt=0,
+        description="cap on the whole run: n_particles x sum over its tests of realizations x test steps")
     max_records: int = Field(10_000, ge=1, description="cap on n_records of each test")
     max_queued_runs: int = Field(100, ge=1, description="queued runs beyond which POST /api/runs answers 429")
     max_body_bytes: int = Field(65_536, ge=1024, description="largest accepted request body; beyond: 413")
 
     max_parallel_runs: int = Field(1, ge=1, description="runs executing at the same time (one child process each)")
     workers_per_run: Optional[int] = Field(
-        None, ge=1, description="local worker processes per run for its realizations; default: the ensemble's")
+        None, ge=0,
+        description="local worker processes per run for its realizations (0: in the run's own process); "
+                    "default: one per core")
     dask_address: Optional[str] = Field(
         None, description="address of an existing Dask scheduler that runs the realizations (tcp://host:8786)")
 

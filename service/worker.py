@@ -69,19 +69,22 @@ def clear_outcome(run_dir: Path) -> None:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         return
+    outcome = {ERROR} | {f"{part}.json" for part in RESULT_PARTS}
     for path in run_dir.iterdir():
-        if path.name in (ERROR,) or path.name in {f"{p}.json" for p in RESULT_PARTS} or path.name.endswith(".tmp"):
+        if path.name in outcome or path.name.endswith(".tmp"):
             path.unlink(missing_ok=True)
 
 
-def split_result(doc: dict) -> dict[str, Any]:
-    """The result document of ``ExperimentResult.to_json`` as the stored parts."""
-    return {
-        "curves": doc.get("curves"),
-        "fit": {"fit": doc.get("fit"), "prediction_error": doc.get("prediction_error")},
-        "model": doc.get("model"),
-        "summary": {key: doc.get(key) for key in ("config", "failures", "prediction_error", "provenance")},
+def split_result(doc: dict) -> dict[str, dict]:
+    """The result document of ``ExperimentResult.to_json`` as the stored parts,
+    each a JSON object (the API answers with it plus the run id)."""
+    parts = {
+        "curves": ("curves", "failures"),
+        "fit": ("fit", "fit_error", "prediction_error"),
+        "model": ("model",),
+        "summary": ("config", "failures", "prediction_error", "provenance"),
     }
+    return {part: {key: doc.get(key) for key in keys} for part, keys in parts.items()}
 
 
 def _watch_parent(ppid: int, period: float = 0.5) -> None:

@@ -142,15 +142,6 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
-def _cmd_serve(args) -> int:
-    from service.__main__ import main as serve_main
-
-    argv = ["--host", args.host, "--port", str(args.port)]
-    if args.data_dir is not None:
-        argv += ["--data-dir", str(args.data_dir)]
-    return serve_main(argv) or 0
-
-
 def _material_fields(args) -> dict:
     return {name: getattr(args, name) for name in ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max")
             if getattr(args, name, None) is not None}
@@ -207,17 +198,20 @@ def _parser() -> argparse.ArgumentParser:
     px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
     px.set_defaults(func=_cmd_reproduce)
 
-    ps = sub.add_parser("serve", help="start the service (run queue, API and page)")
-    ps.add_argument("--host", default="127.0.0.1")
-    ps.add_argument("--port", type=int, default=8000)
-    ps.add_argument("--data-dir", type=Path, default=None)
-    ps.set_defaults(func=_cmd_serve)
+    # options of `serve` are those of `python -m service` (see `biaxdem serve --help`)
+    sub.add_parser("serve", add_help=False, help="start the service (run queue, API and page): "
+                   "[--host H] [--port P] [--data-dir DIR] ...")
     return p
 
 
 def main(argv=None) -> int:
     from .errors import BiaxdemError
 
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["serve"]:
+        from service.__main__ import main as serve_main
+
+        return serve_main(argv[1:]) or 0
     args = _parser().parse_args(argv)
     try:
         return args.func(args)

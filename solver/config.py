@@ -39,16 +39,16 @@ class Material(_Frozen):
     k: float = Field(1.0e4, gt=0, le=1e12, description="normal contact stiffness k [N/m]")
     gamma_p: float = Field(0.2938, ge=0, le=1e6, description="normal (inter-particle) contact damping gamma_p [N s/m]")
     gamma_b: float = Field(0.0294, ge=0, le=1e6, description="background damping gamma_b on the velocity relative to the affine flow [N s/m]")
-    rho: float = Field(20.0, gt=0, le=1e8, description="2D particle density [kg/m^2]; m_p = rho pi r_p^2")
-    r_min: float = Field(3.7e-3, gt=0, le=10.0, description="smallest radius [m] (uniform radius distribution)")
-    r_max: float = Field(7.4e-3, gt=0, le=10.0, description="largest radius [m] (uniform radius distribution)")
+    rho: float = Field(20.0, ge=1e-6, le=1e8, description="2D particle density [kg/m^2]; m_p = rho pi r_p^2")
+    r_min: float = Field(3.7e-3, ge=1e-7, le=10.0, description="smallest radius [m] (uniform radius distribution)")
+    r_max: float = Field(7.4e-3, ge=1e-7, le=10.0, description="largest radius [m] (uniform radius distribution)")
     clip_attractive: bool = Field(False, description="clip the total normal force at zero (eq. 5 lets the dashpot pull; off by default)")
 
     @model_validator(mode="after")
     def _physics(self):
         if self.r_min > self.r_max:
             raise ValueError(f"material.r_min ({self.r_min} m) must be <= material.r_max ({self.r_max} m)")
-        m_r = 0.5 * self.rho * math.pi * self.r_min**2
+        m_r = 0.5 * self.rho * math.pi * self.r_min**2  # > 0: rho and r_min have lower bounds
         if self.k / m_r <= (self.gamma_p / (2.0 * m_r)) ** 2:
             raise ValueError(
                 "material.gamma_p: the smallest contact is overdamped "

@@ -1,0 +1,264 @@
+"""The dispatcher: a thread of the server that leases queued runs and runs each
+in its own child process.
+
+Its loop, every ``tick_seconds``::
+
+    reap children that exited        -> finish(succeeded | failed | cancelled)
+    heartbeat the living ones        -> lease renewed, progress stored, cancel flags read
+    sweep stalled leases (sometimes) -> requeue_stalled
+    while a slot is free and a run is queued: lease it and spawn its child
+
+All status changes go through the store; the child only writes files.  The
+dispatcher holds an exclusive lock on the data directory while it lives, so
+at start-up every run still marked running belongs to a server that died: it
+is requeued at once instead of waiting for its lease to expire (the lease
+remains the rule for a dispatcher that hangs without dying).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import os
+import signal
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+from .settings import Settings
+from .store import RunStore
+from .worker import ERROR, SUMMARY, clear_outcome, run_child
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: leases alone protect the runs
+    fcntl = None
+
+__all__ = ["Dispatcher", "DataDirLocked"]
+
+log = logging.getLogger("biaxdem.service")
+
+
+class DataDirLocked(RuntimeError):
+    """Another server's dispatcher holds this data directory."""
+
+
+@dataclass
+class _Active:
+    run_id: str
+    process: multiprocessing.process.BaseProcess
+    progress: object
+    cancel_event: object
+    cancel_sent_at: Optional[float] = None
+    last_beat: float = field(default_factory=time.monotonic)
+
+
+def _signal_name(code: int) -> str:
+    try:
+        return signal.Signals(-code).name
+    except ValueError:
+        return f"signal {-code}"
+
+
+class Dispatcher:
+    """Leases runs from ``store`` and executes them under ``settings``."""
+
+    def __init__(self, settings: Settings, store: RunStore):
+        self.settings = settings
+        self.store = store
+        self.owner = f"{os.uname().nodename if hasattr(os, 'uname') else 'host'}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+        self._ctx = multiprocessing.get_context("spawn")
+        self._active: dict[str, _Active] = {}
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self._lock_file = None
+        self._last_sweep = 0.0
+        self.heartbeat_seconds = min(1.0, settings.lease_seconds / 5.0)
+        self.error: Optional[BaseException] = None
+
+    # -- life cycle -------------------------------------------------------------------
+    def start(self) -> None:
+        """Lock the data directory, requeue what a dead server left running, start the loop."""
+        self._lock_data_dir()
+        for run_id, status in self.store.requeue_stalled(self.settings.max_attempts, now=float("inf")):
+            log.warning("run %s was running when the service stopped: now %s", run_id, status)
+        self._thread = threading.Thread(target=self._loop, name="biaxdem-dispatcher", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop the loop; kill running children and give their runs back to the queue."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        for active in list(self._active.values()):
+            self._kill(active)
+            active.process.join(timeout)
+            self.store.release(active.run_id, self.owner)
+            try:
+                active.process.close()
+            except ValueError:  # still alive after SIGKILL and the timeout: leave it to the OS
+                log.error("run %s: process %s did not exit", active.run_id, active.process.pid)
+        self._active.clear()
+        if self._lock_file is not None:
+            self._lock_file.close()
+            self._lock_file = None
+
+    @property
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def active_runs(self) -> list[str]:
+        return list(self._active)
+
+    @staticmethod
+    def lock_data_dir(data_dir: Path):
+        """An open file holding the exclusive lock of ``data_dir``; raises
+        ``DataDirLocked`` when another server holds it."""
+        data_dir.mkdir(parents=True, exist_ok=True)
+        handle = open(data_dir / "dispatcher.lock", "a+")
+        if fcntl is not None:
+            try:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                handle.seek(0)
+                holder = handle.read().strip() or "unknown"
+                handle.close()
+                raise DataDirLocked(
+                    f"data directory {data_dir} is in use by another biaxdem server "
+                    f"({holder}); stop it or choose another --data-dir") from None
+        return handle
+
+    def _lock_data_dir(self) -> None:
+        handle = self.lock_data_dir(self.settings.data_dir)
+        handle.seek(0)
+        handle.truncate()
+        handle.write(self.owner + "\n")
+        handle.flush()
+        self._lock_file = handle
+
+    # -- the loop -----------------------------------------------------------------------
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._step()
+                self.error = None
+            except Exception as exc:  # noqa: BLE001 - keep dispatching; /readyz shows the error
+                self.error = exc
+                log.exception("dispatcher step failed")
+            self._stop.wait(self.settings.tick_seconds)
+
+    def _step(self) -> None:
+        self._reap()
+        self._heartbeat()
+        now = time.monotonic()
+        if now - self._last_sweep >= self.settings.lease_seconds / 2.0:
+            self._last_sweep = now
+            for run_id, status in self.store.requeue_stalled(self.settings.max_attempts):
+                log.warning("run %s: lease expired, now %s", run_id, status)
+        while len(self._active) < self.settings.max_parallel_runs and not self._stop.is_set():
+            row = self.store.lease(self.owner, self.settings.lease_seconds)
+            if row is None:
+                break
+            self._launch(row)
+
+    def run_dir(self, run_id: str) -> Path:
+        return self.settings.runs_dir / run_id
+
+    def _launch(self, row: dict) -> None:
+        run_id = row["id"]
+        run_dir = self.run_dir(run_id)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        clear_outcome(run_dir)
+        progress = self._ctx.Value("d", 0.0, lock=False)
+        cancel_event = self._ctx.Event()
+        process = self._ctx.Process(
+            target=run_child, name=f"biaxdem-run-{run_id[:8]}",
+            args=(run_id, json.dumps(row["config"]), str(run_dir), progress, cancel_event, os.getpid()),
+            kwargs={"workers": self.settings.workers_per_run, "dask_address": self.settings.dask_address})
+        try:
+            process.start()
+        except Exception as exc:  # noqa: BLE001 - a run that cannot start is a failed run
+            self.store.finish(run_id, self.owner, "failed", "WorkerStartError", f"could not start the run: {exc}")
+            return
+        self._active[run_id] = _Active(run_id, process, progress, cancel_event)
+        log.info("run %s: started (attempt %s, pid %s)", run_id, row["attempts"], process.pid)
+
+    def _kill(self, active: _Active) -> None:
+        """SIGKILL the run's whole process group (the child leads its own group)."""
+        pid = active.process.pid
+        if pid is None or active.process.exitcode is not None:
+            return
+        try:
+            if hasattr(os, "killpg"):
+                os.killpg(pid, signal.SIGKILL)
+            else:  # pragma: no cover
+                active.process.kill()
+        except (ProcessLookupError, PermissionError):
+            # the child may not have called setpgrp yet: kill the process itself
+            try:
+                active.process.kill()
+            except (ProcessLookupError, ValueError):
+                pass
+
+    def _heartbeat(self) -> None:
+        now = time.monotonic()
+        for active in list(self._active.values()):
+            if active.process.exitcode is not None:
+                continue
+            if active.cancel_sent_at is not None and now - active.cancel_sent_at > self.settings.cancel_grace_seconds:
+                self._kill(active)
+                continue
+            if now - active.last_beat < self.heartbeat_seconds and active.cancel_sent_at is None:
+                continue
+            active.last_beat = now
+            cancel = self.store.heartbeat(active.run_id, self.owner, active.progress.value,
+                                          self.settings.lease_seconds)
+            if cancel is None:
+                log.warning("run %s: lease lost, stopping its process", active.run_id)
+                self._kill(active)
+                active.process.join(5.0)
+                del self._active[active.run_id]
+            elif cancel and active.cancel_sent_at is None:
+                active.cancel_event.set()
+                active.cancel_sent_at = now
+
+    def _reap(self) -> None:
+        for active in list(self._active.values()):
+            process = active.process
+            if process.exitcode is None:
+                continue
+            process.join()
+            code = process.exitcode
+            status, etype, message = self._outcome(active, code)
+            if not self.store.finish(active.run_id, self.owner, status, etype, message):
+                log.warning("run %s: finished after losing its lease; outcome dropped", active.run_id)
+            else:
+                log.info("run %s: %s", active.run_id, status)
+            process.close()
+            del self._active[active.run_id]
+
+    def _outcome(self, active: _Active, code: int) -> tuple[str, Optional[str], Optional[str]]:
+        run_dir = self.run_dir(active.run_id)
+        if code == 0 and (run_dir / SUMMARY).exists():
+            return "succeeded", None, None
+        error_path = run_dir / ERROR
+        if error_path.exists():
+            try:
+                error = json.loads(error_path.read_text())
+                etype, message = str(error.get("type", "Error")), str(error.get("message", ""))
+            except (OSError, ValueError) as exc:
+                etype, message = "ResultFileError", f"unreadable error record: {exc}"
+            return ("cancelled" if etype == "Cancelled" else "failed"), etype, message
+        if active.cancel_sent_at is not None:
+            return "cancelled", "Cancelled", "cancelled; the run did not stop in time and was killed"
+        if code < 0:
+            how = f"was killed by {_signal_name(code)}"
+            if code == -signal.SIGKILL:
+                how += " (out of memory?)"
+        else:
+            how = f"exited with code {code} without a result"
+        return "failed", "WorkerCrashed", f"the run's process {how}"

@@ -1,0 +1,153 @@
+"""What one request may ask of this machine, and 422 answers that name the field.
+
+The solver's models say what is physically valid; the caps here (from
+``Settings``) say what this deployment accepts.  Both answer in FastAPI's
+validation-error shape, ``{"detail": [{"loc", "msg", "type", ...}]}``, so the
+page maps every 422 to the offending input the same way.
+"""
+from __future__ import annotations
+
+import math
+import re
+from typing import Any, Optional
+
+from pydantic import BaseModel
+
+from .schemas import ExperimentConfig
+from .settings import Settings
+
+__all__ = ["cap_errors", "refine_validation_errors"]
+
+_BODY = ("body", "config")
+
+
+def _cap(loc: tuple, value: Any, limit: Any, msg: str) -> dict:
+    return {"type": "cap_exceeded", "loc": list(_BODY + loc), "msg": msg, "input": value, "ctx": {"limit": limit}}
+
+
+def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
+    """The caps of ``settings`` that ``config`` exceeds (empty when it fits)."""
+    errors = []
+    if config.n_particles > settings.max_particles:
+        errors.append(_cap(("n_particles",), config.n_particles, settings.max_particles,
+                           f"n_particles = {config.n_particles} is above this service's cap of "
+                           f"{settings.max_particles} particles"))
+    for test in config.tests:
+        field = "iso_realizations" if test == "isotropic" else "shear_realizations"
+        value = getattr(config, field)
+        if value > settings.max_realizations:
+            errors.append(_cap((field,), value, settings.max_realizations,
+                               f"{field} = {value} is above this service's cap of {settings.max_realizations}"))
+    dt = config.numerics.time_step(config.material)
+    dt_field = ("numerics", "dt") if config.numerics.dt is not None else ("numerics", "dt_divisor")
+    max_time = config.prepare_config(0).max_time
+    prepare_steps = max_time / dt
+    if prepare_steps > settings.max_stage_steps:
+        errors.append(_cap(dt_field, getattr(config.numerics, dt_field[1]), settings.max_stage_steps,
+                           f"time step {dt:.3g} s: the preparation may take up to {prepare_steps:.3g} steps "
+                           f"(max_time {max_time} s / dt), above this service's cap of "
+                           f"{settings.max_stage_steps} steps per stage; use a larger time step"))
+    work = 0.0
+    for test in config.tests:
+        tc = getattr(config, test)
+        duration = sum(leg.duration for leg in tc.resolved_legs())
+        steps = duration / dt
+        work += config.n_particles * config.realizations(test) * steps
+        if steps > settings.max_stage_steps:
+            field = "legs" if tc.legs is not None else "duration"
+            value = len(tc.legs) if tc.legs is not None else tc.duration
+            errors.append(_cap((test, field), value, settings.max_stage_steps,
+                               f"{test}: {duration:.4g} s at dt = {dt:.3g} s is {steps:.3g} steps, above this "
+                               f"service's cap of {settings.max_stage_steps} steps per test; shorten the "
+                               "duration or use a larger time step"))
+        if tc.n_records > settings.max_records:
+            errors.append(_cap((test, "n_records"), tc.n_records, settings.max_records,
+                               f"{test}.n_records = {tc.n_records} is above this service's cap of "
+                               f"{settings.max_records}"))
+    if not errors and work > settings.max_particle_steps:
+        errors.append(_cap(("n_particles",), config.n_particles, settings.max_particle_steps,
+                           f"the run needs {work:.3g} particle-steps (particles x realizations x steps, summed "
+                           f"over its tests), above this service's cap of {settings.max_particle_steps:.3g}; "
+                           "use fewer particles, realizations or a shorter test"))
+    return errors
+
+
+# "Value error, numerics.dt = 1 s is above ..." / "isotropic.test must be ..." -> ("numerics", "dt")
+_LEADING_PATH = re.compile(r"^(?:Value error, )?([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)\b")
+
+
+def _model_at(model: type[BaseModel], path: list) -> Optional[type[BaseModel]]:
+    """The pydantic model class found by following ``path`` from ``model``."""
+    for part in path:
+        field = model.model_fields.get(str(part)) if isinstance(part, str) else None
+        if field is None or not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+            return None
+        model = field.annotation
+    return model
+
+
+def _extend(model: type[BaseModel], dotted: str) -> Optional[list[str]]:
+    """``dotted`` as field names under ``model`` (dropping a leading model-name part)."""
+    parts = dotted.split(".")
+    for start in range(min(2, len(parts))):
+        names, current = parts[start:], model
+        ok = bool(names)
+        for k, name in enumerate(names):
+            field = current.model_fields.get(name)
+            if field is None:
+                ok = False
+                break
+            annotation = field.annotation
+            if k < len(names) - 1:
+                if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+                    ok = False
+                    break
+                current = annotation
+        if ok:
+            return names
+    return None
+
+
+def refine_validation_errors(errors: list[dict], body_model: type[BaseModel]) -> list[dict]:
+    """JSON-safe validation errors whose ``loc`` points at the field itself.
+
+    A model validator reports at the model (``loc`` ends at ``config``) and
+    names the field in its message ("numerics.dt = ..."); when that name is a
+    field of the model at ``loc``, it is appended to ``loc``.
+    """
+    out = []
+    for err in errors:
+        err = {k: v for k, v in err.items() if k != "url"}
+        loc = list(err.get("loc", ()))
+        if err.get("type") == "value_error" and loc[:1] == ["body"]:
+            model = _model_at(body_model, loc[1:])
+            match = _LEADING_PATH.match(str(err.get("msg", "")))
+            if model is not None and match:
+                names = _extend(model, match.group(1))
+                if names:
+                    loc = loc + names
+        err["loc"] = loc
+        if "ctx" in err:
+            err["ctx"] = {k: (v if isinstance(v, (str, int, float, bool, type(None))) and
+                              not (isinstance(v, float) and not math.isfinite(v)) else str(v))
+                          for k, v in err["ctx"].items()}
+        if "input" in err:
+            err["input"] = _json_input(err["input"])
+        out.append(err)
+    return out
+
+
+def _json_input(value: Any, depth: int = 0) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, (str, int, float, bool, type(None))):
+        return value
+    if depth > 6:
+        return str(value)
+    if isinstance(value, dict):
+        return {str(k): _json_input(v, depth + 1) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_input(v, depth + 1) for v in value]
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    return str(value)

@@ -1,0 +1,62 @@
+"""The comparison page: ``static/`` (installed as ``service.static``) and
+plotly.js from the installed plotly package, so the page needs no internet."""
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException
+from fastapi.responses import HTMLResponse, Response
+
+__all__ = ["router", "asset", "plotly_js"]
+
+router = APIRouter(include_in_schema=False)
+
+_ASSETS = {"index.html": "text/html; charset=utf-8", "app.js": "text/javascript; charset=utf-8",
+           "style.css": "text/css; charset=utf-8"}
+_REPO_STATIC = Path(__file__).resolve().parents[1] / "static"
+
+
+def _static_dir():
+    """``service.static`` when installed, else the repository's ``static/``."""
+    try:
+        root = resources.files("service.static")
+        if root.joinpath("index.html").is_file():
+            return root
+    except (ModuleNotFoundError, TypeError):
+        pass
+    return _REPO_STATIC
+
+
+@lru_cache(maxsize=None)
+def asset(name: str) -> bytes:
+    """The bytes of one file of the page."""
+    return _static_dir().joinpath(name).read_bytes()
+
+
+@lru_cache(maxsize=1)
+def plotly_js() -> bytes:
+    """plotly.min.js as shipped inside the plotly Python package."""
+    return resources.files("plotly").joinpath("package_data", "plotly.min.js").read_bytes()
+
+
+@router.get("/", response_class=HTMLResponse)
+def index() -> Response:
+    """The page."""
+    return Response(asset("index.html"), media_type=_ASSETS["index.html"],
+                    headers={"Cache-Control": "no-cache"})
+
+
+@router.get("/static/plotly.min.js")
+def plotly() -> Response:
+    """plotly.js, from the plotly package."""
+    return Response(plotly_js(), media_type=_ASSETS["app.js"], headers={"Cache-Control": "public, max-age=86400"})
+
+
+@router.get("/static/{name}")
+def static(name: str) -> Response:
+    """app.js and style.css."""
+    if name not in _ASSETS:
+        raise HTTPException(404, detail=f"no static file {name!r}")
+    return Response(asset(name), media_type=_ASSETS[name], headers={"Cache-Control": "no-cache"})

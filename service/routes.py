@@ -1,0 +1,177 @@
+"""The REST routes: thin, one job each; the store and the dispatcher do the work."""
+from __future__ import annotations
+
+import json
+from typing import Annotated, Optional
+
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, status
+from fastapi.responses import JSONResponse
+
+from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
+from .limits import cap_errors
+from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
+                      RunStatus, run_out)
+from .store import QueueFull
+
+__all__ = ["router", "health"]
+
+router = APIRouter(prefix="/api", tags=["runs"])
+health = APIRouter(tags=["health"])
+
+_NOT_FOUND = {"description": "no run with this id"}
+_NOT_DONE = {"description": "the run has not succeeded (queued, running, failed or cancelled)"}
+
+
+def _run_or_404(store, run_id: str) -> dict:
+    row = store.get(run_id)
+    if row is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no run with id {run_id!r}")
+    return row
+
+
+def _result_bytes(request: Request, store, run_id: str, part: str) -> bytes:
+    row = _run_or_404(store, run_id)
+    if row["status"] != "succeeded":
+        raise HTTPException(status.HTTP_409_CONFLICT, detail={
+            "status": row["status"],
+            "msg": f"run {run_id} is {row['status']}: its {part} exist once it has succeeded",
+        })
+    path = request.app.state.settings.runs_dir / run_id / f"{part}.json"
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise HTTPException(status.HTTP_404_NOT_FOUND,
+                            detail=f"the {part} of run {run_id} are missing from the data directory") from None
+
+
+def _with_run_id(run_id: str, data: bytes) -> Response:
+    # a stored part is a non-empty JSON object written by the worker: splice the
+    # run id in rather than parse and re-encode a 100-realization result
+    head = json.dumps({"run_id": run_id}).encode()[:-1]
+    rest = data.strip()[1:].lstrip()
+    body = head + (b"}" if rest == b"}" else b"," + rest)
+    return Response(content=body, media_type="application/json")
+
+
+@router.post("/runs", status_code=status.HTTP_202_ACCEPTED, response_model=Run,
+             dependencies=[Depends(require_writer)],
+             responses={400: {"description": "the body is not decodable JSON"},
+                        401: {"description": "a token is configured and the request lacks it"},
+                        413: {"description": "request body larger than the service accepts"},
+                        429: {"description": "the queue is full; retry later"}})
+def submit_run(body: RunRequest, request: Request, response: Response, settings: SettingsDep,
+               store: StoreDep) -> Run:
+    """Queue an experiment; 202 with the run and its Location."""
+    errors = cap_errors(body.config, settings)
+    if errors:
+        return JSONResponse(status_code=422, content={"detail": errors})
+    try:
+        row = store.submit(body.config.kind, body.config.model_dump(mode="json"), body.name,
+                           max_queued=settings.max_queued_runs)
+    except QueueFull as exc:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, detail=str(exc),
+                            headers={"Retry-After": "30"}) from None
+    run = run_out(row)
+    response.headers["Location"] = run.links["self"]
+    return run
+
+
+@router.get("/runs", response_model=RunPage)
+def list_runs(store: StoreDep,
+              offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+              limit: Annotated[int, Query(ge=1, le=100)] = 20,
+              status_: Annotated[Optional[RunStatus], Query(alias="status")] = None) -> RunPage:
+    """Runs, newest first, one page at a time."""
+    rows, total = store.page(offset, limit, status_)
+    nxt = None
+    if offset + len(rows) < total:
+        nxt = f"/api/runs?offset={offset + limit}&limit={limit}" + (f"&status={status_}" if status_ else "")
+    return RunPage(items=[run_out(r) for r in rows], total=total, offset=offset, limit=limit, next=nxt)
+
+
+@router.get("/runs/{run_id}", response_model=Run, responses={404: _NOT_FOUND})
+def get_run(run_id: str, store: StoreDep) -> Run:
+    """A run's status, progress, timestamps and error."""
+    return run_out(_run_or_404(store, run_id))
+
+
+@router.post("/runs/{run_id}/cancel", response_model=Run, dependencies=[Depends(require_writer)],
+             responses={202: {"model": Run, "description": "running: it stops at its next check"},
+                        401: {"description": "a token is configured and the request lacks it"},
+                        404: _NOT_FOUND, 409: {"description": "the run has already succeeded or failed"}})
+def cancel_run(run_id: str, store: StoreDep) -> Response:
+    """Cancel a queued run now, or ask a running one to stop (202)."""
+    row = _run_or_404(store, run_id)
+    if row["status"] in ("succeeded", "failed"):
+        raise HTTPException(status.HTTP_409_CONFLICT, detail={
+            "status": row["status"], "msg": f"run {run_id} has already {row['status']}; nothing to cancel"})
+    row = store.request_cancel(run_id)
+    code = status.HTTP_202_ACCEPTED if row["status"] == "running" else status.HTTP_200_OK
+    return JSONResponse(status_code=code, content=run_out(row).model_dump(mode="json"))
+
+
+@router.get("/runs/{run_id}/curves", response_model=CurvesOut, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+def get_curves(run_id: str, request: Request, store: StoreDep) -> Response:
+    """Ensemble curves per test: one realization, mean and standard deviation."""
+    return _with_run_id(run_id, _result_bytes(request, store, run_id, "curves"))
+
+
+@router.get("/runs/{run_id}/fit", response_model=FitOut, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+def get_fit(run_id: str, request: Request, store: StoreDep) -> Response:
+    """Identified model parameters with uncertainties."""
+    return _with_run_id(run_id, _result_bytes(request, store, run_id, "fit"))
+
+
+@router.get("/runs/{run_id}/model", response_model=ModelOut, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+def get_model(run_id: str, request: Request, store: StoreDep) -> Response:
+    """The model prediction on each test's strain grid."""
+    return _with_run_id(run_id, _result_bytes(request, store, run_id, "model"))
+
+
+@router.get("/defaults", tags=["experiment"])
+def get_defaults() -> dict:
+    """The default experiment (ExperimentConfig with every field at its default)."""
+    return ExperimentConfig().model_dump(mode="json")
+
+
+@router.get("/limits", tags=["experiment"])
+def get_limits(settings: SettingsDep) -> dict:
+    """This service's caps on a run, and whether writes need a token."""
+    return {
+        "max_particles": settings.max_particles,
+        "max_realizations": settings.max_realizations,
+        "max_stage_steps": settings.max_stage_steps,
+        "max_particle_steps": settings.max_particle_steps,
+        "max_records": settings.max_records,
+        "max_queued_runs": settings.max_queued_runs,
+        "max_body_bytes": settings.max_body_bytes,
+        "writes_need_token": settings.writes_need_token,
+    }
+
+
+@health.get("/livez", response_model=Health)
+def livez() -> Health:
+    """The process answers."""
+    return Health()
+
+
+@health.get("/readyz", response_model=Readiness, responses={503: {"model": Readiness}})
+def readyz(store: StoreDep, dispatcher: DispatcherDep) -> Response:
+    """The store answers and the dispatcher runs (503 otherwise)."""
+    problem = None
+    try:
+        counts = store.counts()
+    except Exception as exc:  # noqa: BLE001 - readiness reports, it does not raise
+        counts, problem = {}, f"store: {exc}"
+    if dispatcher is None:
+        state = "disabled"
+    else:
+        state = "running" if dispatcher.alive else "stopped"
+        if state == "stopped":
+            problem = problem or "the dispatcher is not running"
+        elif dispatcher.error is not None:
+            problem = problem or f"dispatcher: {type(dispatcher.error).__name__}: {dispatcher.error}"
+    ready = problem is None
+    body = Readiness(status="ready" if ready else "not ready", dispatcher=state, runs=counts,
+                     active=dispatcher.active_runs if dispatcher is not None else [], problem=problem)
+    return JSONResponse(status_code=200 if ready else 503, content=body.model_dump(mode="json"))

@@ -1,0 +1,127 @@
+"""REST schemas.  The experiment itself is ``solver.ensemble.ExperimentConfig``
+(the one source of truth for the API, the CLI and the page); this module only
+wraps it with what the service adds: a run's name, status and links.
+"""
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from typing import Any, Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from solver.ensemble import ExperimentConfig
+
+__all__ = ["ExperimentConfig", "RunRequest", "Run", "RunError", "RunPage", "CurvesOut", "FitOut", "ModelOut",
+           "Health", "Readiness", "RunStatus", "run_out"]
+
+RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+class RunRequest(BaseModel):
+    """A run to queue: the experiment and a label for the list of runs."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = Field("", max_length=200, description="free label shown in the list of runs")
+    config: ExperimentConfig = Field(
+        default_factory=ExperimentConfig, description="the experiment")
+
+
+class RunError(BaseModel):
+    """Why a run failed or was cancelled (a failed simulation is data, not a server error)."""
+
+    type: str = Field(..., description="exception type, e.g. SimulationError, ConfigError, WorkerCrashed, Cancelled")
+    message: str = Field(..., description="what happened and, where known, what to change")
+
+
+class Run(BaseModel):
+    """A run's record: status, progress, timestamps (UTC) and links to its results."""
+
+    id: str
+    name: str
+    kind: str = Field(..., description="the experiment's kind: isotropic, pure_shear or identification")
+    status: RunStatus
+    progress: float = Field(..., ge=0, le=1, description="fraction done, 0..1")
+    attempts: int = Field(..., ge=0, description="times the run was started (restarts after an interruption count)")
+    cancel_requested: bool
+    created_at: datetime
+    started_at: Optional[datetime] = None
+    finished_at: Optional[datetime] = None
+    updated_at: datetime
+    error: Optional[RunError] = None
+    config: dict[str, Any] = Field(..., description="the ExperimentConfig, as submitted and validated")
+    links: dict[str, str]
+
+
+class RunPage(BaseModel):
+    """One page of runs, newest first."""
+
+    items: list[Run]
+    total: int
+    offset: int
+    limit: int
+    next: Optional[str] = Field(None, description="URL of the next page, if any")
+
+
+class CurvesOut(BaseModel):
+    """Ensemble curves per test (None for a test the run did not include):
+    strain_name, strain, single, mean, std (each a dict of solver.measure.CURVE_NAMES
+    to lists), n_ok, indices, seeds."""
+
+    run_id: str
+    curves: dict[str, Optional[dict[str, Any]]]
+    failures: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="realizations (or tests of them) that failed: index, seed, test, stage, error_type, message; "
+                    "the statistics use the others")
+
+
+class FitOut(BaseModel):
+    """Identified parameters (value, stderr, quality per B, G, s_max, A_max, beta_a, A0),
+    or None with fit_error saying why; None also for a kind without identification."""
+
+    run_id: str
+    fit: Optional[dict[str, Any]] = None
+    fit_error: Optional[dict[str, Any]] = None
+    prediction_error: Optional[dict[str, Any]] = None
+
+
+class ModelOut(BaseModel):
+    """The identified model integrated along each test's strain grid (None without identification)."""
+
+    run_id: str
+    model: Optional[dict[str, Optional[dict[str, Any]]]] = None
+
+
+class Health(BaseModel):
+    status: Literal["ok"] = "ok"
+
+
+class Readiness(BaseModel):
+    status: Literal["ready", "not ready"]
+    dispatcher: Literal["running", "stopped", "disabled"]
+    runs: dict[str, int] = Field(..., description="number of runs per status")
+    active: list[str] = Field(default_factory=list, description="ids of the runs executing now")
+    problem: Optional[str] = None
+
+
+def _ts(value: Optional[float]) -> Optional[datetime]:
+    return None if value is None else datetime.fromtimestamp(value, tz=timezone.utc)
+
+
+def run_out(row: dict, base: str = "/api/runs") -> Run:
+    """The API view of a store row."""
+    run_id = row["id"]
+    error = None
+    if row.get("error_type"):
+        error = RunError(type=row["error_type"], message=row.get("error_message") or "")
+    url = f"{base}/{run_id}"
+    return Run(
+        id=run_id, name=row["name"], kind=row["kind"], status=row["status"], progress=row["progress"],
+        attempts=row["attempts"], cancel_requested=row["cancel_requested"],
+        created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]),
+        finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
+        config=row["config"],
+        links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
+               "model": f"{url}/model"},
+    )

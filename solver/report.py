@@ -1,0 +1,288 @@
+"""The self-contained HTML report of an identification experiment.
+
+One job: turn the plain results dictionary (``results.json`` as written by
+``solver.experiment``, or ``ExperimentResult.to_json()``) into one HTML page
+with the equivalents of the paper's figures and the parameter table.
+plotly.js is inlined from the installed plotly package
+(``plotly.offline.get_plotlyjs()``): the page loads nothing from the network.
+
+Figures (compression positive, METHOD.md section 5):
+
+1. isotropic compression: sigma_v and sigma_dev against eps_v;
+2. pure shear: sigma_v and sigma_dev against gamma;
+3. small-strain zoom with the initial slopes: sigma_v0 + 2B eps_v
+   (isotropic) and sigma_dev0 + 2G gamma (pure shear);
+4. A/(2B) against gamma with the eq. 21 fit;
+5. the identified model integrated along the simulated strain paths, over the
+   simulated stresses (the paper's final figure).
+
+Each simulated curve is drawn as one realization, the mean and the band
+mean +/- one standard deviation.
+"""
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["render_report", "write_report"]
+
+_COLORS = {"sigma_v": "#1f77b4", "sigma_dev": "#d62728", "A_over_2B": "#2ca02c", "model": "#000000"}
+_BANDS = {"sigma_v": "rgba(31,119,180,0.18)", "sigma_dev": "rgba(214,39,40,0.18)",
+          "A_over_2B": "rgba(44,160,44,0.18)"}
+_LABELS = {"sigma_v": "σ_v", "sigma_dev": "σ_dev", "A_over_2B": "A/(2B)", "eps_v": "ε_v", "gamma": "γ"}
+_MEANING = {
+    "B": "bulk modulus: d σ_v = 2B d ε_v (isotropic compression)",
+    "G": "shear modulus: initial d σ_dev = 2G d γ (pure shear)",
+    "s_max": "largest stress ratio σ_dev/σ_v (critical state)",
+    "A_max": "saturated anisotropy (eq. 21)",
+    "beta_a": "anisotropy growth rate per unit |γ| (eq. 21)",
+    "A0": "anisotropy of the prepared state",
+}
+
+
+def _arr(values) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+def _band_traces(go, x, mean, std, single, curve: str, show_legend: bool = True, prefix: str = ""):
+    """Band mean +/- std, mean line and single realization of one curve."""
+    label = prefix + _LABELS.get(curve, curve)
+    upper, lower = mean + std, mean - std
+    return [
+        go.Scatter(x=np.concatenate([x, x[::-1]]), y=np.concatenate([upper, lower[::-1]]), fill="toself",
+                   fillcolor=_BANDS.get(curve, "rgba(0,0,0,0.15)"), line={"width": 0}, hoverinfo="skip",
+                   name=f"{label} mean ± std", legendgroup=label, showlegend=show_legend),
+        go.Scatter(x=x, y=mean, mode="lines", line={"color": _COLORS.get(curve), "width": 2},
+                   name=f"{label} mean", legendgroup=label, showlegend=show_legend),
+        go.Scatter(x=x, y=single, mode="lines", line={"color": _COLORS.get(curve), "width": 1, "dash": "dot"},
+                   name=f"{label} one realization", legendgroup=label, showlegend=show_legend),
+    ]
+
+
+def _curve(test_curves: dict, curve: str):
+    return (_arr(test_curves["mean"][curve]), _arr(test_curves["std"][curve]), _arr(test_curves["single"][curve]))
+
+
+def _stress_figure(go, make_subplots, test_curves: dict, title: str):
+    strain_name = test_curves["strain_name"]
+    x = _arr(test_curves["strain"])
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("σ_v", "σ_dev"), horizontal_spacing=0.1)
+    for col, curve in ((1, "sigma_v"), (2, "sigma_dev")):
+        for trace in _band_traces(go, x, *_curve(test_curves, curve), curve):
+            fig.add_trace(trace, row=1, col=col)
+        fig.update_xaxes(title_text=_LABELS[strain_name], row=1, col=col)
+        fig.update_yaxes(title_text="stress [N/m]", row=1, col=col)
+    fig.update_layout(title=f"{title} ({test_curves['n_ok']} realizations)", height=430)
+    return fig
+
+
+def _zoom_figure(go, make_subplots, curves: dict, fit: Optional[dict], fit_options: dict):
+    panels = []
+    if curves.get("isotropic"):
+        panels.append(("isotropic", "sigma_v", "B", "isotropic: σ_v vs ε_v, slope 2B"))
+    if curves.get("pure_shear"):
+        panels.append(("pure_shear", "sigma_dev", "G", "pure shear: σ_dev vs γ, slope 2G"))
+    fig = make_subplots(rows=1, cols=max(1, len(panels)), subplot_titles=[p[3] for p in panels],
+                        horizontal_spacing=0.1)
+    for col, (test, curve, modulus, _) in enumerate(panels, start=1):
+        c = curves[test]
+        x = _arr(c["strain"])
+        x0 = x[0]
+        span = x[-1] - x0
+        window = span * 0.2
+        if test == "pure_shear":
+            window = min(span, max(3.0 * float(fit_options.get("shear_initial_window", 0.005)), 0.1 * span))
+        keep = (x - x0) <= window
+        mean, std, single = (v[keep] for v in _curve(c, curve))
+        for trace in _band_traces(go, x[keep], mean, std, single, curve, show_legend=True):
+            fig.add_trace(trace, row=1, col=col)
+        if fit is not None and fit["parameters"][modulus]["value"] is not None:
+            slope = 2.0 * fit["parameters"][modulus]["value"]
+            xs = np.array([x0, x0 + window])
+            fig.add_trace(go.Scatter(x=xs, y=mean[0] + slope * (xs - x0), mode="lines",
+                                     line={"color": _COLORS["model"], "dash": "dash"},
+                                     name=f"initial slope 2{modulus} = {slope:.4g} N/m"), row=1, col=col)
+        fig.update_xaxes(title_text=_LABELS[c["strain_name"]], row=1, col=col)
+        fig.update_yaxes(title_text="stress [N/m]", row=1, col=col)
+    fig.update_layout(title="Small strains and the initial slopes", height=430)
+    return fig
+
+
+def _anisotropy_figure(go, shear: dict, model: Optional[dict]):
+    x = _arr(shear["strain"])
+    fig = go.Figure(_band_traces(go, x, *_curve(shear, "A_over_2B"), "A_over_2B"))
+    if model is not None and model.get("pure_shear") and "A_over_2B_fit" in model["pure_shear"]:
+        fig.add_trace(go.Scatter(x=x, y=_arr(model["pure_shear"]["A_over_2B_fit"]), mode="lines",
+                                 line={"color": _COLORS["model"], "dash": "dash", "width": 2},
+                                 name="eq. 21 fit"))
+    fig.update_layout(title="Anisotropy A/(2B) = (C1111 − C2222)/(C1111 + C2222 + 2 C1122) in pure shear",
+                      xaxis_title="γ", yaxis_title="A/(2B) [-]", height=430)
+    return fig
+
+
+def _model_figure(go, make_subplots, curves: dict, model: dict):
+    tests = [t for t in ("pure_shear", "isotropic") if curves.get(t) and model.get(t)]
+    titles = {"pure_shear": "pure shear", "isotropic": "isotropic compression"}
+    fig = make_subplots(rows=1, cols=max(1, len(tests)), subplot_titles=[titles[t] for t in tests],
+                        horizontal_spacing=0.1)
+    for col, test in enumerate(tests, start=1):
+        c = curves[test]
+        x = _arr(c["strain"])
+        for curve in ("sigma_v", "sigma_dev"):
+            for trace in _band_traces(go, x, *_curve(c, curve), curve, show_legend=col == 1):
+                fig.add_trace(trace, row=1, col=col)
+            fig.add_trace(go.Scatter(x=x, y=_arr(model[test][curve]), mode="lines",
+                                     line={"color": _COLORS["model"], "width": 2,
+                                           "dash": "solid" if curve == "sigma_v" else "dash"},
+                                     name=f"model {_LABELS[curve]}", legendgroup=f"model {curve}",
+                                     showlegend=col == 1), row=1, col=col)
+        fig.update_xaxes(title_text=_LABELS[c["strain_name"]], row=1, col=col)
+        fig.update_yaxes(title_text="stress [N/m]", row=1, col=col)
+    fig.update_layout(title="Model with the identified parameters vs simulation", height=450)
+    return fig
+
+
+def _fmt(x, digits: int = 5) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{x:.{digits}g}"
+
+
+def _parameter_table(results: dict) -> str:
+    fit = results.get("fit")
+    if fit is None:
+        error = results.get("fit_error") or {}
+        return (f"<p class='error'>The identification failed: {html.escape(str(error.get('error_type', '')))}: "
+                f"{html.escape(str(error.get('message', '')))}</p>")
+    units = results.get("parameter_units") or {}
+    rows = []
+    for name, est in fit["parameters"].items():
+        rows.append(f"<tr><td>{html.escape(name)}</td><td>{_fmt(est['value'])}</td><td>{_fmt(est['stderr'], 3)}</td>"
+                    f"<td>{html.escape(units.get(name, ''))}</td><td>{_fmt(est.get('quality'), 4)} "
+                    f"({html.escape(str(est.get('quality_measure', '')))})</td>"
+                    f"<td>{html.escape(_MEANING.get(name, ''))}</td></tr>")
+    diag = fit.get("diagnostics", {})
+    note = (f"Standard errors: {html.escape(str(diag.get('uncertainty')))} "
+            f"({diag.get('n_realizations_isotropic')} isotropic, {diag.get('n_realizations_shear')} pure shear "
+            f"realizations; {diag.get('bootstrap_failures', 0)} bootstrap resamples could not be fitted).")
+    return ("<table><thead><tr><th>parameter</th><th>value</th><th>std. error</th><th>unit</th>"
+            "<th>fit quality</th><th>meaning</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>"
+            f"<p class='note'>{note}</p>")
+
+
+def _error_table(results: dict) -> str:
+    errors = results.get("prediction_error")
+    if not errors:
+        return ""
+    rows = []
+    for test, err in errors.items():
+        if "message" in err:
+            rows.append(f"<tr><td>{html.escape(test)}</td><td colspan='3'>{html.escape(err['message'])}</td></tr>")
+        else:
+            rows.append(f"<tr><td>{html.escape(test)}</td><td>{_fmt(err.get('sigma_v'), 3)}</td>"
+                        f"<td>{_fmt(err.get('sigma_dev'), 3)}</td><td>{_fmt(err.get('stress_scale'), 4)}</td></tr>")
+    return ("<h2>Model prediction error</h2><p>RMS of model − simulated mean over the path, relative to the "
+            "stress scale (mean simulated σ_v).</p><table><thead><tr><th>test</th><th>σ_v</th><th>σ_dev</th>"
+            "<th>stress scale [N/m]</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>")
+
+
+def _failure_table(results: dict) -> str:
+    failures = results.get("failures") or []
+    if not failures:
+        return "<p>All realizations finished.</p>"
+    rows = "".join(
+        f"<tr><td>{f['index']}</td><td>{f['seed']}</td><td>{html.escape(f['test'])}</td>"
+        f"<td>{html.escape(f['stage'])}</td><td>{html.escape(f['error_type'])}</td>"
+        f"<td>{html.escape(f['message'])}</td></tr>" for f in failures)
+    return ("<p class='error'>Failed realizations (statistics use the others):</p><table><thead><tr>"
+            "<th>realization</th><th>seed</th><th>test</th><th>stage</th><th>error</th><th>message</th></tr>"
+            "</thead><tbody>" + rows + "</tbody></table>")
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222; }
+table { border-collapse: collapse; margin: 0.5em 0 1em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; font-size: 0.92em; }
+th { background: #f2f2f2; }
+.error { color: #a00; } .note { color: #555; font-size: 0.9em; }
+pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+"""
+
+
+def render_report(results: dict) -> str:
+    """The report page for a results dictionary (see the module docstring).
+
+    Parameters
+    ----------
+    results : dict
+        ``ExperimentResult.to_json()`` or the content of results.json.
+
+    Returns
+    -------
+    str
+        one self-contained HTML document (plotly.js inline, no external
+        scripts, styles or fonts).
+    """
+    import plotly.graph_objects as go
+    from plotly.offline import get_plotlyjs
+    from plotly.subplots import make_subplots
+
+    curves = results.get("curves") or {}
+    fit = results.get("fit")
+    model = results.get("model")
+    fit_options = (fit or {}).get("options") or (results.get("config") or {}).get("fit") or {}
+    figures = []
+    if curves.get("isotropic"):
+        figures.append(("Isotropic compression", _stress_figure(go, make_subplots, curves["isotropic"],
+                                                                "Isotropic compression")))
+    if curves.get("pure_shear"):
+        figures.append(("Pure shear", _stress_figure(go, make_subplots, curves["pure_shear"], "Pure shear")))
+    if curves.get("isotropic") or curves.get("pure_shear"):
+        figures.append(("Initial slopes", _zoom_figure(go, make_subplots, curves, fit, fit_options)))
+    if curves.get("pure_shear"):
+        figures.append(("Anisotropy", _anisotropy_figure(go, curves["pure_shear"], model)))
+    if model:
+        figures.append(("Model vs simulation", _model_figure(go, make_subplots, curves, model)))
+
+    blocks = []
+    for k, (heading, fig) in enumerate(figures):
+        fig.update_layout(template="plotly_white", margin={"t": 70, "l": 60, "r": 20, "b": 50})
+        div = fig.to_html(full_html=False, include_plotlyjs=False, div_id=f"figure-{k}",
+                          config={"displaylogo": False, "responsive": True})
+        blocks.append(f"<h2>{html.escape(heading)}</h2>{div}")
+
+    config = results.get("config") or {}
+    provenance = results.get("provenance") or {}
+    summary = {
+        "n_particles": config.get("n_particles"), "seed": config.get("seed"), "p0 [N/m]": config.get("p0"),
+        "isotropic": config.get("isotropic"), "pure_shear": config.get("pure_shear"),
+        "biaxdem_version": provenance.get("biaxdem_version"), "executor": provenance.get("executor"),
+        "wall_seconds": provenance.get("wall_seconds"),
+    }
+    title = "biaxdem: parameters of the Magnanimo-Luding model from DEM ensembles"
+    return "\n".join([
+        "<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
+        f"<title>{html.escape(title)}</title>", f"<style>{_CSS}</style>",
+        f"<script type='text/javascript'>{get_plotlyjs()}</script>", "</head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+        "<p>2D periodic biaxial box, frictionless disks; compression positive; stresses and moduli in N/m. "
+        "Curves: one realization (dotted), the ensemble mean (solid) and mean ± one standard deviation "
+        "(band).</p>",
+        "<h2>Identified parameters</h2>", _parameter_table(results), _error_table(results),
+        *blocks,
+        "<h2>Realizations</h2>", _failure_table(results),
+        "<h2>Run</h2>", f"<pre>{html.escape(json.dumps(summary, indent=1))}</pre>",
+        "</body></html>",
+    ])
+
+
+def write_report(results: dict, path) -> Path:
+    """Write ``render_report(results)`` to ``path`` (UTF-8) and return the path."""
+    path = Path(path)
+    path.write_text(render_report(results), encoding="utf-8")
+    return path

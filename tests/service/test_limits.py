@@ -1,0 +1,141 @@
+"""Limits with clear answers: 422 naming the field, 429, 413, 401, loopback-only writes."""
+from __future__ import annotations
+
+import pytest
+from pydantic import ValidationError
+
+from service.__main__ import main as serve_main
+from service.settings import Settings
+from svc_helpers import tiny
+
+
+@pytest.fixture
+def idle(make_client):
+    """A client whose dispatcher is off: submitted runs stay queued."""
+    return make_client(dispatch=False)
+
+
+def _locs(response) -> list[list]:
+    assert response.status_code == 422, response.text
+    return [err["loc"] for err in response.json()["detail"]]
+
+
+@pytest.mark.parametrize("changes, loc", [
+    ({"n_particles": "many"}, ["body", "config", "n_particles"]),
+    ({"n_particles": 1}, ["body", "config", "n_particles"]),
+    ({"seed": -1}, ["body", "config", "seed"]),
+    ({"kind": "triaxial"}, ["body", "config", "kind"]),
+    ({"colour": "red"}, ["body", "config", "colour"]),
+    ({"material": {"k": -5}}, ["body", "config", "material", "k"]),
+    # model validators report at the model; the service points at the field they name
+    ({"material": {"r_min": 0.01, "r_max": 0.005}}, ["body", "config", "material", "r_min"]),
+    ({"numerics": {"dt": 1.0}}, ["body", "config", "numerics", "dt"]),
+    ({"isotropic": {"test": "pure_shear"}}, ["body", "config", "isotropic", "test"]),
+])
+def test_bad_field_is_422_naming_it(idle, changes, loc):
+    assert loc in _locs(idle.post("/api/runs", json={"config": tiny(**changes)}))
+
+
+def test_unknown_top_level_field_and_bad_json(idle):
+    assert ["body", "priority"] in _locs(idle.post("/api/runs", json={"config": tiny(), "priority": 1}))
+    r = idle.post("/api/runs", content=b"{not json", headers={"content-type": "application/json"})
+    assert r.status_code == 422
+
+
+@pytest.mark.parametrize("changes, loc, limit", [
+    ({"n_particles": 500}, ["body", "config", "n_particles"], 150),
+    ({"shear_realizations": 9}, ["body", "config", "shear_realizations"], 4),
+    ({"iso_realizations": 9}, ["body", "config", "iso_realizations"], 4),
+    ({"pure_shear": {"test": "pure_shear", "duration": 1000.0}}, ["body", "config", "pure_shear", "duration"],
+     5_000_000),
+    ({"numerics": {"dt_divisor": 2_000}}, ["body", "config", "numerics", "dt_divisor"], 5_000_000),
+])
+def test_run_beyond_the_caps_is_422(idle, changes, loc, limit):
+    r = idle.post("/api/runs", json={"config": tiny(**changes)})
+    assert _locs(r) == [loc]
+    err = r.json()["detail"][0]
+    assert err["type"] == "cap_exceeded" and err["ctx"]["limit"] == limit and "cap" in err["msg"]
+    assert idle.get("/api/runs").json()["total"] == 0
+
+
+def test_caps_count_only_the_tests_that_run(idle):
+    # 9 shear realizations exceed the cap, but an isotropic run does not shear
+    r = idle.post("/api/runs", json={"config": tiny(kind="isotropic", shear_realizations=9)})
+    assert r.status_code == 202
+
+
+def test_full_queue_is_429(idle):
+    for _ in range(5):
+        assert idle.post("/api/runs", json={"config": tiny()}).status_code == 202
+    r = idle.post("/api/runs", json={"config": tiny()})
+    assert r.status_code == 429 and "queue is full" in r.json()["detail"]
+    assert int(r.headers["retry-after"]) > 0
+    first = idle.get("/api/runs", params={"limit": 1}).json()["items"][0]["id"]
+    idle.post(f"/api/runs/{first}/cancel")  # a cancelled run leaves the queue
+    assert idle.post("/api/runs", json={"config": tiny()}).status_code == 202
+
+
+def test_oversized_body_is_413(idle):
+    body = {"name": "x" * 100, "config": tiny(), "padding": "y" * 20_000}
+    r = idle.post("/api/runs", json=body)
+    assert r.status_code == 413 and "16384" in r.json()["detail"]
+
+
+def test_oversized_streamed_body_is_413(idle):
+    # chunked transfer: no Content-Length to check, the streamed size counts
+    def chunks():
+        for _ in range(20):
+            yield b" " * 1024
+
+    r = idle.post("/api/runs", content=chunks(), headers={"content-type": "application/json"})
+    assert r.status_code == 413
+    assert idle.get("/api/runs").json()["total"] == 0
+
+
+def test_small_streamed_body_is_accepted(idle):
+    import json
+
+    data = json.dumps({"config": tiny()}).encode()
+    r = idle.post("/api/runs", content=iter([data[:10], data[10:]]), headers={"content-type": "application/json"})
+    assert r.status_code == 202, r.text
+
+
+def test_writes_need_the_token_off_loopback(make_client):
+    client = make_client(dispatch=False, host="0.0.0.0", token="s3cret")
+    body = {"config": tiny()}
+    assert client.post("/api/runs", json=body).status_code == 401
+    r = client.post("/api/runs", json=body, headers={"Authorization": "Bearer wrong"})
+    assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+    ok = client.post("/api/runs", json=body, headers={"Authorization": "Bearer s3cret"})
+    assert ok.status_code == 202
+    run_id = ok.json()["id"]
+    assert client.get(f"/api/runs/{run_id}").status_code == 200  # reads stay open
+    assert client.post(f"/api/runs/{run_id}/cancel").status_code == 401
+    assert client.post(f"/api/runs/{run_id}/cancel", headers={"Authorization": "Bearer s3cret"}).status_code == 200
+    assert client.get("/api/limits").json()["writes_need_token"] is True
+
+
+def test_no_token_off_loopback_refuses_to_start(tmp_path, monkeypatch, capsys):
+    with pytest.raises(ValidationError, match="BIAXDEM_TOKEN"):
+        Settings(data_dir=tmp_path, host="0.0.0.0")
+    monkeypatch.delenv("BIAXDEM_TOKEN", raising=False)
+    assert serve_main(["--host", "0.0.0.0", "--data-dir", str(tmp_path)]) == 2
+    assert "BIAXDEM_TOKEN" in capsys.readouterr().err
+    assert Settings(data_dir=tmp_path).host == "127.0.0.1"
+
+
+def test_settings_from_environment(tmp_path):
+    env = {"BIAXDEM_DATA_DIR": str(tmp_path), "BIAXDEM_MAX_PARTICLES": "77", "BIAXDEM_DISPATCH": "false",
+           "BIAXDEM_TOKEN": "tok-9f3"}
+    settings = Settings.from_env(env, max_queued_runs=3)
+    assert (settings.max_particles, settings.dispatch, settings.max_queued_runs) == (77, False, 3)
+    assert settings.token_value == "tok-9f3" and "tok-9f3" not in repr(settings)
+
+
+def test_zero_division_in_material_check_is_422_not_500(idle):
+    # found by the schema fuzz: r_min = 5e-324 made the reduced mass underflow to 0
+    # inside Material's overdamping check (a ZeroDivisionError, which pydantic
+    # does not turn into a validation error): now a bounded field
+    r = idle.post("/api/runs", json={"config": tiny(material={"r_min": 5e-324})})
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"][:4] == ["body", "config", "material", "r_min"]

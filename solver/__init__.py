@@ -27,15 +27,27 @@ _EXPORTS = {
     "load_packing": "state",
     "prepare": "protocols",
     "run_test": "protocols",
-    "run_path": "protocols",
+    "tile": "protocols",
     "CURVE_NAMES": "measure",
     "measure": "measure",
     "Simulation": "simulation",
     # model and fitting
     "ModelParameters": "model",
     "integrate": "model",
+    "anisotropy_closed_form": "model",
     "identify": "fit",
     "FitOptions": "fit",
+    "FitError": "fit",
+    "FitResult": "fit",
+    "IsotropicData": "fit",
+    "PureShearData": "fit",
+    "predict": "fit",
+    "prediction_error": "fit",
+    # ensembles and the experiment
+    "ExperimentConfig": "ensemble",
+    "run_experiment": "ensemble",
+    "reproduce": "experiment",
+    "write_vtk": "export",
 }
 
 

@@ -190,9 +190,9 @@ def _parser() -> argparse.ArgumentParser:
 
     px = sub.add_parser("reproduce", help="the paper's whole experiment, with report")
     px.add_argument("--out", type=Path, required=True)
-    px.add_argument("--particles", type=int, default=1000)
-    px.add_argument("--iso-realizations", type=int, default=10)
-    px.add_argument("--shear-realizations", type=int, default=100)
+    px.add_argument("--particles", type=int, default=None, help="disks per realization (default 1000; --quick 500)")
+    px.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
+    px.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
     px.add_argument("--workers", type=int, default=None)
     px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     px.add_argument("--quick", action="store_true", help="small version (about two minutes)")

@@ -27,7 +27,7 @@ import numpy as np
 
 from .config import TestConfig
 from .ensemble import TEST_NAMES, ExperimentConfig, ExperimentResult, run_experiment
-from .fit import PARAMETER_NAMES, FitError, FitOptions
+from .fit import PARAMETER_NAMES, FitError
 
 __all__ = [
     "reproduce",
@@ -54,16 +54,13 @@ FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100}
 #: 20-30 s end to end on the project's 2-core machine, 2 worker processes).  500 disks, 2 + 8 realizations, each
 #: test at twice the default rate (isotropic eps_v to 0.01 in 0.5 s, pure shear
 #: gamma to 0.1 in 2.5 s: peak inertial number 3.2e-4, still quasi-static).
-#: With 8 small realizations the mean s = sigma_dev/sigma_v still fluctuates by
-#: ~10-20% on the plateau, so the plateau tolerance of the fit is loosened to
-#: 50% (the default 5% is meant for the paper's 100 realizations).
+#: The default fit options apply.
 QUICK = {
     "particles": 500,
     "iso_realizations": 2,
     "shear_realizations": 8,
     "iso_duration": 0.5,
     "shear_duration": 2.5,
-    "plateau_tolerance": 0.5,
 }
 
 
@@ -74,15 +71,8 @@ def experiment_config(particles: Optional[int] = None, iso_realizations: Optiona
 
     Arguments left as None take the paper's values (1000 disks, 10 isotropic
     and 100 pure shear realizations, the default quasi-static tests and fit
-    options), or with ``quick`` those of ``QUICK``.  With ``quick``, an
-    argument equal to the full-size default (1000, 10, 100) also counts as not
-    given, so that a command line whose options default to the full sizes
-    still gets the quick sizes from ``--quick`` alone.
+    options), or with ``quick`` those of ``QUICK``.
     """
-    if quick:
-        particles = None if particles == FULL["particles"] else particles
-        iso_realizations = None if iso_realizations == FULL["iso_realizations"] else iso_realizations
-        shear_realizations = None if shear_realizations == FULL["shear_realizations"] else shear_realizations
     if not quick:
         return ExperimentConfig(
             kind="identification", seed=seed,
@@ -96,7 +86,6 @@ def experiment_config(particles: Optional[int] = None, iso_realizations: Optiona
         shear_realizations=QUICK["shear_realizations"] if shear_realizations is None else shear_realizations,
         isotropic=TestConfig(test="isotropic", duration=QUICK["iso_duration"]),
         pure_shear=TestConfig(test="pure_shear", duration=QUICK["shear_duration"]),
-        fit=FitOptions(plateau_tolerance=QUICK["plateau_tolerance"]),
     )
 
 

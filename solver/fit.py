@@ -95,8 +95,9 @@ class FitOptions(BaseModel):
     )
     plateau_tolerance: float = Field(
         0.05, gt=0,
-        description="largest relative change of s = sigma_dev/sigma_v across the plateau window (from a "
-                    "linear trend) accepted as saturated; beyond it the fit fails asking for more strain",
+        description="largest relative growth of s = sigma_dev/sigma_v across the plateau window (from a "
+                    "linear trend) accepted as saturated; beyond it the fit fails asking for more strain. "
+                    "A decrease (softening after a peak of s) counts as saturated",
     )
     shear_method: Literal["model", "paper"] = Field(
         "model",
@@ -437,7 +438,9 @@ def _fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, op
         raise FitError(f"pure shear: the plateau stress ratio s = {s_plateau:.6g} is not positive; gamma > 0 "
                        "(compression of x) must give sigma_dev > 0")
     trend = _fit_line(g[plateau], s[plateau])
-    change = abs(trend.slope) * (g[plateau[-1]] - g[plateau[0]]) / s_plateau
+    change = trend.slope * (g[plateau[-1]] - g[plateau[0]]) / s_plateau
+    # only growth means "not saturated": frictionless packings pass a peak of s
+    # and soften slightly towards the critical state, which is saturation
     if change > options.plateau_tolerance:
         raise FitError(f"pure shear has not saturated: s = sigma_dev/sigma_v changes by {100 * change:.3g}% "
                        f"across the plateau window (plateau_tolerance {100 * options.plateau_tolerance:.3g}%); "

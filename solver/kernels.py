@@ -7,7 +7,6 @@ status bits into exceptions (``solver.errors.raise_for_status``).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

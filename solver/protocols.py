@@ -14,7 +14,7 @@ from . import __version__
 from .config import Material, PrepareConfig, TestConfig
 from .errors import Cancelled, SimulationError
 from .kernels import BoxControl, Kernel, contact_sums
-from .simulation import Curves, Simulation
+from .simulation import Simulation
 from .state import B_LXDOT, B_LYDOT, Packing, State
 
 __all__ = ["random_gas", "prepare", "run_test", "tile"]

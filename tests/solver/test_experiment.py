@@ -142,12 +142,12 @@ def test_report_is_self_contained(reproduced):
 def test_quick_and_default_configs():
     full = experiment_config()
     assert (full.n_particles, full.iso_realizations, full.shear_realizations) == (1000, 10, 100)
-    assert full.fit == FitOptions() and full.pure_shear == TestConfig(test="pure_shear")
+    assert full.fit == FitOptions() and full.pure_shear == ExperimentConfig().pure_shear
     quick = experiment_config(quick=True)
     assert (quick.n_particles, quick.iso_realizations, quick.shear_realizations) == (
         QUICK["particles"], QUICK["iso_realizations"], QUICK["shear_realizations"])
     assert experiment_config(particles=300, quick=True).n_particles == 300
-    # a command line passing the full-size defaults explicitly still gets the quick sizes
-    assert experiment_config(particles=1000, iso_realizations=10, shear_realizations=100, quick=True) == quick
+    # explicit sizes win over --quick's, even when they equal the full-size defaults
+    assert experiment_config(particles=1000, quick=True).n_particles == 1000
     with pytest.raises(ValueError):
         reproduce("/nonexistent/never", config=miniature().model_copy(update={"kind": "isotropic"}))

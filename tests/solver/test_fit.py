@@ -197,6 +197,21 @@ def test_unsaturated_shear_fails_asking_for_more_strain():
         identify(iso, shear)
 
 
+def test_softening_after_a_peak_counts_as_saturated():
+    """Frictionless packings pass a peak of s = sigma_dev/sigma_v and soften
+    by ~10 % towards the critical state (seen in the default 1000-disk
+    ensembles): saturation, not a reason to fail.  The identified s_max lies
+    between the softened end value and the peak."""
+    p = true_params()
+    eps_v, iso, gamma, shear = model_curves(p)
+    soften = 1.0 - 0.12 * np.clip((gamma - 0.07) / 0.08, 0.0, 1.0)  # -12 % by gamma = 0.15
+    sd = shear["sigma_dev"] * soften
+    result = identify(IsotropicData(eps_v, iso["sigma_v"], iso["sigma_dev"]),
+                      PureShearData(gamma, shear["sigma_v"], sd, shear["A"] / (2.0 * p.B)))
+    s = sd / shear["sigma_v"]
+    assert 0.8 * s[-1] <= result.s_max.value <= 1.05 * s.max()
+
+
 def test_unsaturated_anisotropy_fails_asking_for_more_strain():
     iso, shear = datasets(true_params(beta_a=10.0))  # beta_a gamma_max = 1.5 < 3
     with pytest.raises(FitError, match="anisotropy has not saturated.*raise the shear strain"):

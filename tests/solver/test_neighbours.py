@@ -1,14 +1,13 @@
 """Neighbour search against an O(n^2) brute-force oracle (freud-style
 exhaustive tests), including boxes only 2-3 cutoffs wide and particles on
 edges and corners, and validity of the Verlet list during deformation."""
-import math
 
 import numpy as np
 import pytest
 
 from solver.config import Material, Numerics, TestConfig, StrainLeg
 from solver.errors import SimulationError
-from solver.kernels import BoxControl, Kernel, brute_force_pairs, contact_sums
+from solver.kernels import Kernel, brute_force_pairs, contact_sums
 from solver.simulation import Simulation
 from solver.state import State
 

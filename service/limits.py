@@ -64,6 +64,14 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
             errors.append(_cap((test, "n_records"), tc.n_records, settings.max_records,
                                f"{test}.n_records = {tc.n_records} is above this service's cap of "
                                f"{settings.max_records}"))
+    snapshot_tests = [test for test in config.tests if getattr(config, test).snapshots]
+    snapshots = sum(getattr(config, test).snapshots for test in snapshot_tests)
+    if config.n_particles * snapshots > settings.max_snapshot_particles:
+        test = max(snapshot_tests, key=lambda name: getattr(config, name).snapshots)
+        errors.append(_cap((test, "snapshots"), getattr(config, test).snapshots, settings.max_snapshot_particles,
+                           f"{config.n_particles} particles x {snapshots} snapshots is above this service's cap "
+                           f"of {settings.max_snapshot_particles} stored particle snapshots; record fewer "
+                           "snapshots"))
     if not errors and work > settings.max_particle_steps:
         errors.append(_cap(("n_particles",), config.n_particles, settings.max_particle_steps,
                            f"the run needs {work:.3g} particle-steps (particles x realizations x steps, summed "

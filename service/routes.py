@@ -4,13 +4,14 @@ from __future__ import annotations
 import json
 from typing import Annotated, Optional
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, status
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Response, status
 from fastapi.responses import JSONResponse
 
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .limits import cap_errors
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
-                      RunStatus, run_out)
+                      RunStatus, SnapshotList, SnapshotOut, run_out)
+from .snapshots import FILE as SNAPSHOTS_FILE, public_entry, read_index, read_snapshot
 from .store import QueueFull
 
 __all__ = ["router", "health"]
@@ -29,14 +30,18 @@ def _run_or_404(store, run_id: str) -> dict:
     return row
 
 
-def _result_bytes(request: Request, store, run_id: str, part: str) -> bytes:
+def _result_path(request: Request, store, run_id: str, part: str, name: Optional[str] = None):
     row = _run_or_404(store, run_id)
     if row["status"] != "succeeded":
         raise HTTPException(status.HTTP_409_CONFLICT, detail={
             "status": row["status"],
             "msg": f"run {run_id} is {row['status']}: its {part} exist once it has succeeded",
         })
-    path = request.app.state.settings.runs_dir / run_id / f"{part}.json"
+    return request.app.state.settings.runs_dir / run_id / (name or f"{part}.json")
+
+
+def _result_bytes(request: Request, store, run_id: str, part: str) -> bytes:
+    path = _result_path(request, store, run_id, part)
     try:
         return path.read_bytes()
     except FileNotFoundError:
@@ -128,6 +133,26 @@ def get_model(run_id: str, request: Request, store: StoreDep) -> Response:
     return _with_run_id(run_id, _result_bytes(request, store, run_id, "model"))
 
 
+@router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+def list_snapshots(run_id: str, request: Request, store: StoreDep) -> SnapshotList:
+    """Packing snapshots of realization 0: test, record, strain, counts and stress of each."""
+    entries = read_index(_result_path(request, store, run_id, "snapshots", SNAPSHOTS_FILE)) or []
+    return SnapshotList(run_id=run_id, snapshots=[public_entry(entry) for entry in entries])
+
+
+@router.get("/runs/{run_id}/snapshots/{k}", response_model=SnapshotOut,
+            responses={404: {"description": "no run with this id, or no snapshot k"}, 409: _NOT_DONE})
+def get_snapshot(run_id: str, k: Annotated[int, Path(ge=0, le=10_000)], request: Request,
+                 store: StoreDep) -> Response:
+    """Snapshot k: box, stress, particles (positions, radii, rattlers) and contacts (branch, force)."""
+    path = _result_path(request, store, run_id, "snapshots", SNAPSHOTS_FILE)
+    entries = read_index(path) or []
+    if k >= len(entries):
+        have = f"k = 0..{len(entries) - 1}" if entries else "it has none"
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"run {run_id} has no snapshot {k} ({have})")
+    return _with_run_id(run_id, read_snapshot(path, entries[k]))
+
+
 @router.get("/defaults", tags=["experiment"])
 def get_defaults() -> dict:
     """The default experiment (ExperimentConfig with every field at its default)."""
@@ -143,6 +168,7 @@ def get_limits(settings: SettingsDep) -> dict:
         "max_stage_steps": settings.max_stage_steps,
         "max_particle_steps": settings.max_particle_steps,
         "max_records": settings.max_records,
+        "max_snapshot_particles": settings.max_snapshot_particles,
         "max_queued_runs": settings.max_queued_runs,
         "max_body_bytes": settings.max_body_bytes,
         "writes_need_token": settings.writes_need_token,

@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from solver.ensemble import ExperimentConfig
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunError", "RunPage", "CurvesOut", "FitOut", "ModelOut",
-           "Health", "Readiness", "RunStatus", "run_out"]
+           "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health", "Readiness", "RunStatus", "run_out"]
 
 RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
@@ -93,6 +93,69 @@ class ModelOut(BaseModel):
     model: Optional[dict[str, Optional[dict[str, Any]]]] = None
 
 
+TestName = Literal["isotropic", "pure_shear"]
+StrainName = Literal["eps_v", "gamma"]
+
+
+class SnapshotInfo(BaseModel):
+    """One packing snapshot of realization 0, without its arrays."""
+
+    index: int = Field(..., ge=0, description="k of /api/runs/{id}/snapshots/{k}: over the tests, then in record order")
+    test: TestName
+    realization: int = Field(..., ge=0, description="the realization it was taken from (0)")
+    record: int = Field(..., ge=0, description="index into that realization's curves (the run's 'single' curves)")
+    strain_name: StrainName = Field(..., description="the test's strain: eps_v (isotropic) or gamma (pure shear)")
+    strain: Optional[float] = Field(..., description="the value of strain_name at the snapshot")
+    time: float = Field(..., description="time since the start of the test [s]")
+    n_particles: int = Field(..., ge=0)
+    n_contacts: int = Field(..., ge=0)
+    sigma_v: Optional[float] = Field(..., description="(sigma_xx + sigma_yy)/2 [N/m]")
+    sigma_dev: Optional[float] = Field(..., description="(sigma_xx - sigma_yy)/2 [N/m]")
+
+
+class SnapshotList(BaseModel):
+    """The run's snapshots (empty for a run without any)."""
+
+    run_id: str
+    snapshots: list[SnapshotInfo]
+
+
+class SnapshotOut(BaseModel):
+    """One packing snapshot (``solver.measure.measure_with_snapshot``): the box,
+    the stress, every particle and every contact.  Per-particle arrays have n
+    entries in particle id order, per-contact arrays m entries; the contacts
+    sum exactly to the recorded stress: sigma_ab = (1/(Lx Ly)) sum_c force n_a
+    branch_b with n = branch/|branch|."""
+
+    run_id: str
+    index: int = Field(..., ge=0)
+    test: TestName
+    realization: int = Field(0, ge=0)
+    record: int = Field(..., ge=0)
+    strain_name: StrainName
+    strain: Optional[float] = None
+    time: float = Field(..., description="[s]")
+    Lx: float = Field(..., description="box width [m]")
+    Ly: float = Field(..., description="box height [m]")
+    eps_v: Optional[float] = None
+    gamma: Optional[float] = None
+    sigma_xx: Optional[float] = Field(None, description="[N/m]")
+    sigma_yy: Optional[float] = Field(None, description="[N/m]")
+    sigma_xy: Optional[float] = Field(None, description="[N/m]")
+    pos: list[list[float]] = Field(..., description="(n, 2) positions wrapped into [0, Lx) x [0, Ly) [m]")
+    radius: list[float] = Field(..., description="(n,) [m]")
+    contacts_per_particle: list[int] = Field(..., description="(n,)")
+    rattler: list[bool] = Field(..., description="(n,) not in the non-rattler backbone (fewer than 3 contacts, iteratively)")
+    pressure: list[Optional[float]] = Field(..., description="(n,) particle pressure [N/m]")
+    contact_i: list[int] = Field(..., description="(m,) particle id i of each contact")
+    contact_j: list[int] = Field(..., description="(m,) particle id j")
+    branch: list[list[float]] = Field(
+        ..., description="(m, 2) x_i - x_j across the periodic image in contact [m]: the segment from x_i to "
+                         "x_i - branch, and its image from x_j to x_j + branch")
+    overlap: list[float] = Field(..., description="(m,) [m]")
+    force: list[float] = Field(..., description="(m,) normal force, positive repulsive [N]")
+
+
 class Health(BaseModel):
     status: Literal["ok"] = "ok"
 
@@ -123,5 +186,5 @@ def run_out(row: dict, base: str = "/api/runs") -> Run:
         finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
         config=row["config"],
         links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
-               "model": f"{url}/model"},
+               "model": f"{url}/model", "snapshots": f"{url}/snapshots"},
     )

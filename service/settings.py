@@ -59,6 +59,11 @@ class Settings(BaseModel):
         1e12, gt=0,
         description="cap on the whole run: n_particles x sum over its tests of realizations x test steps")
     max_records: int = Field(10_000, ge=1, description="cap on n_records of each test")
+    max_snapshot_particles: int = Field(
+        400_000, ge=0,
+        description="cap on the stored snapshots of a run: n_particles x the snapshots of its tests (about 300 "
+                    "bytes each as JSON at 2.2 contacts per disk; the default, 20 000 disks x the default 16 "
+                    "snapshots, is about 120 MB)")
     max_queued_runs: int = Field(100, ge=1, description="queued runs beyond which POST /api/runs answers 429")
     max_body_bytes: int = Field(65_536, ge=1024, description="largest accepted request body; beyond: 413")
 

@@ -5,8 +5,11 @@ state shared with the server but the two synchronisation objects).  It never
 touches the store; it reports progress through a shared double, polls a
 cancel event, and leaves exactly one outcome on disk:
 
-* success: ``curves.json``, ``fit.json``, ``model.json`` and, written last,
-  ``summary.json`` (its presence marks a complete result);
+* success: ``curves.json``, ``fit.json``, ``model.json``,
+  ``snapshots.ndjson`` (realization 0's packing snapshots, the run's largest
+  part: about 0.3 MB per 1000-disk snapshot; an index line, then one line per
+  snapshot, see ``service.snapshots``) and, written last, ``summary.json``
+  (its presence marks a complete result);
 * failure or cancellation: ``error.json`` with the exception type and message.
 
 Every file is written to a temporary name, flushed to disk and renamed over
@@ -30,11 +33,11 @@ import traceback
 from pathlib import Path
 from typing import Any, Optional
 
-__all__ = ["RESULT_PARTS", "SUMMARY", "ERROR", "run_child", "write_json_atomic", "clear_outcome",
-           "split_result", "json_safe"]
+__all__ = ["RESULT_PARTS", "SUMMARY", "ERROR", "run_child", "write_json_atomic", "write_bytes_atomic",
+           "clear_outcome", "split_result", "part_file", "encode_part", "json_safe"]
 
-#: Result files (``<part>.json``), in write order; ``summary`` last marks completion.
-RESULT_PARTS = ("curves", "fit", "model", "summary")
+#: Result parts, in write order (files: ``part_file``); ``summary`` last marks completion.
+RESULT_PARTS = ("curves", "fit", "model", "snapshots", "summary")
 SUMMARY = "summary.json"
 ERROR = "error.json"
 
@@ -52,11 +55,31 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
+def part_file(part: str) -> str:
+    """The file name of a result part: ``<part>.json``, the snapshots apart."""
+    from .snapshots import FILE
+
+    return FILE if part == "snapshots" else f"{part}.json"
+
+
+def encode_part(part: str, value: dict) -> bytes:
+    """The stored bytes of a part of ``split_result``."""
+    if part == "snapshots":
+        from .snapshots import encode_snapshots
+
+        return encode_snapshots(value.get("snapshots"))
+    return json.dumps(value, allow_nan=False, separators=(",", ":")).encode()
+
+
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write ``obj`` as JSON to ``path`` through a temporary file and ``os.replace``."""
+    write_bytes_atomic(path, json.dumps(obj, allow_nan=False, separators=(",", ":")).encode())
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and ``os.replace``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    data = json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()
     with open(tmp, "wb") as f:
         f.write(data)
         f.flush()
@@ -69,7 +92,7 @@ def clear_outcome(run_dir: Path) -> None:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         return
-    outcome = {ERROR} | {f"{part}.json" for part in RESULT_PARTS}
+    outcome = {ERROR} | {part_file(part) for part in RESULT_PARTS}
     for path in run_dir.iterdir():
         if path.name in outcome or path.name.endswith(".tmp"):
             path.unlink(missing_ok=True)
@@ -82,6 +105,7 @@ def split_result(doc: dict) -> dict[str, dict]:
         "curves": ("curves", "failures"),
         "fit": ("fit", "fit_error", "prediction_error"),
         "model": ("model",),
+        "snapshots": ("snapshots",),
         "summary": ("config", "failures", "prediction_error", "provenance"),
     }
     return {part: {key: doc.get(key) for key in keys} for part, keys in parts.items()}
@@ -124,7 +148,7 @@ def run_child(run_id: str, config_json: str, run_dir: str, progress_value, cance
                                 progress=progress, cancel=cancel)
         parts = split_result(json_safe(result.to_json()))
         for part in RESULT_PARTS:
-            write_json_atomic(run_dir / f"{part}.json", parts[part])
+            write_bytes_atomic(run_dir / part_file(part), encode_part(part, parts[part]))
     except BaseException as exc:  # noqa: BLE001 - every failure is recorded as data
         write_json_atomic(run_dir / ERROR, {
             "type": type(exc).__name__,

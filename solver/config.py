@@ -163,9 +163,9 @@ class StrainLeg(_Frozen):
 
 TestName = Literal["isotropic", "pure_shear"]
 
-#: Snapshot bound: a snapshot costs about 40 bytes per particle plus 60 per
-#: contact (~0.2 MB for 1000 disks as JSON), so at most 0.2 * 50 = 10 MB per
-#: 1000-disk realization.
+#: Snapshot bound: a snapshot costs about 90 bytes per particle plus 95 per
+#: contact as JSON at full precision (measured: ~0.3 MB for 1000 disks), so at
+#: most 50 * 0.3 = 15 MB per 1000-disk realization.
 MAX_SNAPSHOTS = 50
 
 #: Quasi-static defaults.  Inertial number I = gamma_dot d_mean sqrt(rho/p):

@@ -35,6 +35,18 @@ An executor runs ``run_realization(task, hooks)`` calls and returns futures
 Every realization is reported: one that raises becomes a ``Failure`` (index,
 seed, test, stage, error type, message) and the statistics use the others; if
 every realization of a test fails, ``run_experiment`` raises.
+
+Snapshots
+---------
+Only realization 0 records packing snapshots (``TestConfig.snapshots`` of
+each test; ``make_tasks`` sets it to 0 for the other realizations, which then
+do not pay for them either), so a result holds at most
+``isotropic.snapshots + pure_shear.snapshots`` of them whatever the number of
+realizations.  As JSON (full float precision, what the service stores) a
+snapshot costs about 90 bytes per particle plus 95 per contact, about 0.3 MB
+for 1000 disks at p0 = 100 N/m (2.2 contacts per disk); the default 5 + 11 = 16
+snapshots are about 5 MB per 1000-disk run (gzip on the wire: about 45%).  If
+realization 0 fails a test, that test has no snapshots.
 """
 from __future__ import annotations
 
@@ -80,6 +92,10 @@ TEST_NAMES = ("isotropic", "pure_shear")
 #: The strain each test is plotted and fitted against (METHOD.md section 5).
 STRAIN_NAMES = {"isotropic": "eps_v", "pure_shear": "gamma"}
 
+#: Snapshots of realization 0 in the default experiment (module docstring:
+#: about 0.3 MB each for 1000 disks, 5 MB for the 16).
+DEFAULT_SNAPSHOTS = {"isotropic": 5, "pure_shear": 11}
+
 #: Cost of a preparation in seconds of simulated test time, for the progress
 #: fraction only (measured: 1000 disks prepare in about the wall time of 0.5 s
 #: of a strain-controlled test).
@@ -121,12 +137,14 @@ class ExperimentConfig(BaseModel):
     material: Material = Field(default_factory=Material, description="particles and contact law (Table 1)")
     numerics: Numerics = Field(default_factory=Numerics, description="time step and neighbour search")
     isotropic: TestConfig = Field(
-        default_factory=lambda: TestConfig(test="isotropic"),
-        description="the isotropic compression test (test must be 'isotropic'); default eps_v to 0.01 in 1 s",
+        default_factory=lambda: TestConfig(test="isotropic", snapshots=DEFAULT_SNAPSHOTS["isotropic"]),
+        description="the isotropic compression test (test must be 'isotropic'); default eps_v to 0.01 in 1 s, "
+                    "5 snapshots of realization 0",
     )
     pure_shear: TestConfig = Field(
-        default_factory=lambda: TestConfig(test="pure_shear"),
-        description="the pure shear test (test must be 'pure_shear'); default gamma to 0.1 in 5 s",
+        default_factory=lambda: TestConfig(test="pure_shear", snapshots=DEFAULT_SNAPSHOTS["pure_shear"]),
+        description="the pure shear test (test must be 'pure_shear'); default gamma to 0.1 in 5 s, "
+                    "11 snapshots of realization 0",
     )
     fit: FitOptions = Field(default_factory=FitOptions, description="identification windows and choices")
 
@@ -200,16 +218,22 @@ class RealizationTask:
         return _PREPARE_COST + sum(_test_duration(test) for _, test in self.tests)
 
 
+def _without_snapshots(test: TestConfig) -> TestConfig:
+    return test if not test.snapshots else test.model_copy(update={"snapshots": 0})
+
+
 def _test_duration(test: TestConfig) -> float:
     return float(sum(leg.duration for leg in test.resolved_legs()))
 
 
 def make_tasks(config: ExperimentConfig) -> list[RealizationTask]:
-    """The realizations of an experiment, in order (module docstring: seeds)."""
+    """The realizations of an experiment, in order (module docstring: seeds;
+    only realization 0 keeps the tests' snapshots)."""
     seeds = realization_seeds(config.seed, config.n_realizations)
     tasks = []
     for r, seed in enumerate(seeds):
-        tests = tuple((name, getattr(config, name)) for name in config.tests if r < config.realizations(name))
+        tests = tuple((name, _without_snapshots(getattr(config, name)) if r else getattr(config, name))
+                      for name in config.tests if r < config.realizations(name))
         tasks.append(RealizationTask(index=r, prepare=config.prepare_config(seed), tests=tests))
     return tasks
 
@@ -233,11 +257,13 @@ class Failure:
 @dataclass
 class RealizationResult:
     """What one realization returns: curves of the tests that finished,
-    failures of those that did not, and the packing's diagnostics."""
+    their snapshots (realization 0 only, ``solver.measure.measure_with_snapshot``
+    dicts), failures of those that did not, and the packing's diagnostics."""
 
     index: int
     seed: int
     curves: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    snapshots: dict[str, list[dict]] = field(default_factory=dict)
     failures: list[Failure] = field(default_factory=list)
     packing: Optional[dict] = None
     wall_seconds: float = 0.0
@@ -288,7 +314,11 @@ def run_realization(task: RealizationTask, hooks: Optional[_Hooks] = None) -> Re
             hooks.report(task.index, (base + fraction * duration) / task.cost)
 
         try:
-            result.curves[name] = run_test(packing, test, progress=progress, cancel=hooks.cancelled)
+            curves, snapshots = run_test(packing, test, progress=progress, cancel=hooks.cancelled,
+                                         return_snapshots=True)
+            result.curves[name] = curves
+            if snapshots:
+                result.snapshots[name] = snapshots
         except Cancelled:
             raise
         except Exception as exc:
@@ -758,6 +788,8 @@ class ExperimentResult:
     model: Optional[dict[str, dict[str, np.ndarray]]] = None
     prediction_error: Optional[dict[str, dict]] = None
     provenance: dict = field(default_factory=dict)
+    #: per test, the snapshots of realization 0 (module docstring: snapshots)
+    snapshots: dict[str, list[dict]] = field(default_factory=dict)
 
     def to_json(self, include_realizations: bool = False) -> dict:
         """Plain JSON-safe dict (lists, not arrays; non-finite numbers as None).
@@ -767,8 +799,12 @@ class ExperimentResult:
         (``FitResult.to_dict()`` or None), fit_error, model (per test: the
         strain path and sigma_v, sigma_dev, A, S of the identified model, and
         for pure shear the eq. 21 fit A_over_2B_fit; or None),
-        prediction_error, provenance.  ``include_realizations`` adds every
-        realization's curves (large: R x 28 x (n_records + 1) numbers).
+        prediction_error, provenance, snapshots (per test: the list of
+        realization 0's snapshots, each the ``measure_with_snapshot`` dict as
+        lists plus ``realization`` and ``record``, the index into that
+        realization's curves; None for a test not run or without snapshots).
+        ``include_realizations`` adds every realization's curves (large:
+        R x 28 x (n_records + 1) numbers).
         """
         return {
             "config": self.config.model_dump(mode="json"),
@@ -781,6 +817,8 @@ class ExperimentResult:
                 name: {key: _json_list(v) for key, v in curves.items()} for name, curves in self.model.items()},
             "prediction_error": _json_clean(self.prediction_error),
             "provenance": _json_clean(self.provenance),
+            "snapshots": {name: (_json_clean(self.snapshots[name]) if self.snapshots.get(name) else None)
+                          for name in TEST_NAMES},
         }
 
 
@@ -875,7 +913,9 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
                 f"{first.index}, seed {first.seed}, in {first.stage}): {first.error_type}: {first.message}")
         curves[name] = ens
 
-    result = ExperimentResult(config=config, curves=curves, failures=failures)
+    snapshots = {name: [dict(snap, realization=r.index) for snap in r.snapshots[name]]
+                 for r in results if r.index == 0 for name in r.snapshots}
+    result = ExperimentResult(config=config, curves=curves, failures=failures, snapshots=snapshots)
     if identification:
         if cancel is not None and cancel():
             raise Cancelled("cancelled before the identification")

@@ -26,7 +26,7 @@ from typing import Callable, Optional, Union
 import numpy as np
 
 from .config import TestConfig
-from .ensemble import TEST_NAMES, ExperimentConfig, ExperimentResult, run_experiment
+from .ensemble import STRAIN_NAMES, TEST_NAMES, ExperimentConfig, ExperimentResult, run_experiment
 from .fit import PARAMETER_NAMES, FitError
 
 __all__ = [
@@ -183,6 +183,19 @@ def write_outputs(result: ExperimentResult, out_dir) -> dict:
     path = out / "realizations.npz"
     _write_realizations(path, result)
     files["realizations"] = str(path)
+    # snapshots (realization 0 only, ~0.3 MB each for 1000 disks) go to their
+    # own compact file and to ParaView files, not into results.json
+    snapshots = data.pop("snapshots", None) or {}
+    if any(snapshots.values()):
+        from .export import write_vtk
+
+        path = out / "snapshots.json"
+        path.write_text(json.dumps(snapshots, separators=(",", ":"), allow_nan=False))
+        files["snapshots"] = str(path)
+        for name, snaps in snapshots.items():
+            if snaps:
+                written = write_vtk(snaps, out / "vtk", prefix=name, time_key=STRAIN_NAMES[name])
+                files[f"vtk_{name}"] = written["pvd"][0]
     ordered = {"parameters": data.pop("parameters"), "parameter_units": data.pop("parameter_units"), **data}
     path = out / "results.json"
     path.write_text(json.dumps(ordered, indent=1, allow_nan=False))

@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "service"))
 
 from service.app import create_app  # noqa: E402
 from service.store import RunStore  # noqa: E402
-from service.worker import split_result, write_json_atomic  # noqa: E402
+from service.worker import encode_part, part_file, split_result, write_bytes_atomic  # noqa: E402
 from solver.ensemble import EnsembleCurves, ExperimentConfig, run_experiment  # noqa: E402
 from solver.measure import CURVE_NAMES  # noqa: E402
 from svc_helpers import ServerProcess, service_settings, tiny, wait_for  # noqa: E402
@@ -85,7 +85,7 @@ def test_curves_latency_of_a_100_realization_run(tmp_path):
     run_dir = data_dir / "runs" / row["id"]
     run_dir.mkdir(parents=True)
     for part, value in split_result(doc).items():
-        write_json_atomic(run_dir / f"{part}.json", value)
+        write_bytes_atomic(run_dir / part_file(part), encode_part(part, value))
     assert store.finish(row["id"], "bench", "succeeded")
     size = (run_dir / "curves.json").stat().st_size
 

@@ -1,12 +1,15 @@
 """The page in headless Chromium (Debian's package, driven by Playwright for
 Python through ``executable_path``; never a downloaded browser): prefilled
 form, a submitted tiny run, figures with simulation and model traces, a field
-error shown beside its input, and no console error."""
+error shown beside its input, the packing view (disks, contact segments with
+their periodic images, the normal rose) and no console error."""
 from __future__ import annotations
 
 import json
+import math
 import os
 
+import httpx
 import pytest
 
 from svc_helpers import TINY
@@ -36,6 +39,74 @@ def browser_page():
 def _traces(page, div_id):
     return page.evaluate(f"""() => (document.getElementById({div_id!r}).data || [])
         .map(t => ({{meta: t.meta, name: t.name, n: (t.y || []).filter(v => v !== null).length}}))""")
+
+
+def _clip(x0, y0, x1, y1, Lx, Ly):
+    """Liang-Barsky: does the segment have a piece of positive length inside the box?"""
+    t0, t1 = 0.0, 1.0
+    dx, dy = x1 - x0, y1 - y0
+    for p, q in ((-dx, x0), (dx, Lx - x0), (-dy, y0), (dy, Ly - y0)):
+        if p == 0:
+            if q < 0:
+                return False
+        else:
+            t = q / p
+            if p < 0:
+                t0 = max(t0, t)
+            else:
+                t1 = min(t1, t)
+    return t0 < t1
+
+
+def expected_drawing(snap) -> dict:
+    """What the packing view must draw for ``snap``: disks, rattlers, contacts,
+    clipped segment pieces (x_i -> x_i - branch in every box image), contacts
+    across the boundary, and the fabric ratio of the unweighted normals."""
+    Lx, Ly = snap["Lx"], snap["Ly"]
+    pieces = crossing = 0
+    fxx = fyy = 0.0
+    for i, (lx, ly) in zip(snap["contact_i"], snap["branch"]):
+        xi, yi = snap["pos"][i]
+        here = sum(_clip(xi + sx, yi + sy, xi - lx + sx, yi - ly + sy, Lx, Ly)
+                   for sx in (0.0, -Lx, Lx) for sy in (0.0, -Ly, Ly))
+        pieces += here
+        crossing += here > 1
+        length = math.hypot(lx, ly)
+        fxx += (lx / length) ** 2
+        fyy += (ly / length) ** 2
+    return {"disks": len(snap["radius"]), "rattlers": sum(snap["rattler"]), "contacts": len(snap["force"]),
+            "segments": pieces, "crossing": crossing, "normals": 2 * len(snap["force"]),
+            "anisotropy": (fxx - fyy) / (fxx + fyy)}
+
+
+def _drawn(page) -> dict:
+    return page.evaluate("""() => {
+        const p = document.getElementById('fig-packing').dataset, r = document.getElementById('fig-rose').dataset;
+        const traces = document.getElementById('fig-packing').data;
+        const nulls = (t) => t.x.filter(v => v === null).length;
+        return {disks: +p.disks, rattlers: +p.rattlers, contacts: +p.contacts, segments: +p.segments,
+                crossing: +p.crossing, normals: +r.normals, anisotropy: +r.anisotropy,
+                outlines: traces.filter(t => t.meta === 'disks' || t.meta === 'rattlers')
+                                .reduce((n, t) => n + nulls(t), 0),
+                images: +p.diskImages,
+                lines: traces.filter(t => String(t.meta).startsWith('force-')).reduce((n, t) => n + nulls(t), 0),
+                rose: document.getElementById('fig-rose').data[0].r.reduce((a, b) => a + b, 0)};
+    }""")
+
+
+def check_packing_view(page, server, run_id, k):
+    """The view shows snapshot k as the snapshot JSON says it must."""
+    page.wait_for_selector(f"body[data-packing='{k}']", timeout=20_000)
+    snap = httpx.get(f"{server.url}/api/runs/{run_id}/snapshots/{k}", timeout=10).json()
+    want = expected_drawing(snap)
+    got = _drawn(page)
+    for key in ("disks", "rattlers", "contacts", "segments", "crossing", "normals"):
+        assert got[key] == want[key], (key, got, want)
+    assert got["anisotropy"] == pytest.approx(want["anisotropy"], abs=1e-12)
+    assert got["outlines"] == got["disks"] + got["images"]  # each disk once, plus its images at the edges
+    assert got["lines"] == got["segments"] and got["rose"] == got["normals"]
+    assert got["crossing"] > 0  # a small periodic packing always has contacts across the boundary
+    return snap
 
 
 def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page, tmp_path):
@@ -70,6 +141,9 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     for test in ("isotropic", "pure_shear"):
         for field in ("strain", "duration", "n_records"):
             page.fill(f"[name='config.{test}.{field}']", str(TINY[test][field]))
+    assert page.input_value("[name='config.pure_shear.snapshots']") == "11"  # the default
+    page.fill("[name='config.isotropic.snapshots']", "3")
+    page.fill("[name='config.pure_shear.snapshots']", "5")
     page.fill("[name='advanced']", json.dumps({"fit": TINY["fit"]}))
     page.fill("[name='name']", "browser")
     page.click("#submit")
@@ -90,6 +164,23 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     assert page.locator("#runs li").count() == 1
     assert "browser" in page.text_content("#runs li")
 
+    # the packing view: the last pure-shear snapshot first, then the slider and the test selector
+    run_id = page.evaluate("document.body.dataset.drawn")
+    listing = httpx.get(f"{server.url}/api/runs/{run_id}/snapshots", timeout=10).json()["snapshots"]
+    assert [s["test"] for s in listing] == ["isotropic"] * 3 + ["pure_shear"] * 5
+    assert page.is_visible("#packing-panel")
+    assert page.eval_on_selector("#snap-slider", "el => [el.min, el.max, el.value]") == ["0", "4", "4"]
+    check_packing_view(page, server, run_id, 7)
     page.screenshot(path=str(tmp_path / "page.png"), full_page=True)
+    page.locator("#packing-panel").screenshot(path=str(tmp_path / "packing.png"))
+    page.eval_on_selector("#snap-slider", "el => { el.value = '1'; el.dispatchEvent(new Event('input')); }")
+    check_packing_view(page, server, run_id, 4)
+    assert "γ = " in page.text_content("#snap-label")
+    page.select_option("#snap-test", "isotropic")
+    check_packing_view(page, server, run_id, 2)
+    assert page.eval_on_selector("#snap-slider", "el => el.max") == "2"
+    assert "ε_v" in page.text_content("#snap-label")
+
     assert (tmp_path / "page.png").stat().st_size > 10_000
+    assert (tmp_path / "packing.png").stat().st_size > 10_000
     assert console == [], console

@@ -263,3 +263,50 @@ def test_serial_executor_is_the_default():
     (result,) = run_ensemble(tasks)
     assert set(result.curves) == {"isotropic"} and not result.failures
     assert SerialExecutor().describe()["kind"] == "serial"
+
+
+# ----------------------------------------------------------------------------- snapshots
+
+def test_default_experiment_records_snapshots_of_realization_0_only():
+    default = ExperimentConfig()
+    assert (default.isotropic.snapshots, default.pure_shear.snapshots) == (5, 11)
+    tasks = make_tasks(ExperimentConfig(iso_realizations=2, shear_realizations=3))
+    assert [[test.snapshots for _, test in t.tests] for t in tasks] == [[5, 11], [0, 0], [0]]
+    # nothing else of the tests changes between realizations
+    for t in tasks[1:]:
+        for name, test in t.tests:
+            assert test.model_copy(update={"snapshots": getattr(default, name).snapshots}) == getattr(default, name)
+
+
+def test_snapshots_of_realization_0_sum_to_its_recorded_stress_and_reach_to_json():
+    config = tiny_config(kind="pure_shear", shear_realizations=2,
+                         pure_shear=TestConfig(test="pure_shear", strain=0.01, duration=0.2, n_records=12,
+                                               snapshots=3))
+    results = run_ensemble(make_tasks(config))
+    assert set(results[0].snapshots) == {"pure_shear"} and results[1].snapshots == {}
+    result = run_experiment(config, workers=0)
+    snaps = result.snapshots["pure_shear"]
+    assert set(result.snapshots) == {"pure_shear"}
+    assert [s["record"] for s in snaps] == [0, 6, 12] and {s["realization"] for s in snaps} == {0}
+    ens = result.curves["pure_shear"]
+    assert ens.indices[0] == 0
+    for snap in snaps:
+        r = snap["record"]
+        normal = snap["branch"] / np.linalg.norm(snap["branch"], axis=1)[:, None]
+        sigma = np.einsum("c,ca,cb->ab", snap["force"], normal, snap["branch"]) / (snap["Lx"] * snap["Ly"])
+        recorded = np.array([[ens.single["sigma_xx"][r], ens.single["sigma_xy"][r]],
+                             [ens.single["sigma_xy"][r], ens.single["sigma_yy"][r]]])
+        np.testing.assert_allclose(sigma, recorded, rtol=0, atol=1e-12 * np.trace(recorded))
+        assert snap["gamma"] == ens.single["gamma"][r] and len(snap["radius"]) == config.n_particles
+    data = json.loads(json.dumps(result.to_json(), allow_nan=False))
+    assert data["snapshots"]["isotropic"] is None
+    stored = data["snapshots"]["pure_shear"]
+    assert len(stored) == 3 and stored[1]["record"] == 6 and stored[1]["realization"] == 0
+    assert stored[2]["pos"] == snaps[2]["pos"].tolist() and stored[2]["force"] == snaps[2]["force"].tolist()
+    assert all(isinstance(v, bool) for v in stored[0]["rattler"])
+    assert len(stored[0]["branch"][0]) == 2
+
+
+def test_experiment_without_snapshots_stores_none(serial_result):
+    assert serial_result.snapshots == {}
+    assert serial_result.to_json()["snapshots"] == {"isotropic": None, "pure_shear": None}

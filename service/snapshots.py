@@ -1,0 +1,86 @@
+"""The stored snapshots part of a run: one file that the API reads one
+snapshot at a time.
+
+A 1000-disk run's snapshots are about 5 MB of JSON and a 20 000-disk one's
+100 MB, while the page asks for one snapshot per slider move; so the part is
+not one JSON document but ``snapshots.ndjson``:
+
+* line 1, the index: ``{"format": FORMAT, "snapshots": [entry, ...]}``, each
+  entry the list item of the API (``SnapshotInfo``) plus ``offset`` and
+  ``length``, the byte range of that snapshot's line counted from the start
+  of line 2;
+* then one line per snapshot: a JSON object, the snapshot of
+  ``ExperimentResult.to_json()["snapshots"]`` with ``index``, ``test``,
+  ``strain_name`` and ``strain`` added.
+
+Snapshots are numbered k = 0, 1, ... over the tests in the order of
+``solver.ensemble.TEST_NAMES``, then in record order.  Listing reads line 1;
+an item is one seek and one read, with no parsing (the run id is spliced in).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+from solver.ensemble import STRAIN_NAMES, TEST_NAMES
+
+__all__ = ["FILE", "FORMAT", "encode_snapshots", "read_index", "read_snapshot", "public_entry"]
+
+FILE = "snapshots.ndjson"
+FORMAT = "biaxdem-snapshots/1"
+
+
+def _info(index: int, test: str, snap: dict) -> dict:
+    sxx, syy = snap.get("sigma_xx"), snap.get("sigma_yy")
+    strain_name = STRAIN_NAMES[test]
+    return {
+        "index": index, "test": test, "realization": snap.get("realization", 0), "record": snap["record"],
+        "strain_name": strain_name, "strain": snap.get(strain_name), "time": snap["time"],
+        "n_particles": len(snap["radius"]), "n_contacts": len(snap["force"]),
+        "sigma_v": None if sxx is None or syy is None else 0.5 * (sxx + syy),
+        "sigma_dev": None if sxx is None or syy is None else 0.5 * (sxx - syy),
+    }
+
+
+def encode_snapshots(by_test: Optional[dict]) -> bytes:
+    """The part's bytes for ``{"isotropic": [...] or None, "pure_shear": ...}``
+    (JSON-safe snapshots, as in ``ExperimentResult.to_json``)."""
+    by_test = by_test or {}
+    entries, lines, offset = [], [], 0
+    for test in TEST_NAMES:
+        for snap in by_test.get(test) or ():
+            info = _info(len(entries), test, snap)
+            line = json.dumps({key: info[key] for key in ("index", "test", "strain_name", "strain")} | snap,
+                              allow_nan=False, separators=(",", ":")).encode() + b"\n"
+            entries.append({**info, "offset": offset, "length": len(line) - 1})
+            lines.append(line)
+            offset += len(line)
+    head = json.dumps({"format": FORMAT, "snapshots": entries}, allow_nan=False, separators=(",", ":")).encode()
+    return b"".join([head, b"\n", *lines])
+
+
+def read_index(path: Path) -> Optional[list[dict]]:
+    """The index entries of the part at ``path``; None if there is no such file
+    (a run stored before snapshots existed)."""
+    try:
+        with open(path, "rb") as f:
+            head = json.loads(f.readline())
+    except FileNotFoundError:
+        return None
+    if head.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a {FORMAT} file")
+    return head["snapshots"]
+
+
+def read_snapshot(path: Path, entry: dict) -> bytes:
+    """The stored JSON object of one snapshot (``entry`` from ``read_index``)."""
+    with open(path, "rb") as f:
+        f.readline()
+        f.seek(f.tell() + entry["offset"])
+        return f.read(entry["length"])
+
+
+def public_entry(entry: dict) -> dict:
+    """An index entry as the API lists it (without its byte range)."""
+    return {key: value for key, value in entry.items() if key not in ("offset", "length")}

@@ -256,6 +256,30 @@ cdef inline void _permute1(double[::1] arr, double[:, ::1] scratch,
         arr[i] = scratch[i, 0]
 
 
+cdef inline double normal_force(double dx, double dy, double d2, double dvx, double dvy,
+                                double rs, double k, double gamma_p, int clip,
+                                double* nx, double* ny, double* delta) noexcept nogil:
+    """Normal force of a pair in contact (eq. 5), positive when repulsive.
+
+    (dx, dy) = l, the branch vector from j to i with d2 = |l|^2 < rs^2;
+    (dvx, dvy) = v_i - v_j + D l, the relative velocity with its affine part.
+    f_n = k delta + gamma_p d(delta)/dt with delta = rs - |l| and
+    d(delta)/dt = -n . (dvx, dvy); clipped at zero if ``clip``.  Writes the
+    unit normal n = l/|l| and the overlap.  The one place of the force law:
+    the dynamics and the measurements both call it.
+    """
+    cdef double d = sqrt(d2)
+    cdef double inv = 1.0 / d
+    cdef double fn
+    nx[0] = dx * inv
+    ny[0] = dy * inv
+    delta[0] = rs - d
+    fn = k * delta[0] - gamma_p * (dvx * nx[0] + dvy * ny[0])
+    if clip and fn < 0.0:
+        fn = 0.0
+    return fn
+
+
 cdef int contact_forces(const double* pos, const double* vel, double* force,
                         const double* radius, const int* pair_j, const int* pair_start,
                         const signed char* pair_shift, Py_ssize_t n,
@@ -275,7 +299,7 @@ cdef int contact_forces(const double* pos, const double* vel, double* force,
     """
     cdef Py_ssize_t p, i, j, pend
     cdef double xi, yi, vxi, vyi, ri, rj, fxi, fyi
-    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy
+    cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy
     cdef double sum_xx = 0.0, sum_yy = 0.0
     cdef double overlap_limit = 0.5 * max_overlap  # times r_i + r_j
     cdef int status = STATUS_OK
@@ -299,16 +323,8 @@ cdef int contact_forces(const double* pos, const double* vel, double* force,
             d2 = dx * dx + dy * dy
             if d2 >= rs * rs:
                 continue
-            d = sqrt(d2)
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-            delta = rs - d
-            # normal relative velocity of i with respect to j, affine part included
-            vrn = (vxi - vel[2 * j] + Dx * dx) * nx + (vyi - vel[2 * j + 1] + Dy * dy) * ny
-            fn = k * delta - gamma_p * vrn
-            if clip and fn < 0.0:
-                fn = 0.0
+            fn = normal_force(dx, dy, d2, vxi - vel[2 * j] + Dx * dx, vyi - vel[2 * j + 1] + Dy * dy,
+                              rs, k, gamma_p, clip, &nx, &ny, &delta)
             fx = fn * nx
             fy = fn * ny
             fxi += fx
@@ -515,7 +531,7 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
     sums are computed).  Returns the number of contacts.
     """
     cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
-    cdef double dx, dy, d2, d, rs, inv, nx, ny, delta, vrn, fn, fx, fy, vi, vj
+    cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy, vi, vj
     cdef double Dx = Lxdot / Lx, Dy = Lydot / Ly
     cdef double s[14]
     cdef int q
@@ -533,15 +549,8 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
             d2 = dx * dx + dy * dy
             if d2 >= rs * rs:
                 continue
-            d = sqrt(d2)
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-            delta = rs - d
-            vrn = (vel[i, 0] - vel[j, 0] + Dx * dx) * nx + (vel[i, 1] - vel[j, 1] + Dy * dy) * ny
-            fn = k * delta - gamma_p * vrn
-            if clip and fn < 0.0:
-                fn = 0.0
+            fn = normal_force(dx, dy, d2, vel[i, 0] - vel[j, 0] + Dx * dx, vel[i, 1] - vel[j, 1] + Dy * dy,
+                              rs, k, gamma_p, clip, &nx, &ny, &delta)
             fx = fn * nx
             fy = fn * ny
             s[0] += fx * dx

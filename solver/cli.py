@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .config import Material, Numerics, PrepareConfig
 
 __all__ = ["main"]
 
@@ -47,15 +48,13 @@ def _to_jsonable(obj):
 
 
 def _cmd_prepare(args) -> int:
-    from .config import Material, Numerics, PrepareConfig, validate
+    from .config import validate
     from .protocols import prepare
 
-    material = validate(Material, **_material_fields(args))
-    numerics = validate(Numerics, **_numerics_fields(args))
-    fields = {"n_particles": args.particles, "seed": args.seed, "material": material, "numerics": numerics}
-    if args.p0 is not None:
-        fields["p0"] = args.p0
-    config = validate(PrepareConfig, **fields)
+    material = validate(Material, **_fields(args, Material))
+    numerics = validate(Numerics, **_fields(args, Numerics))
+    config = validate(PrepareConfig, material=material, numerics=numerics,
+                      **{k: v for k, v in _fields(args, PrepareConfig).items() if k not in ("material", "numerics")})
     bar = _Progress("prepare")
     try:
         packing = prepare(config, progress=bar)
@@ -142,13 +141,22 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
-def _material_fields(args) -> dict:
-    return {name: getattr(args, name) for name in ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max")
-            if getattr(args, name, None) is not None}
+def _model_options(parser, model, names) -> None:
+    """Options ``--name`` for float fields of a config model, help and default
+    from the model itself (the one source of truth); unset options stay None
+    so that the model's default applies."""
+    for name in names:
+        field = model.model_fields[name]
+        default = field.get_default(call_default_factory=True)
+        parser.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+                            help=f"{field.description} (default {default})")
 
 
-def _numerics_fields(args) -> dict:
-    return {name: getattr(args, name) for name in ("dt",) if getattr(args, name, None) is not None}
+def _fields(args, model) -> dict:
+    return {name: getattr(args, name) for name in model.model_fields if getattr(args, name, None) is not None}
+
+
+MATERIAL_OPTIONS = ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -157,14 +165,11 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     pp = sub.add_parser("prepare", help="prepare an isotropic packing at p0 and save it")
-    pp.add_argument("--particles", type=int, default=1000, help="number of disks N")
-    pp.add_argument("--seed", type=int, default=0)
-    pp.add_argument("--p0", type=float, default=None, help="target pressure [N/m] (default 100)")
-    for name, help_ in (("k", "contact stiffness [N/m]"), ("gamma_p", "contact damping [N s/m]"),
-                        ("gamma_b", "background damping [N s/m]"), ("rho", "2D density [kg/m^2]"),
-                        ("r_min", "smallest radius [m]"), ("r_max", "largest radius [m]"),
-                        ("dt", "time step [s] (default t_c/50)")):
-        pp.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None, help=help_)
+    for flag, name, kind in (("--particles", "n_particles", int), ("--seed", "seed", int), ("--p0", "p0", float)):
+        field = PrepareConfig.model_fields[name]
+        pp.add_argument(flag, dest=name, type=kind, default=None, help=f"{field.description} (default {field.default})")
+    _model_options(pp, Material, MATERIAL_OPTIONS)
+    _model_options(pp, Numerics, ("dt",))
     pp.add_argument("--out", type=Path, required=True, help="output packing (.npz)")
     pp.set_defaults(func=_cmd_prepare)
 

@@ -13,24 +13,9 @@ from pathlib import Path
 
 from . import __version__
 from .config import Material, Numerics, PrepareConfig
+from .progress import ProgressBar
 
 __all__ = ["main"]
-
-
-class _Progress:
-    """A tqdm bar on stderr that only appears for runs longer than ~2 s."""
-
-    def __init__(self, desc: str):
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=1000, desc=desc, file=sys.stderr, delay=2.0, unit="‰",
-                        bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
-
-    def __call__(self, fraction: float) -> None:
-        self.bar.update(int(1000 * min(max(fraction, 0.0), 1.0)) - self.bar.n)
-
-    def close(self):
-        self.bar.close()
 
 
 def _to_jsonable(obj):
@@ -55,7 +40,7 @@ def _cmd_prepare(args) -> int:
     numerics = validate(Numerics, **_fields(args, Numerics))
     config = validate(PrepareConfig, material=material, numerics=numerics,
                       **{k: v for k, v in _fields(args, PrepareConfig).items() if k not in ("material", "numerics")})
-    bar = _Progress("prepare")
+    bar = ProgressBar("prepare")
     try:
         packing = prepare(config, progress=bar)
     finally:
@@ -80,7 +65,7 @@ def _cmd_run(args) -> int:
     if args.duration is not None:
         fields["duration"] = args.duration
     test = validate(TestConfig, **fields)
-    bar = _Progress(args.test)
+    bar = ProgressBar(args.test)
     t0 = time.perf_counter()
     try:
         curves, snapshots = run_test(packing, test, progress=bar, return_snapshots=True)

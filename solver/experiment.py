@@ -19,7 +19,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Callable, Optional, Union
 
@@ -138,13 +137,9 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
 
     bar = None
     if progress is True:
-        from tqdm import tqdm
+        from .progress import ProgressBar
 
-        bar = tqdm(total=1000, desc="biaxdem reproduce", unit="‰", file=sys.stderr,
-                   bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
-
-        def callback(fraction: float) -> None:
-            bar.update(max(0, int(round(1000 * fraction)) - bar.n))
+        bar = callback = ProgressBar("biaxdem reproduce")
     else:
         callback = progress if callable(progress) else None
     try:

@@ -52,15 +52,7 @@ class Simulation:
     def __init__(self, packing: Packing, test: TestConfig,
                  progress: Optional[Callable[[float], None]] = None,
                  cancel: Optional[Callable[[], bool]] = None):
-        self.packing = packing.copy()
-        self.test = test
-        self.legs: list[StrainLeg] = test.resolved_legs()
-        self.state: State = self.packing.state
-        self.kernel = Kernel(self.state, self.packing.material, self.packing.numerics)
-        self.dt = self.kernel.dt
-        self.progress = progress
-        self.cancel = cancel
-        self._schedule()
+        self._setup(packing.copy(), test, progress, cancel)
         self.start_step = self.state.step
         self.L0 = (self.state.Lx, self.state.Ly)
         self.leg_index = 0
@@ -69,6 +61,18 @@ class Simulation:
         self.snapshots: list[dict] = []
         self.state.box[B_LXDOT] = 0.0
         self.state.box[B_LYDOT] = 0.0
+
+    def _setup(self, packing: Packing, test: TestConfig, progress, cancel) -> None:
+        """What a new run and a resumed one share: state, kernel, schedule."""
+        self.packing = packing
+        self.test = test
+        self.legs: list[StrainLeg] = test.resolved_legs()
+        self.state: State = packing.state
+        self.kernel = Kernel(self.state, packing.material, packing.numerics)
+        self.dt = self.kernel.dt
+        self.progress = progress
+        self.cancel = cancel
+        self._schedule()
 
     # -- schedule ------------------------------------------------------------
     def _schedule(self) -> None:
@@ -181,15 +185,7 @@ class Simulation:
         if ck is None:
             raise PackingFileError(f"{str(path)!r} is a packing, not a run checkpoint")
         sim = cls.__new__(cls)
-        test = TestConfig(**ck["test"])
-        sim.packing = packing
-        sim.test = test
-        sim.legs = test.resolved_legs()
-        sim.state = packing.state
-        sim.kernel = Kernel(sim.state, packing.material, packing.numerics)
-        sim.dt = sim.kernel.dt
-        sim.progress, sim.cancel = progress, cancel
-        sim._schedule()
+        sim._setup(packing, TestConfig(**ck["test"]), progress, cancel)
         sim.start_step = int(ck["start_step"])
         sim.L0 = tuple(ck["L0"])
         sim.leg_index = int(ck["leg_index"])

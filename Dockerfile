@@ -18,6 +18,11 @@ RUN apt-get update \
     && apt-get install -y --no-install-recommends build-essential \
     && rm -rf /var/lib/apt/lists/*
 
+# The kernel is compiled for the build machine's CPU (-march=native, as in
+# .ci/run).  For an image that must run on other CPUs:
+#   docker build --build-arg BIAXDEM_MARCH=x86-64-v2 -t biaxdem .
+ARG BIAXDEM_MARCH=native
+
 WORKDIR /src
 COPY pyproject.toml setup.py README.md ./
 COPY solver/ solver/
@@ -27,7 +32,7 @@ COPY static/ static/
 RUN find solver -name '*.so' -delete \
     && python3 -m venv /opt/venv \
     && /opt/venv/bin/python -m pip install --upgrade pip \
-    && /opt/venv/bin/pip install . \
+    && BIAXDEM_MARCH="$BIAXDEM_MARCH" /opt/venv/bin/pip install . \
     && rm -rf build
 
 ENV PATH=/opt/venv/bin:$PATH \

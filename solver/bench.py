@@ -13,7 +13,7 @@ import time
 from .config import PrepareConfig
 from .kernels import BoxControl, Kernel
 from .protocols import prepare, tile
-from .state import load_packing
+from .state import I_REBUILDS, load_packing
 
 __all__ = ["run_bench", "dense_packing", "packing_from_lammps_dump"]
 
@@ -75,7 +75,7 @@ def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed
     control.strain(0, state.Lx, 0.0, rate * T, t0, T, "linear")
     control.strain(1, state.Ly, 0.0, -rate * T, t0, T, "linear")
     kernel.advance(1, control)  # list build and first forces outside the timing
-    rebuilds0 = int(state.count[3])
+    rebuilds0 = int(state.count[I_REBUILDS])
     t = time.perf_counter()
     kernel.advance(steps - 1, control)
     wall = time.perf_counter() - t
@@ -87,7 +87,7 @@ def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed
         "particle_steps_per_s": n * (steps - 1) / wall,
         "ns_per_particle_step": 1e9 * wall / (n * (steps - 1)),
         "us_per_step": 1e6 * wall / (steps - 1),
-        "rebuilds": int(state.count[3]) - rebuilds0,
+        "rebuilds": int(state.count[I_REBUILDS]) - rebuilds0,
         "pairs": state.npairs,
         "dt": dt,
         "true_strain": rate * T,

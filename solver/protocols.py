@@ -20,11 +20,13 @@ from .state import B_LXDOT, B_LYDOT, Packing, State
 __all__ = ["random_gas", "prepare", "run_test", "tile"]
 
 
-def random_gas(n: int, material: Material, packing_fraction: float, rng: np.random.Generator):
+def random_gas(n: int, material: Material, packing_fraction: float, rng: np.random.Generator,
+               min_length: float = 0.0):
     """Overlap-free random disks in a square periodic box.
 
     Radii uniform in [r_min, r_max]; random sequential addition, largest
     first, on a cell grid of size 2 r_max (each trial checks the 3x3 cells).
+    The box is at least ``min_length`` wide.
 
     Returns
     -------
@@ -32,8 +34,7 @@ def random_gas(n: int, material: Material, packing_fraction: float, rng: np.rand
     """
     radius = rng.uniform(material.r_min, material.r_max, size=n)
     L = math.sqrt(math.pi * np.sum(radius**2) / packing_fraction)
-    # the neighbour search needs a box of at least two list cutoffs
-    L = max(L, 2.2 * (2 * material.r_max * (1 + 0.2)) * 1.01)
+    L = max(L, min_length)
     ncell = max(1, int(L / (2 * material.r_max)))
     cell = L / ncell
     grid: dict[tuple[int, int], list[int]] = {}
@@ -88,7 +89,10 @@ def prepare(config: PrepareConfig = PrepareConfig(),
     """
     m = config.material
     rng = np.random.default_rng(config.seed)
-    pos, radius, L = random_gas(config.n_particles, m, config.gas_packing_fraction, rng)
+    # the neighbour search needs a box of at least two list cutoffs (10 % margin)
+    cutoff = 2.0 * m.r_max + config.numerics.skin * m.d_mean
+    pos, radius, L = random_gas(config.n_particles, m, config.gas_packing_fraction, rng,
+                                min_length=2.2 * cutoff)
     mass = m.rho * math.pi * radius**2
     vel = rng.normal(0.0, config.initial_speed / math.sqrt(2.0), size=pos.shape) if config.initial_speed else None
     state = State.new(pos, radius, mass, L, L, velocities=vel)

@@ -8,7 +8,7 @@ from solver.config import Material, Numerics, StrainLeg, TestConfig
 from solver.kernels import BoxControl, Kernel, contact_sums
 from solver.measure import stress_tensor
 from solver.simulation import Simulation
-from solver.state import B_LXDOT, B_LYDOT, Packing, State
+from solver.state import B_LXDOT, B_LYDOT, I_FORCES_READY, Packing, State
 
 
 def undamped(packing, rms_speed=0.05, seed=0):
@@ -19,7 +19,7 @@ def undamped(packing, rms_speed=0.05, seed=0):
     v = rng.normal(0, rms_speed, p.state.vel.shape)
     v -= (p.state.mass[:, None] * v).sum(0) / p.state.mass.sum()
     p.state.vel[:] = v
-    p.state.count[6] = 0  # forces must be recomputed for the new velocities
+    p.state.count[I_FORCES_READY] = 0  # forces must be recomputed for the new velocities
     return p
 
 
@@ -65,7 +65,7 @@ def test_momentum_conserved_with_contact_damping_and_deforming_box(small_packing
     p.material = Material(gamma_b=0.0)  # contact damping on, background drag off
     rng = np.random.default_rng(1)
     p.state.vel[:] = rng.normal(0, 0.05, p.state.vel.shape)
-    p.state.count[6] = 0
+    p.state.count[I_FORCES_READY] = 0
     p0 = (p.state.mass[:, None] * p.state.vel).sum(0)
     sim = Simulation(p, TestConfig(legs=[StrainLeg(d_eps_xx=0.02, d_eps_yy=-0.01, duration=0.03)], n_records=5))
     sim.run()

@@ -9,7 +9,7 @@ from solver.config import Material, Numerics, TestConfig, StrainLeg
 from solver.errors import SimulationError
 from solver.kernels import Kernel, brute_force_pairs, contact_sums
 from solver.simulation import Simulation
-from solver.state import State
+from solver.state import I_REBUILDS, State
 
 MAT = Material()
 NUM = Numerics()
@@ -85,4 +85,4 @@ def test_contacts_stay_exact_during_shear(small_packing):
         assert got == want
         checked += 1
     assert checked == 40
-    assert st.count[3] > 5  # the list was rebuilt along the way
+    assert st.count[I_REBUILDS] > 5  # the list was rebuilt along the way

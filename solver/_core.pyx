@@ -22,8 +22,12 @@ Conventions (METHOD.md sections 1-5)
 """
 from libc.math cimport sqrt, cos, sin, exp, floor, isfinite, M_PI
 
-# status bits, mirrored in solver/errors.py
-cdef enum:
+# The kernel contract, defined here once.  ``cpdef enum`` makes every name a
+# module-level int as well, which ``solver.state``, ``solver.kernels``,
+# ``solver.errors`` and ``solver.measure`` read (never a copy by hand).
+
+# status bits returned by the kernels
+cpdef enum:
     STATUS_OK = 0
     STATUS_NONFINITE = 1
     STATUS_OVERLAP = 2
@@ -31,7 +35,7 @@ cdef enum:
     STATUS_BOX_TOO_SMALL = 8
 
 # indices into the box-state vector `box`
-cdef enum:
+cpdef enum:
     B_LX = 0
     B_LY = 1
     B_LXDOT = 2
@@ -43,21 +47,29 @@ cdef enum:
     B_NSIZE = 8
 
 # indices into the per-axis control rows `ctrl[a, :]`
-cdef enum:
-    C_MODE = 0          # 0 strain leg, 1 stress control, 2 fixed
+cpdef enum:
+    C_MODE = 0          # MODE_*
     C_LREF = 1          # box length at zero strain [m]
     C_EPS0 = 2          # strain at leg start (compression positive)
     C_DEPS = 3          # strain increment of the leg
     C_T0 = 4            # leg start time [s]
     C_T = 5             # leg duration [s]
-    C_PROFILE = 6       # 0 half-cosine, 1 linear
+    C_PROFILE = 6       # PROFILE_*
     C_TARGET = 7        # target stress for stress control [N/m]
     C_MASS = 8          # box mass m_L [kg]
     C_DAMP = 9          # box damping gamma_L [N s/m]
     C_NSIZE = 10
 
+# values of ctrl[a, C_MODE] and ctrl[a, C_PROFILE]
+cpdef enum:
+    MODE_STRAIN = 0
+    MODE_STRESS = 1
+    MODE_FIXED = 2
+    PROFILE_HALF_COSINE = 0
+    PROFILE_LINEAR = 1
+
 # indices into the integer counters `count`
-cdef enum:
+cpdef enum:
     I_STEP = 0          # global step index (time = step * dt)
     I_NPAIRS = 1
     I_PENDING = 2       # 1: positions advanced, forces of this step not yet computed
@@ -66,6 +78,23 @@ cdef enum:
     I_FAIL_INDEX = 5
     I_FORCES_READY = 6  # 1 once acc holds the forces of the current positions
     I_NSIZE = 7
+
+# slots of the tensor-sum vector of `contact_sums` (unnormalised sums)
+cpdef enum:
+    S_FX_LX = 0         # sum f_x l_x            (stress, times the area)
+    S_FY_LY = 1         # sum f_y l_y
+    S_FX_LY = 2         # sum f_x l_y
+    S_FY_LX = 3         # sum f_y l_x
+    S_FAB_XX = 4        # sum (V_i + V_j) n_x n_x (fabric, times the area)
+    S_FAB_YY = 5        # sum (V_i + V_j) n_y n_y
+    S_FAB_XY = 6        # sum (V_i + V_j) n_x n_y
+    S_K_XXXX = 7        # sum |l|^2 n_x^4        (stiffness / k, times the area)
+    S_K_YYYY = 8        # sum |l|^2 n_y^4
+    S_K_XXYY = 9        # sum |l|^2 n_x^2 n_y^2
+    S_CONTACTS = 10     # number of contacts
+    S_ELASTIC = 11      # elastic energy sum k delta^2 / 2 [J]
+    S_MAX_OVERLAP = 12  # largest 2 delta / (r_i + r_j)
+    S_NSIZE = 13
 
 
 cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
@@ -85,7 +114,7 @@ cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
     elif tau >= 1.0:
         eps = ctrl[a, C_EPS0] + ctrl[a, C_DEPS]
         epsdot = 0.0
-    elif ctrl[a, C_PROFILE] == 0.0:
+    elif ctrl[a, C_PROFILE] == PROFILE_HALF_COSINE:
         eps = ctrl[a, C_EPS0] + ctrl[a, C_DEPS] * 0.5 * (1.0 - cos(M_PI * tau))
         epsdot = ctrl[a, C_DEPS] * 0.5 * M_PI / T * sin(M_PI * tau)
     else:
@@ -343,6 +372,49 @@ cdef int contact_forces(const double* pos, const double* vel, double* force,
     return status
 
 
+cdef inline double box_half_kick(const double[::1] box, const double[:, ::1] ctrl, int a,
+                                 double L_other, double half) noexcept nogil:
+    """Ldot of a stress-controlled axis a after a half kick (eqs. 7-8):
+    m_L Ldot' = m_L Ldot + dt/2 ((sigma_aa - target) L_other - gamma_L Ldot),
+    with the contact stress of the last force evaluation."""
+    return box[B_LXDOT + a] + half * ((box[B_SXX + a] - ctrl[a, C_TARGET]) * L_other
+                                      - ctrl[a, C_DAMP] * box[B_LXDOT + a]) / ctrl[a, C_MASS]
+
+
+cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
+                                         double[::1] radius, double[::1] invm,
+                                         int[::1] pair_j, int[::1] pair_start,
+                                         signed char[:, ::1] pair_shift, double[::1] box,
+                                         double[:, ::1] force, double k, double gamma_p,
+                                         double gamma_b, int clip, double max_overlap,
+                                         double half, int kick, Py_ssize_t* worst) noexcept nogil:
+    """Steps 5-6 of ``advance``: contact forces (eq. 5) at the current
+    positions and box rate, the contact stress into box[B_SXX], box[B_SYY],
+    a = (f - gamma_b v) / m (eq. 2, background damping on the peculiar
+    velocity), and, if ``kick``, the half kick v += a dt/2.  Returns the
+    status of ``contact_forces``."""
+    cdef Py_ssize_t i, n = pos.shape[0]
+    cdef double sxx = 0.0, syy = 0.0, V, ax, ay
+    cdef double Dx = box[B_LXDOT] / box[B_LX]
+    cdef double Dy = box[B_LYDOT] / box[B_LY]
+    cdef int status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
+                                     &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
+                                     box[B_LX], box[B_LY], Dx, Dy,
+                                     k, gamma_p, clip, max_overlap, &sxx, &syy, worst)
+    V = box[B_LX] * box[B_LY]
+    box[B_SXX] = sxx / V
+    box[B_SYY] = syy / V
+    for i in range(n):
+        ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
+        ay = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
+        acc[i, 0] = ax
+        acc[i, 1] = ay
+        if kick:
+            vel[i, 0] += half * ax
+            vel[i, 1] += half * ay
+    return status
+
+
 def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             double[:, ::1] ref, double[::1] radius, double[::1] invm,
             long long[::1] ids,
@@ -380,8 +452,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     cdef double Ldotnew[2]
     cdef double lam[2]
     cdef double L[2]
-    cdef double fbox, t, x, y, dx, dy, md2, lam_min, allowed, Dx, Dy, V
-    cdef double sxx = 0.0, syy = 0.0, ax, ay
+    cdef double t, x, y, dx, dy, md2, lam_min, allowed
     with nogil:
         if force_rebuild and count[I_PENDING] == 0:
             status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
@@ -389,18 +460,9 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                                 pair_start, box, skin, r_max, count)
         if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
             # velocity Verlet needs the forces of the initial positions
-            Dx = box[B_LXDOT] / box[B_LX]
-            Dy = box[B_LYDOT] / box[B_LY]
-            status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
-                                    &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
-                                    box[B_LX], box[B_LY], Dx, Dy,
-                                    k, gamma_p, clip, max_overlap, &sxx, &syy, &worst)
-            V = box[B_LX] * box[B_LY]
-            box[B_SXX] = sxx / V
-            box[B_SYY] = syy / V
-            for i in range(n):
-                acc[i, 0] = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
-                acc[i, 1] = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
+            status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
+                                              pair_shift, box, force, k, gamma_p, gamma_b, clip,
+                                              max_overlap, half, 0, &worst)
             count[I_FORCES_READY] = 1
             if status != STATUS_OK:
                 count[I_FAIL_STEP] = count[I_STEP]
@@ -418,12 +480,10 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 L[0] = box[B_LX]
                 L[1] = box[B_LY]
                 for a in range(2):
-                    if ctrl[a, C_MODE] == 0.0:
+                    if ctrl[a, C_MODE] == MODE_STRAIN:
                         strain_leg(ctrl, a, t, &Lnew[a], &Ldotnew[a])
-                    elif ctrl[a, C_MODE] == 1.0:
-                        fbox = (box[B_SXX + a] - ctrl[a, C_TARGET]) * L[1 - a] \
-                               - ctrl[a, C_DAMP] * box[B_LXDOT + a]
-                        Ldotnew[a] = box[B_LXDOT + a] + half * fbox / ctrl[a, C_MASS]
+                    elif ctrl[a, C_MODE] == MODE_STRESS:
+                        Ldotnew[a] = box_half_kick(box, ctrl, a, L[1 - a], half)
                         Lnew[a] = L[a] + dt * Ldotnew[a]
                     else:
                         Lnew[a] = L[a]
@@ -470,29 +530,13 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 if status != STATUS_OK:
                     count[I_FAIL_STEP] = count[I_STEP] + 1
                     break
-            # 5. forces at t + dt
-            Dx = box[B_LXDOT] / box[B_LX]
-            Dy = box[B_LYDOT] / box[B_LY]
-            status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
-                                    &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
-                                    box[B_LX], box[B_LY], Dx, Dy,
-                                    k, gamma_p, clip, max_overlap, &sxx, &syy, &worst)
-            V = box[B_LX] * box[B_LY]
-            box[B_SXX] = sxx / V
-            box[B_SYY] = syy / V
-            # 6. second half kick with background damping on the peculiar velocity
-            for i in range(n):
-                ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
-                ay = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
-                acc[i, 0] = ax
-                acc[i, 1] = ay
-                vel[i, 0] += half * ax
-                vel[i, 1] += half * ay
+            # 5-6. forces at t + dt, second half kick of v, then of Ldot
+            status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
+                                              pair_shift, box, force, k, gamma_p, gamma_b, clip,
+                                              max_overlap, half, 1, &worst)
             for a in range(2):
-                if ctrl[a, C_MODE] == 1.0:
-                    fbox = (box[B_SXX + a] - ctrl[a, C_TARGET]) * box[B_LX + 1 - a] \
-                           - ctrl[a, C_DAMP] * box[B_LXDOT + a]
-                    box[B_LXDOT + a] += half * fbox / ctrl[a, C_MASS]
+                if ctrl[a, C_MODE] == MODE_STRESS:
+                    box[B_LXDOT + a] = box_half_kick(box, ctrl, a, box[B_LX + 1 - a], half)
             count[I_STEP] += 1
             s += 1
             if status != STATUS_OK:
@@ -500,7 +544,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 if worst >= 0:
                     count[I_FAIL_INDEX] = worst
                 break
-            if not (isfinite(sxx) and isfinite(syy) and isfinite(box[B_LX])
+            if not (isfinite(box[B_SXX]) and isfinite(box[B_SYY]) and isfinite(box[B_LX])
                     and isfinite(box[B_LY])):
                 status = STATUS_NONFINITE
                 count[I_FAIL_STEP] = count[I_STEP]
@@ -518,24 +562,20 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
                  int[::1] contact_i, int[::1] contact_j, double[:, ::1] contact_data):
     """Tensor sums over the current contacts (eqs. 22-24), one pass.
 
-    out (length 14), unnormalised sums (the caller divides by the area):
-      0-3  sum f_x l_x, f_y l_y, f_x l_y, f_y l_x        stress
-      4-6  sum (V_i + V_j) n_x n_x, n_y n_y, n_x n_y     fabric
-      7-9  sum |l|^2 n_x^4, n_y^4, n_x^2 n_y^2           stiffness / k
-      10   number of contacts
-      11   elastic energy k delta^2 / 2 [J]
-      12   largest overlap / mean radius of the pair, 2 delta / (r_i + r_j)
-      13   sum |l|^2 n_x^3 n_y (C1112 / k)
-    The contacts themselves go to contact_i/j and contact_data columns
-    (l_x, l_y, delta, f_n) when those buffers are long enough (else only the
-    sums are computed).  Returns the number of contacts.
+    ``out`` (length S_NSIZE) receives the unnormalised sums named by the
+    ``S_*`` slots above (the caller divides by the area): stress
+    sum f_a l_b, fabric sum (V_i + V_j) n_a n_b, stiffness / k
+    sum |l|^2 n_a n_b n_c n_d, the number of contacts, the elastic energy and
+    the largest overlap.  The contacts themselves go to contact_i/j and
+    contact_data columns (l_x, l_y, delta, f_n) when those buffers are long
+    enough (else only the sums are computed).  Returns the number of contacts.
     """
     cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
     cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy, vi, vj
     cdef double Dx = Lxdot / Lx, Dy = Lydot / Ly
-    cdef double s[14]
+    cdef double s[S_NSIZE]
     cdef int q
-    for q in range(14):
+    for q in range(S_NSIZE):
         s[q] = 0.0
     for i in range(contacts_per_particle.shape[0]):
         contacts_per_particle[i] = 0
@@ -553,23 +593,22 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
                               rs, k, gamma_p, clip, &nx, &ny, &delta)
             fx = fn * nx
             fy = fn * ny
-            s[0] += fx * dx
-            s[1] += fy * dy
-            s[2] += fx * dy
-            s[3] += fy * dx
+            s[S_FX_LX] += fx * dx
+            s[S_FY_LY] += fy * dy
+            s[S_FX_LY] += fx * dy
+            s[S_FY_LX] += fy * dx
             vi = M_PI * radius[i] * radius[i]
             vj = M_PI * radius[j] * radius[j]
-            s[4] += (vi + vj) * nx * nx
-            s[5] += (vi + vj) * ny * ny
-            s[6] += (vi + vj) * nx * ny
-            s[7] += d2 * nx * nx * nx * nx
-            s[8] += d2 * ny * ny * ny * ny
-            s[9] += d2 * nx * nx * ny * ny
-            s[13] += d2 * nx * nx * nx * ny
-            s[10] += 1.0
-            s[11] += 0.5 * k * delta * delta
-            if 2.0 * delta / rs > s[12]:
-                s[12] = 2.0 * delta / rs
+            s[S_FAB_XX] += (vi + vj) * nx * nx
+            s[S_FAB_YY] += (vi + vj) * ny * ny
+            s[S_FAB_XY] += (vi + vj) * nx * ny
+            s[S_K_XXXX] += d2 * nx * nx * nx * nx
+            s[S_K_YYYY] += d2 * ny * ny * ny * ny
+            s[S_K_XXYY] += d2 * nx * nx * ny * ny
+            s[S_CONTACTS] += 1.0
+            s[S_ELASTIC] += 0.5 * k * delta * delta
+            if 2.0 * delta / rs > s[S_MAX_OVERLAP]:
+                s[S_MAX_OVERLAP] = 2.0 * delta / rs
             contacts_per_particle[i] += 1
             contacts_per_particle[j] += 1
             if nc < cap:
@@ -580,7 +619,7 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
                 contact_data[nc, 2] = delta
                 contact_data[nc, 3] = fn
             nc += 1
-    for q in range(14):
+    for q in range(S_NSIZE):
         out[q] = s[q]
     return nc
 

@@ -8,20 +8,8 @@ __all__ = [
     "SimulationError",
     "PackingFileError",
     "Cancelled",
-    "STATUS_OK",
-    "STATUS_NONFINITE",
-    "STATUS_OVERLAP",
-    "STATUS_LIST_OVERFLOW",
-    "STATUS_BOX_TOO_SMALL",
     "raise_for_status",
 ]
-
-# mirrored from solver/_core.pyx
-STATUS_OK = 0
-STATUS_NONFINITE = 1
-STATUS_OVERLAP = 2
-STATUS_LIST_OVERFLOW = 4
-STATUS_BOX_TOO_SMALL = 8
 
 
 class BiaxdemError(Exception):
@@ -58,7 +46,14 @@ class Cancelled(BiaxdemError):
 
 
 def raise_for_status(status: int, step: int, dt: float, detail: str = "") -> None:
-    """Turn kernel status bits into a SimulationError (no-op for STATUS_OK)."""
+    """Turn kernel status bits into a SimulationError (no-op for STATUS_OK).
+
+    The bits are the kernel's own (``solver._core.STATUS_*``), imported here
+    rather than at module level so that the parameter models, which raise
+    ``ConfigError``, import without the compiled kernel.
+    """
+    from ._core import STATUS_BOX_TOO_SMALL, STATUS_NONFINITE, STATUS_OK, STATUS_OVERLAP
+
     if status == STATUS_OK:
         return
     when = f"at step {step} (t = {step * dt:.6g} s)"

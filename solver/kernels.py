@@ -11,16 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
+from ._core import (C_DAMP, C_DEPS, C_EPS0, C_LREF, C_MASS, C_MODE, C_NSIZE, C_PROFILE, C_T, C_T0,
+                    C_TARGET, MODE_FIXED, MODE_STRAIN, MODE_STRESS, PROFILE_HALF_COSINE, PROFILE_LINEAR,
+                    S_MAX_OVERLAP, S_NSIZE, STATUS_LIST_OVERFLOW, STATUS_OVERLAP)
 from .config import Material, Numerics
-from .errors import STATUS_LIST_OVERFLOW, STATUS_OVERLAP, SimulationError, raise_for_status
+from .errors import SimulationError, raise_for_status
 from .state import B_LXDOT, B_LYDOT, I_FAIL_STEP, I_FORCES_READY, I_PENDING, State
 
-__all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums", "brute_force_pairs"]
-
-# control-row layout, mirrored from solver/_core.pyx
-C_MODE, C_LREF, C_EPS0, C_DEPS, C_T0, C_T, C_PROFILE, C_TARGET, C_MASS, C_DAMP = range(10)
-C_NSIZE = 10
-MODE_STRAIN, MODE_STRESS, MODE_FIXED = 0.0, 1.0, 2.0
+__all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums"]
 
 
 class BoxControl:
@@ -39,7 +37,7 @@ class BoxControl:
         row[:] = 0.0
         row[C_MODE] = MODE_STRAIN
         row[[C_LREF, C_EPS0, C_DEPS, C_T0, C_T]] = [L_ref, eps0, deps, t0, duration]
-        row[C_PROFILE] = 0.0 if profile == "half_cosine" else 1.0
+        row[C_PROFILE] = PROFILE_HALF_COSINE if profile == "half_cosine" else PROFILE_LINEAR
         row[C_MASS] = 1.0
         return self
 
@@ -122,7 +120,7 @@ class Kernel:
             if status:
                 detail = ""
                 if status & STATUS_OVERLAP:
-                    worst = contact_sums(s, m, with_contacts=False).sums[12]
+                    worst = contact_sums(s, m, with_contacts=False).sums[S_MAX_OVERLAP]
                     detail = f" (largest overlap {worst:.3g} of the mean pair radius)"
                 raise_for_status(status, int(s.count[I_FAIL_STEP]), self.dt, detail)
 
@@ -168,7 +166,7 @@ def contact_sums(state: State, material: Material, with_contacts: bool = True) -
     """
     n = state.n
     cap = state.npairs if with_contacts else 0
-    out = np.zeros(14)
+    out = np.zeros(S_NSIZE)
     cpp = np.zeros(n, np.int32)
     ci = np.zeros(cap, np.int32)
     cj = np.zeros(cap, np.int32)
@@ -180,15 +178,3 @@ def contact_sums(state: State, material: Material, with_contacts: bool = True) -
     if with_contacts:
         ci, cj, cdata = ci[:nc], cj[:nc], cdata[:nc]
     return ContactSums(out, cpp, ci, cj, cdata, nc)
-
-
-def brute_force_pairs(pos: np.ndarray, radius: np.ndarray, Lx: float, Ly: float, cutoff_extra: float):
-    """All pairs i < j with minimum-image distance < r_i + r_j + cutoff_extra,
-    O(n^2) numpy oracle for the neighbour search (tests only)."""
-    d = pos[:, None, :] - pos[None, :, :]
-    d[..., 0] -= Lx * np.round(d[..., 0] / Lx)
-    d[..., 1] -= Ly * np.round(d[..., 1] / Ly)
-    dist2 = np.einsum("ijk,ijk->ij", d, d)
-    rc = radius[:, None] + radius[None, :] + cutoff_extra
-    i, j = np.nonzero(np.triu(dist2 < rc**2, k=1))
-    return set(zip(i.tolist(), j.tolist()))

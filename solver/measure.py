@@ -25,6 +25,8 @@ import math
 import numpy as np
 
 from .config import Material
+from ._core import (S_ELASTIC, S_FAB_XX, S_FAB_XY, S_FAB_YY, S_FX_LX, S_FX_LY, S_FY_LX, S_FY_LY,
+                    S_K_XXXX, S_K_XXYY, S_K_YYYY, S_MAX_OVERLAP)
 from .kernels import contact_sums
 from .state import State
 
@@ -109,10 +111,10 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
     s = cs.sums
     Lx, Ly = state.Lx, state.Ly
     V = Lx * Ly
-    sxx, syy = s[0] / V, s[1] / V
-    sxy = 0.5 * (s[2] + s[3]) / V  # f parallel to l: the two halves are equal
+    sxx, syy = s[S_FX_LX] / V, s[S_FY_LY] / V
+    sxy = 0.5 * (s[S_FX_LY] + s[S_FY_LX]) / V  # f parallel to l: the two halves are equal
     k = material.k
-    C1111, C2222, C1122 = k * s[7] / V, k * s[8] / V, k * s[9] / V
+    C1111, C2222, C1122 = k * s[S_K_XXXX] / V, k * s[S_K_YYYY] / V, k * s[S_K_XXYY] / V
     B_c = (C1111 + C2222 + 2 * C1122) / 4.0
     G_c = (C1111 + C2222 - 2 * C1122) / 4.0
     A_c = (C1111 - C2222) / 2.0
@@ -128,16 +130,16 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
         "eps_v": 0.5 * (eps_xx + eps_yy), "gamma": 0.5 * (eps_xx - eps_yy),
         "sigma_xx": sxx, "sigma_yy": syy, "sigma_xy": sxy,
         "sigma_v": 0.5 * (sxx + syy), "sigma_dev": 0.5 * (sxx - syy),
-        "F_xx": s[4] / V, "F_yy": s[5] / V, "F_xy": s[6] / V,
+        "F_xx": s[S_FAB_XX] / V, "F_yy": s[S_FAB_YY] / V, "F_xy": s[S_FAB_XY] / V,
         "C1111": C1111, "C2222": C2222, "C1122": C1122,
         "B_c": B_c, "G_c": G_c, "A_c": A_c,
         "A_over_2B": A_c / (2.0 * B_c) if B_c > 0 else 0.0,
         "coordination": 2.0 * cs.n_contacts / n,
         "coordination_nonrattler": 2.0 * nc_nr / n_nr if n_nr else 0.0,
         "kinetic_energy": 0.5 * float(np.sum(mass[:, None] * state.vel**2)),
-        "elastic_energy": float(s[11]),
+        "elastic_energy": float(s[S_ELASTIC]),
         "packing_fraction": float(math.pi * np.sum(state.radius**2) / V),
-        "max_overlap": float(s[12]),
+        "max_overlap": float(s[S_MAX_OVERLAP]),
     }
     if not snapshot:
         return values, None
@@ -173,4 +175,4 @@ def stress_tensor(state: State, material: Material) -> np.ndarray:
     """Full contact stress tensor [[s_xx, s_xy], [s_yx, s_yy]] [N/m]."""
     s = contact_sums(state, material, with_contacts=False).sums
     V = state.Lx * state.Ly
-    return np.array([[s[0], s[2]], [s[3], s[1]]]) / V
+    return np.array([[s[S_FX_LX], s[S_FX_LY]], [s[S_FY_LX], s[S_FY_LY]]]) / V

@@ -15,6 +15,7 @@ from .config import Material, PrepareConfig, TestConfig
 from .errors import Cancelled, SimulationError
 from .kernels import BoxControl, Kernel, contact_sums
 from .simulation import Simulation
+from ._core import S_ELASTIC, S_FX_LX, S_FY_LY
 from .state import B_LXDOT, B_LYDOT, Packing, State
 
 __all__ = ["random_gas", "prepare", "run_test", "tile"]
@@ -107,8 +108,8 @@ def prepare(config: PrepareConfig = PrepareConfig(),
         kernel.advance(config.check_every, control)
         cs = contact_sums(state, m, with_contacts=False)
         V = state.Lx * state.Ly
-        sxx, syy = cs.sums[0] / V, cs.sums[1] / V
-        e_el = cs.sums[11]
+        sxx, syy = cs.sums[S_FX_LX] / V, cs.sums[S_FY_LY] / V
+        e_el = cs.sums[S_ELASTIC]
         e_kin = 0.5 * float(np.sum(state.mass[:, None] * state.vel**2))
         diag = {
             "sigma_xx": sxx, "sigma_yy": syy, "pressure": 0.5 * (sxx + syy),

@@ -25,12 +25,10 @@ __all__ = ["State", "Packing", "load_packing", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 
-# box vector layout, mirrored from solver/_core.pyx
-B_LX, B_LY, B_LXDOT, B_LYDOT, B_LX_BUILD, B_LY_BUILD, B_SXX, B_SYY = range(8)
-B_NSIZE = 8
-# counters, mirrored from solver/_core.pyx
-I_STEP, I_NPAIRS, I_PENDING, I_REBUILDS, I_FAIL_STEP, I_FAIL_INDEX, I_FORCES_READY = range(7)
-I_NSIZE = 7
+# the box-vector and counter layouts: the kernel's own definition (solver/_core.pyx)
+from ._core import (B_LX, B_LXDOT, B_LY, B_LY_BUILD, B_LX_BUILD, B_LYDOT, B_NSIZE, B_SXX,  # noqa: F401
+                    B_SYY, I_FAIL_INDEX, I_FAIL_STEP, I_FORCES_READY, I_NPAIRS, I_NSIZE, I_PENDING,
+                    I_REBUILDS, I_STEP)
 
 _ARRAYS = ("pos", "vel", "acc", "ref", "radius", "invm", "ids",
            "pair_i", "pair_j", "pair_shift", "pair_start", "box", "count")

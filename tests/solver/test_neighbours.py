@@ -7,7 +7,8 @@ import pytest
 
 from solver.config import Material, Numerics, TestConfig, StrainLeg
 from solver.errors import SimulationError
-from solver.kernels import Kernel, brute_force_pairs, contact_sums
+from oracles import brute_force_pairs
+from solver.kernels import Kernel, contact_sums
 from solver.simulation import Simulation
 from solver.state import I_REBUILDS, State
 

@@ -1,0 +1,45 @@
+"""Regenerate ``frictionless_curves.npz``: the frictionless curves of the tree
+*before* friction was added (issue 10), so that ``test_friction.py`` can check
+that mu = 0 still reproduces them.  Run explicitly, from the repository root,
+with the pre-friction kernel built in place::
+
+    python tests/solver/golden/make_frictionless_golden.py
+
+Never regenerate it from a tree with friction: that would make the test
+compare the code with itself.
+"""
+import json
+from pathlib import Path
+
+import numpy as np
+
+from solver.config import PrepareConfig, StrainLeg, TestConfig
+from solver.measure import CURVE_NAMES
+from solver.protocols import prepare, run_test
+
+HERE = Path(__file__).parent
+PREPARE = dict(n_particles=120, seed=3)
+TESTS = {
+    "pure_shear": TestConfig(test="pure_shear", strain=0.02, duration=0.05, n_records=10),
+    "cycle": TestConfig(legs=[StrainLeg(d_eps_xx=0.01, d_eps_yy=-0.01, duration=0.02),
+                              StrainLeg(d_eps_xx=-0.005, sigma_yy=100.0, duration=0.02)], n_records=10),
+}
+
+
+def curves():
+    packing = prepare(PrepareConfig(**PREPARE))
+    out = {"prepare_pos": packing.state.by_id(packing.state.wrapped_positions()),
+           "prepare_steps": np.array(packing.state.step)}
+    for name, test in TESTS.items():
+        c = run_test(packing, test)
+        for key in CURVE_NAMES:
+            out[f"{name}/{key}"] = c[key]
+    return out
+
+
+if __name__ == "__main__":
+    data = curves()
+    meta = {"prepare": PREPARE, "tests": {k: v.model_dump(mode="json") for k, v in TESTS.items()},
+            "curve_names": list(CURVE_NAMES)}
+    np.savez(HERE / "frictionless_curves.npz", meta=np.array(json.dumps(meta)), **data)
+    print("wrote", HERE / "frictionless_curves.npz", len(data), "arrays")

@@ -19,6 +19,12 @@ Conventions (METHOD.md sections 1-5)
 * The contact normal force (eq. 5) is ``f = (k delta + gamma_p ddelta/dt) n``
   with ``ddelta/dt = -n . (v_i - v_j + D l)``, ``D = diag(Ldot/L)``: the affine
   relative velocity across periodic images is included.
+* Friction (mu > 0, a separate force routine; mu = 0 runs the frictionless
+  code unchanged): each disk has an angular velocity ``omega`` (moment of
+  inertia m r^2/2) and the contact a tangential spring ``xi`` along
+  t = (-n_y, n_x), kept in ``pair_xi`` parallel to the half list and carried
+  over by (min id, max id) at every rebuild (``build_list``).  See
+  ``tangential_force`` for the Cundall-Strack law.
 """
 from libc.math cimport sqrt, cos, sin, exp, floor, isfinite, M_PI
 
@@ -77,7 +83,8 @@ cpdef enum:
     I_FAIL_STEP = 4
     I_FAIL_INDEX = 5
     I_FORCES_READY = 6  # 1 once acc holds the forces of the current positions
-    I_NSIZE = 7
+    I_STASHED = 7       # 1 while the stash holds the spring history of a list being rebuilt
+    I_NSIZE = 8
 
 # slots of the tensor-sum vector of `contact_sums` (unnormalised sums)
 cpdef enum:
@@ -94,7 +101,12 @@ cpdef enum:
     S_CONTACTS = 10     # number of contacts
     S_ELASTIC = 11      # elastic energy sum k delta^2 / 2 [J]
     S_MAX_OVERLAP = 12  # largest 2 delta / (r_i + r_j)
-    S_NSIZE = 13
+    S_SLIDING = 13      # number of contacts at the Coulomb limit
+    S_MOBILIZED = 14    # sum |f_t| / (mu f_n) over contacts with f_n > 0
+    S_LOADED = 15       # number of contacts with f_n > 0
+    S_TANGENTIAL_ELASTIC = 16  # tangential spring energy sum k_t xi^2 / 2 [J]
+    S_KT_XXYY = 17      # sum over sticking contacts |l|^2 n_x^2 n_y^2 (stiffness / k_t)
+    S_NSIZE = 18
 
 
 cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
@@ -130,7 +142,10 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                     int[::1] cell_start, int[::1] order,
                     int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
                     int[::1] pair_start, double[::1] box, double skin, double r_max,
-                    long long[::1] count) noexcept nogil:
+                    long long[::1] count, double[::1] omega, double[::1] alpha,
+                    double[::1] pair_xi, signed char[::1] pair_slip, int friction,
+                    int[::1] stash_start, long long[::1] stash_other, double[::1] stash_xi,
+                    signed char[::1] stash_slip) noexcept nogil:
     """Sort particles by cell and rebuild the half Verlet list.
 
     Particles are wrapped into the box and reordered by cell (counting sort,
@@ -139,6 +154,14 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     list cutoff 2 r_max + skin; with fewer than three cells along an axis only
     the distinct neighbour cells are visited, so no pair is counted twice
     (the small-box rule of MDAnalysis' nsgrid).  Returns a status.
+
+    With ``friction``, the tangential spring history belongs to the contact,
+    not to the list slot: before the reorder, the pairs with a non-zero
+    spring are stashed by (lo, hi) = (min id, max id), counting-sorted by lo
+    (``stash_start`` is the CSR offset over lo); after the build each new
+    pair looks its key up among the few entries of its lo (a new pair starts
+    at zero).  ``count[I_STASHED]`` keeps the stash across a list overflow,
+    so the retried build does not stash the half-written list.
     """
     cdef Py_ssize_t n = pos.shape[0]
     cdef double Lx = box[B_LX], Ly = box[B_LY]
@@ -150,8 +173,13 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     cdef Py_ssize_t i, j, ii, jj, npairs = 0, cap = pair_i.shape[0]
     cdef double dx, dy, rc, d2, x, y
     cdef signed char sx, sy
+    cdef long long lo, hi, idi, idj
     if Lx < 2.0 * cut or Ly < 2.0 * cut:
         return STATUS_BOX_TOO_SMALL
+    if friction and count[I_STASHED] == 0:
+        _stash_history(ids, pair_i, pair_j, pair_xi, pair_slip, count[I_NPAIRS], n,
+                       stash_start, order, stash_other, stash_xi, stash_slip)
+        count[I_STASHED] = 1
     ncell = ncx * ncy
     if ncell + 1 > cell_start.shape[0]:
         # more cells than the buffer: use coarser cells (still >= cut)
@@ -197,6 +225,8 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     _permute2(acc, scratch, order)
     _permute1(radius, scratch, order)
     _permute1(invm, scratch, order)
+    _permute1(omega, scratch, order)
+    _permute1(alpha, scratch, order)
     for i in range(n):
         iscratch[order[i]] = ids[i]
     for i in range(n):
@@ -260,9 +290,57 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     pair_start[n] = <int>npairs
     count[I_NPAIRS] = npairs
     count[I_REBUILDS] += 1
+    if friction:
+        for kk in range(npairs):
+            idi = ids[pair_i[kk]]
+            idj = ids[pair_j[kk]]
+            lo = idi if idi < idj else idj
+            hi = idj if idi < idj else idi
+            pair_xi[kk] = 0.0
+            pair_slip[kk] = 0
+            for q in range(stash_start[lo], stash_start[lo + 1]):
+                if stash_other[q] == hi:
+                    pair_xi[kk] = stash_xi[q]
+                    pair_slip[kk] = stash_slip[q]
+                    break
+        count[I_STASHED] = 0
     box[B_LX_BUILD] = Lx
     box[B_LY_BUILD] = Ly
     return STATUS_OK
+
+
+cdef void _stash_history(const long long[::1] ids, const int[::1] pair_i, const int[::1] pair_j,
+                         const double[::1] pair_xi, const signed char[::1] pair_slip,
+                         Py_ssize_t npairs, Py_ssize_t n, int[::1] stash_start, int[::1] cursor,
+                         long long[::1] stash_other, double[::1] stash_xi,
+                         signed char[::1] stash_slip) noexcept nogil:
+    """Counting sort of the pairs with a non-zero spring by lo = min id:
+    entries of lo are stash_start[lo]:stash_start[lo+1], holding hi = max id,
+    the spring and the sliding flag.  ``cursor`` needs n ints."""
+    cdef Py_ssize_t p, c
+    cdef long long a, b, lo
+    cdef int q
+    for c in range(n + 1):
+        stash_start[c] = 0
+    for p in range(npairs):
+        if pair_xi[p] != 0.0:
+            a = ids[pair_i[p]]
+            b = ids[pair_j[p]]
+            stash_start[(a if a < b else b) + 1] += 1
+    for c in range(n):
+        stash_start[c + 1] += stash_start[c]
+    for c in range(n):
+        cursor[c] = stash_start[c]
+    for p in range(npairs):
+        if pair_xi[p] != 0.0:
+            a = ids[pair_i[p]]
+            b = ids[pair_j[p]]
+            lo = a if a < b else b
+            q = cursor[lo]
+            cursor[lo] += 1
+            stash_other[q] = b if a < b else a
+            stash_xi[q] = pair_xi[p]
+            stash_slip[q] = pair_slip[p]
 
 
 cdef inline void _permute2(double[:, ::1] arr, double[:, ::1] scratch,
@@ -372,6 +450,127 @@ cdef int contact_forces(const double* pos, const double* vel, double* force,
     return status
 
 
+cdef inline double tangential_force(double xi, double vt, double fn, double k_t,
+                                    double gamma_t, double mu, double dt, int update,
+                                    double* xi_new, int* sliding) noexcept nogil:
+    """Cundall-Strack tangential force of a contact in 2D, on particle i along t.
+
+    The spring is a scalar along the tangent t = (-n_y, n_x):
+    xi' = xi + v_t dt (if ``update``: v_t at the half step, the midpoint rule
+    of velocity Verlet), trial force f_t = -k_t xi' - gamma_t v_t, Coulomb
+    limit mu max(f_n, 0) (an attractive contact, possible only through the
+    dashpot, carries no friction).  Beyond the limit the contact slides:
+    f_t = +-mu f_n and the spring is reset so that spring plus dashpot carry
+    exactly that force, xi' = -(f_t + gamma_t v_t)/k_t (Luding's and LAMMPS'
+    linear_history convention; with gamma_t = 0 the spring alone carries the
+    Coulomb force).  Writes xi' and the sliding flag; returns f_t [N].
+    """
+    cdef double s = xi + vt * dt if update else xi
+    cdef double ft = -k_t * s - gamma_t * vt
+    cdef double lim = mu * fn if fn > 0.0 else 0.0
+    if ft > lim or ft < -lim:
+        ft = lim if ft > 0.0 else -lim
+        s = -(ft + gamma_t * vt) / k_t
+        sliding[0] = 1
+    else:
+        sliding[0] = 0
+    xi_new[0] = s
+    return ft
+
+
+cdef int contact_forces_friction(const double* pos, const double* vel, const double* omega,
+                                 double* force, double* torque, const double* radius,
+                                 const int* pair_j, const int* pair_start,
+                                 const signed char* pair_shift, double* pair_xi,
+                                 signed char* pair_slip, Py_ssize_t n,
+                                 double Lx, double Ly, double Dx, double Dy,
+                                 double k, double gamma_p, int clip,
+                                 double k_t, double gamma_t, double mu, double dt, int update,
+                                 double max_overlap, double* sxx, double* syy,
+                                 Py_ssize_t* worst) noexcept nogil:
+    """Normal (eq. 5) plus tangential (``tangential_force``) contact forces
+    and torques; the frictional twin of ``contact_forces``, same walk.
+
+    Contact point at distance a_i = r_i - delta/2 from the centre of i along
+    -n (and a_j = r_j - delta/2 from j along +n, so a_i + a_j = |l|).  Its
+    relative tangential velocity, the rate of the spring:
+    v_t = t . (v_i - v_j + D l) - (a_i omega_i + a_j omega_j),
+    peculiar velocities plus the affine flow across the periodic image, and
+    both rotations.  Force on i: f_n n + f_t t (on j the opposite); torques
+    tau_i = -a_i f_t and tau_j = -a_j f_t (the same lever arms as in v_t, so
+    the work of the contact forces is exactly minus the rate of the spring
+    energies).  A pair out of contact drops its spring (xi = 0).
+    """
+    cdef Py_ssize_t p, i, j, pend
+    cdef double xi_, yi, vxi, vyi, wi, ri, rj, fxi, fyi, ti
+    cdef double dx, dy, d2, d, inv, rs, nx, ny, delta, fn, ft, fx, fy, dvx, dvy, ai, aj, vt, s
+    cdef double sum_xx = 0.0, sum_yy = 0.0
+    cdef double overlap_limit = 0.5 * max_overlap
+    cdef int status = STATUS_OK, sliding
+    for i in range(2 * n):
+        force[i] = 0.0
+    for i in range(n):
+        torque[i] = 0.0
+    for i in range(n):
+        xi_ = pos[2 * i]
+        yi = pos[2 * i + 1]
+        vxi = vel[2 * i]
+        vyi = vel[2 * i + 1]
+        wi = omega[i]
+        ri = radius[i]
+        fxi = 0.0
+        fyi = 0.0
+        ti = 0.0
+        pend = pair_start[i + 1]
+        for p in range(pair_start[i], pend):
+            j = pair_j[p]
+            dx = xi_ - pos[2 * j] + pair_shift[2 * p] * Lx
+            dy = yi - pos[2 * j + 1] + pair_shift[2 * p + 1] * Ly
+            rj = radius[j]
+            rs = ri + rj
+            d2 = dx * dx + dy * dy
+            if d2 >= rs * rs:
+                if pair_xi[p] != 0.0:
+                    pair_xi[p] = 0.0
+                pair_slip[p] = 0
+                continue
+            d = sqrt(d2)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            delta = rs - d
+            dvx = vxi - vel[2 * j] + Dx * dx
+            dvy = vyi - vel[2 * j + 1] + Dy * dy
+            fn = k * delta - gamma_p * (dvx * nx + dvy * ny)
+            if clip and fn < 0.0:
+                fn = 0.0
+            ai = ri - 0.5 * delta
+            aj = rj - 0.5 * delta
+            vt = -ny * dvx + nx * dvy - (ai * wi + aj * omega[j])
+            ft = tangential_force(pair_xi[p], vt, fn, k_t, gamma_t, mu, dt, update, &s, &sliding)
+            pair_xi[p] = s
+            pair_slip[p] = <signed char>sliding
+            fx = fn * nx - ft * ny
+            fy = fn * ny + ft * nx
+            fxi += fx
+            fyi += fy
+            ti -= ai * ft
+            force[2 * j] -= fx
+            force[2 * j + 1] -= fy
+            torque[j] -= aj * ft
+            sum_xx += fx * dx
+            sum_yy += fy * dy
+            if delta > overlap_limit * rs:
+                status = STATUS_OVERLAP
+                worst[0] = p
+        force[2 * i] += fxi
+        force[2 * i + 1] += fyi
+        torque[i] += ti
+    sxx[0] = sum_xx
+    syy[0] = sum_yy
+    return status
+
+
 cdef inline double box_half_kick(const double[::1] box, const double[:, ::1] ctrl, int a,
                                  double L_other, double half) noexcept nogil:
     """Ldot of a stress-controlled axis a after a half kick (eqs. 7-8):
@@ -387,20 +586,44 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
                                          signed char[:, ::1] pair_shift, double[::1] box,
                                          double[:, ::1] force, double k, double gamma_p,
                                          double gamma_b, int clip, double max_overlap,
-                                         double half, int kick, Py_ssize_t* worst) noexcept nogil:
+                                         double half, int kick, Py_ssize_t* worst,
+                                         int friction, double[::1] omega, double[::1] alpha,
+                                         double[::1] torque, double[::1] pair_xi,
+                                         signed char[::1] pair_slip, double k_t, double gamma_t,
+                                         double mu, double gamma_r, int update) noexcept nogil:
     """Steps 5-6 of ``advance``: contact forces (eq. 5) at the current
     positions and box rate, the contact stress into box[B_SXX], box[B_SYY],
     a = (f - gamma_b v) / m (eq. 2, background damping on the peculiar
     velocity), and, if ``kick``, the half kick v += a dt/2.  Returns the
-    status of ``contact_forces``."""
+    status of ``contact_forces``.
+
+    With ``friction`` the frictional routine runs instead (springs advanced
+    by v_t dt if ``update``; a force evaluation that is not a time step,
+    e.g. the first one of a run, leaves them) and the rotation gets
+    alpha = (tau - gamma_r r^2 omega) / I, I = m r^2 / 2, i.e.
+    alpha = 2 (tau / r^2 - gamma_r omega) / m, with the half kick of omega."""
     cdef Py_ssize_t i, n = pos.shape[0]
-    cdef double sxx = 0.0, syy = 0.0, V, ax, ay
+    cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al, r
     cdef double Dx = box[B_LXDOT] / box[B_LX]
     cdef double Dy = box[B_LYDOT] / box[B_LY]
-    cdef int status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
-                                     &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
-                                     box[B_LX], box[B_LY], Dx, Dy,
-                                     k, gamma_p, clip, max_overlap, &sxx, &syy, worst)
+    cdef int status
+    if friction:
+        status = contact_forces_friction(&pos[0, 0], &vel[0, 0], &omega[0], &force[0, 0], &torque[0],
+                                         &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],
+                                         &pair_xi[0], &pair_slip[0], n, box[B_LX], box[B_LY], Dx, Dy,
+                                         k, gamma_p, clip, k_t, gamma_t, mu, 2.0 * half, update,
+                                         max_overlap, &sxx, &syy, worst)
+        for i in range(n):
+            r = radius[i]
+            al = 2.0 * invm[i] * (torque[i] / (r * r) - gamma_r * omega[i])
+            alpha[i] = al
+            if kick:
+                omega[i] += half * al
+    else:
+        status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
+                                &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
+                                box[B_LX], box[B_LY], Dx, Dy,
+                                k, gamma_p, clip, max_overlap, &sxx, &syy, worst)
     V = box[B_LX] * box[B_LY]
     box[B_SXX] = sxx / V
     box[B_SYY] = syy / V
@@ -424,7 +647,13 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             int[::1] cell_start, int[::1] order,
             double dt, double k, double gamma_p, double gamma_b, int clip,
             double skin, double r_max, double max_overlap,
-            long long nsteps, int force_rebuild):
+            long long nsteps, int force_rebuild,
+            double[::1] omega, double[::1] alpha, double[::1] torque,
+            double[::1] pair_xi, signed char[::1] pair_slip,
+            int[::1] stash_start, long long[::1] stash_other,
+            double[::1] stash_xi, signed char[::1] stash_slip,
+            double k_t, double gamma_t, double mu, double gamma_r,
+            int rebuild_every_step=0):
     """Advance the system by `nsteps` velocity-Verlet steps without the GIL.
 
     One step (the order of hooks, as in LAMMPS' Developer_flow):
@@ -443,6 +672,13 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     Returns the status bits; on any status the state is at a step boundary,
     except for STATUS_LIST_OVERFLOW, where count[I_PENDING] marks the step
     as half done so that a call with a larger list resumes it exactly.
+
+    Friction (mu > 0): steps 1 and 6
+    kick omega as well, step 4 carries the spring history over, step 5 runs
+    ``contact_forces_friction``.  With mu = 0 none of that runs: the
+    frictionless step is the code of before friction, bit for bit.
+    ``rebuild_every_step`` rebuilds the list at every step (a test of the
+    history bookkeeping).
     """
     cdef Py_ssize_t n = pos.shape[0], i, worst = -1
     cdef long long s
@@ -453,16 +689,23 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     cdef double lam[2]
     cdef double L[2]
     cdef double t, x, y, dx, dy, md2, lam_min, allowed
+    cdef int friction = mu > 0.0
+    if friction and k_t <= 0.0:
+        raise ValueError("advance with mu > 0 needs k_t > 0")
     with nogil:
         if force_rebuild and count[I_PENDING] == 0:
             status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
                                 cell_start, order, pair_i, pair_j, pair_shift,
-                                pair_start, box, skin, r_max, count)
+                                pair_start, box, skin, r_max, count, omega, alpha,
+                                pair_xi, pair_slip, friction, stash_start, stash_other,
+                                stash_xi, stash_slip)
         if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
             # velocity Verlet needs the forces of the initial positions
             status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
                                               pair_shift, box, force, k, gamma_p, gamma_b, clip,
-                                              max_overlap, half, 0, &worst)
+                                              max_overlap, half, 0, &worst, friction, omega, alpha,
+                                              torque, pair_xi, pair_slip, k_t, gamma_t, mu,
+                                              gamma_r, 0)
             count[I_FORCES_READY] = 1
             if status != STATUS_OK:
                 count[I_FAIL_STEP] = count[I_STEP]
@@ -476,6 +719,9 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 for i in range(n):
                     vel[i, 0] += half * acc[i, 0]
                     vel[i, 1] += half * acc[i, 1]
+                if friction:
+                    for i in range(n):
+                        omega[i] += half * alpha[i]
                 # 2. box
                 L[0] = box[B_LX]
                 L[1] = box[B_LY]
@@ -512,7 +758,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 if lam_min > 1.0:
                     lam_min = 1.0
                 allowed = lam_min * skin - (1.0 - lam_min) * 2.0 * r_max
-                rebuild = 2.0 * sqrt(md2) >= allowed
+                rebuild = 2.0 * sqrt(md2) >= allowed or rebuild_every_step
                 if not isfinite(md2):
                     status = STATUS_NONFINITE
                     count[I_FAIL_STEP] = count[I_STEP] + 1
@@ -523,7 +769,9 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             if rebuild:
                 status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch,
                                     iscratch, cell_start, order, pair_i, pair_j,
-                                    pair_shift, pair_start, box, skin, r_max, count)
+                                    pair_shift, pair_start, box, skin, r_max, count, omega,
+                                    alpha, pair_xi, pair_slip, friction, stash_start,
+                                    stash_other, stash_xi, stash_slip)
                 if status == STATUS_LIST_OVERFLOW:
                     count[I_PENDING] = 1
                     break
@@ -533,7 +781,9 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             # 5-6. forces at t + dt, second half kick of v, then of Ldot
             status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
                                               pair_shift, box, force, k, gamma_p, gamma_b, clip,
-                                              max_overlap, half, 1, &worst)
+                                              max_overlap, half, 1, &worst, friction, omega, alpha,
+                                              torque, pair_xi, pair_slip, k_t, gamma_t, mu,
+                                              gamma_r, 1)
             for a in range(2):
                 if ctrl[a, C_MODE] == MODE_STRESS:
                     box[B_LXDOT + a] = box_half_kick(box, ctrl, a, box[B_LX + 1 - a], half)
@@ -552,6 +802,79 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     return status
 
 
+cdef Py_ssize_t _contact_sums_friction(const double[:, ::1] pos, const double[:, ::1] vel,
+                                       const double[::1] radius, const int[::1] pair_i,
+                                       const int[::1] pair_j, const signed char[:, ::1] pair_shift,
+                                       Py_ssize_t npairs, double Lx, double Ly, double Dx, double Dy,
+                                       double k, double gamma_p, int clip, double* s,
+                                       int[::1] contacts_per_particle, int[::1] contact_i,
+                                       int[::1] contact_j, double[:, ::1] contact_data,
+                                       const double[::1] omega, const double[::1] pair_xi,
+                                       const signed char[::1] pair_slip, double k_t,
+                                       double gamma_t, double mu) noexcept nogil:
+    """The loop of ``contact_sums`` with friction (mu > 0): the full contact
+    force and the frictional sums; returns the number of contacts."""
+    cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
+    cdef double dx, dy, d2, rs, nx, ny, delta, fn, ft, fx, fy, vi, vj, dvx, dvy, vt, xi_kept
+    cdef int sliding
+    for p in range(npairs):
+        i = pair_i[p]
+        j = pair_j[p]
+        dx = pos[i, 0] - pos[j, 0] + pair_shift[p, 0] * Lx
+        dy = pos[i, 1] - pos[j, 1] + pair_shift[p, 1] * Ly
+        rs = radius[i] + radius[j]
+        d2 = dx * dx + dy * dy
+        if d2 >= rs * rs:
+            continue
+        dvx = vel[i, 0] - vel[j, 0] + Dx * dx
+        dvy = vel[i, 1] - vel[j, 1] + Dy * dy
+        fn = normal_force(dx, dy, d2, dvx, dvy, rs, k, gamma_p, clip, &nx, &ny, &delta)
+        vt = -ny * dvx + nx * dvy - ((radius[i] - 0.5 * delta) * omega[i]
+                                     + (radius[j] - 0.5 * delta) * omega[j])
+        ft = tangential_force(pair_xi[p], vt, fn, k_t, gamma_t, mu, 0.0, 0, &xi_kept, &sliding)
+        if pair_slip[p] and not sliding:
+            ft = mu * fn if ft > 0.0 else -mu * fn
+            sliding = 1
+        fx = fn * nx - ft * ny
+        fy = fn * ny + ft * nx
+        s[S_SLIDING] += sliding
+        if fn > 0.0:
+            s[S_LOADED] += 1.0
+            s[S_MOBILIZED] += (ft if ft > 0.0 else -ft) / (mu * fn)
+        s[S_TANGENTIAL_ELASTIC] += 0.5 * k_t * pair_xi[p] * pair_xi[p]
+        if not sliding:
+            s[S_KT_XXYY] += d2 * nx * nx * ny * ny
+        s[S_FX_LX] += fx * dx
+        s[S_FY_LY] += fy * dy
+        s[S_FX_LY] += fx * dy
+        s[S_FY_LX] += fy * dx
+        vi = M_PI * radius[i] * radius[i]
+        vj = M_PI * radius[j] * radius[j]
+        s[S_FAB_XX] += (vi + vj) * nx * nx
+        s[S_FAB_YY] += (vi + vj) * ny * ny
+        s[S_FAB_XY] += (vi + vj) * nx * ny
+        s[S_K_XXXX] += d2 * nx * nx * nx * nx
+        s[S_K_YYYY] += d2 * ny * ny * ny * ny
+        s[S_K_XXYY] += d2 * nx * nx * ny * ny
+        s[S_CONTACTS] += 1.0
+        s[S_ELASTIC] += 0.5 * k * delta * delta
+        if 2.0 * delta / rs > s[S_MAX_OVERLAP]:
+            s[S_MAX_OVERLAP] = 2.0 * delta / rs
+        contacts_per_particle[i] += 1
+        contacts_per_particle[j] += 1
+        if nc < cap:
+            contact_i[nc] = <int>i
+            contact_j[nc] = <int>j
+            contact_data[nc, 0] = dx
+            contact_data[nc, 1] = dy
+            contact_data[nc, 2] = delta
+            contact_data[nc, 3] = fn
+            contact_data[nc, 4] = ft
+            contact_data[nc, 5] = sliding
+        nc += 1
+    return nc
+
+
 def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
                  const double[::1] radius,
                  const int[::1] pair_i, const int[::1] pair_j,
@@ -559,16 +882,27 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
                  double Lx, double Ly, double Lxdot, double Lydot,
                  double k, double gamma_p, int clip,
                  double[::1] out, int[::1] contacts_per_particle,
-                 int[::1] contact_i, int[::1] contact_j, double[:, ::1] contact_data):
+                 int[::1] contact_i, int[::1] contact_j, double[:, ::1] contact_data,
+                 const double[::1] omega, const double[::1] pair_xi,
+                 const signed char[::1] pair_slip, double k_t, double gamma_t, double mu):
     """Tensor sums over the current contacts (eqs. 22-24), one pass.
 
     ``out`` (length S_NSIZE) receives the unnormalised sums named by the
     ``S_*`` slots above (the caller divides by the area): stress
     sum f_a l_b, fabric sum (V_i + V_j) n_a n_b, stiffness / k
     sum |l|^2 n_a n_b n_c n_d, the number of contacts, the elastic energy and
-    the largest overlap.  The contacts themselves go to contact_i/j and
-    contact_data columns (l_x, l_y, delta, f_n) when those buffers are long
-    enough (else only the sums are computed).  Returns the number of contacts.
+    the largest overlap; with friction also the sliding contacts, the
+    mobilized friction, the tangential spring energy and the stiffness sum of
+    the sticking contacts' tangential springs.  The contacts themselves go
+    to contact_i/j and contact_data columns (l_x, l_y, delta, f_n, f_t,
+    sliding) when those buffers are long enough (else only the sums are
+    computed).  Returns the number of contacts.
+
+    The force is the full contact force f_n n + f_t t, evaluated at the
+    current velocities with the stored springs (``tangential_force`` without
+    advancing them).  A contact is sliding if the last time step left it at
+    the Coulomb limit (``pair_slip``) or if the springs exceed it at the
+    current velocities; a sliding contact carries f_t = +-mu f_n.
     """
     cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
     cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy, vi, vj
@@ -579,6 +913,15 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
         s[q] = 0.0
     for i in range(contacts_per_particle.shape[0]):
         contacts_per_particle[i] = 0
+    if mu > 0.0:
+        with nogil:
+            nc = _contact_sums_friction(pos, vel, radius, pair_i, pair_j, pair_shift, npairs, Lx, Ly,
+                                        Dx, Dy, k, gamma_p, clip, s, contacts_per_particle,
+                                        contact_i, contact_j, contact_data, omega, pair_xi, pair_slip,
+                                        k_t, gamma_t, mu)
+        for q in range(S_NSIZE):
+            out[q] = s[q]
+        return nc
     with nogil:
         for p in range(npairs):
             i = pair_i[p]
@@ -618,6 +961,8 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
                 contact_data[nc, 1] = dy
                 contact_data[nc, 2] = delta
                 contact_data[nc, 3] = fn
+                contact_data[nc, 4] = 0.0
+                contact_data[nc, 5] = 0.0
             nc += 1
     for q in range(S_NSIZE):
         out[q] = s[q]
@@ -629,11 +974,16 @@ def build_pairs(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 long long[::1] ids, int[::1] pair_i, int[::1] pair_j,
                 signed char[:, ::1] pair_shift, int[::1] pair_start, double[::1] box,
                 long long[::1] count, double[:, ::1] scratch, long long[::1] iscratch,
-                int[::1] cell_start, int[::1] order, double skin, double r_max):
-    """Rebuild the neighbour list (sorting particles by cell); returns a status."""
+                int[::1] cell_start, int[::1] order, double skin, double r_max,
+                double[::1] omega, double[::1] alpha, double[::1] pair_xi,
+                signed char[::1] pair_slip, int friction, int[::1] stash_start,
+                long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip):
+    """Rebuild the neighbour list (sorting particles by cell, carrying the
+    spring history over if ``friction``); returns a status."""
     cdef int status
     with nogil:
         status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
                             cell_start, order, pair_i, pair_j, pair_shift, pair_start,
-                            box, skin, r_max, count)
+                            box, skin, r_max, count, omega, alpha, pair_xi, pair_slip,
+                            friction, stash_start, stash_other, stash_xi, stash_slip)
     return status

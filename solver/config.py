@@ -43,6 +43,17 @@ class Material(_Frozen):
     r_min: float = Field(3.7e-3, ge=1e-7, le=10.0, description="smallest radius [m] (uniform radius distribution)")
     r_max: float = Field(7.4e-3, ge=1e-7, le=10.0, description="largest radius [m] (uniform radius distribution)")
     clip_attractive: bool = Field(False, description="clip the total normal force at zero (eq. 5 lets the dashpot pull; off by default)")
+    mu: float = Field(0.0, ge=0, le=10.0, description="Coulomb friction coefficient mu [-]: |f_t| <= mu f_n; 0 = frictionless disks (the paper)")
+    k_t: Optional[float] = Field(
+        None, gt=0, le=1e12,
+        description="tangential contact stiffness k_t [N/m] (Cundall-Strack spring); default 2/7 k")
+    gamma_t: Optional[float] = Field(
+        None, ge=0, le=1e6,
+        description="tangential contact damping gamma_t [N s/m] on the tangential relative velocity; default gamma_p/4 (Luding's ratio)")
+    gamma_r: Optional[float] = Field(
+        None, ge=0, le=1e6,
+        description="rotational background damping gamma_r [N s/m]: torque -gamma_r r_p^2 omega_p; default gamma_b/2, "
+                    "so that rotation relaxes at the translational rate gamma_b/m_p")
 
     @model_validator(mode="after")
     def _physics(self):
@@ -55,6 +66,29 @@ class Material(_Frozen):
                 f"(gamma_p must be < 2 sqrt(k m_r) = {2.0 * math.sqrt(self.k * m_r):.4g} N s/m)"
             )
         return self
+
+    @property
+    def frictional(self) -> bool:
+        """True when contacts carry tangential forces (mu > 0)."""
+        return self.mu > 0.0
+
+    @property
+    def k_tangential(self) -> float:
+        """k_t in force [N/m]: the field, or 2/7 k (the ratio of LAMMPS'
+        examples and Luding's papers; for disks it puts the tangential
+        contact frequency, sqrt(3 k_t/m_r), just below the normal one)."""
+        return self.k_t if self.k_t is not None else 2.0 / 7.0 * self.k
+
+    @property
+    def gamma_tangential(self) -> float:
+        """gamma_t in force [N s/m]: the field, or gamma_p/4."""
+        return self.gamma_t if self.gamma_t is not None else 0.25 * self.gamma_p
+
+    @property
+    def gamma_rotational(self) -> float:
+        """gamma_r in force [N s/m]: the field, or gamma_b/2 (with I = m r^2/2
+        the rotational relaxation rate 2 gamma_r/m then equals gamma_b/m)."""
+        return self.gamma_r if self.gamma_r is not None else 0.5 * self.gamma_b
 
     @property
     def m_min(self) -> float:
@@ -95,8 +129,13 @@ class Numerics(_Frozen):
         return self.dt if self.dt is not None else default_time_step(material, self.dt_divisor)
 
     def check(self, material: Material) -> None:
-        """Cross-check against the material: dt within the stability margin."""
+        """Cross-check against the material: dt within the stability margin
+        (with friction also of the tangential oscillation of the smallest
+        pair, angular frequency sqrt(3 k_t / m_r) for disks: the tangential
+        effective mass of two disks with I = m r^2/2 is m_r/3)."""
         t_c = contact_time(material)
+        if material.frictional:
+            t_c = min(t_c, math.pi / math.sqrt(3.0 * material.k_tangential / (0.5 * material.m_min)))
         if self.time_step(material) > t_c / 10.0:
             raise ConfigError(
                 f"numerics.dt = {self.time_step(material):.4g} s is above the stability limit: allowed range "

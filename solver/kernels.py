@@ -88,6 +88,33 @@ class Kernel:
                 f"the packing holds a radius {r_max} m above material.r_max = {material.r_max} m")
         self.r_max = material.r_max
         self._needs_build = state.npairs == 0 and int(state.count[I_PENDING]) == 0
+        # friction: torques, and the stash that carries the spring history over rebuilds
+        self.friction = material.frictional
+        self.k_t = material.k_tangential
+        self.gamma_t = material.gamma_tangential
+        self.gamma_r = material.gamma_rotational
+        self.torque = np.zeros(n)
+        self.stash_start = np.zeros(n + 1, np.int32)
+        self._alloc_stash(state.pair_i.shape[0])
+        #: rebuild the neighbour list at every step (tests the history bookkeeping)
+        self.rebuild_every_step = False
+        if not self.friction:
+            # frictionless contacts have no springs; the frictionless kernel does not keep
+            # them aligned with the list, so none may survive into a later frictional run
+            state.pair_xi[:] = 0.0
+            state.pair_slip[:] = 0
+
+    def _alloc_stash(self, capacity: int) -> None:
+        new = (np.zeros(capacity, np.int64), np.zeros(capacity), np.zeros(capacity, np.int8))
+        for arr, old in zip(new, getattr(self, "_stash", ())):
+            arr[: old.shape[0]] = old  # a stash pending across a list overflow survives the growth
+        self._stash = new
+        self.stash_other, self.stash_xi, self.stash_slip = new
+
+    def _grow(self) -> None:
+        capacity = int(self.state.pair_i.shape[0] * 1.6) + 64
+        self.state.grow_pairs(capacity)
+        self._alloc_stash(capacity)
 
     def invalidate(self) -> None:
         """Rebuild the neighbour list and recompute the forces before the next
@@ -109,10 +136,13 @@ class Kernel:
                 self.force, self.scratch, self.iscratch, self.cell_start, self.order,
                 self.dt, m.k, m.gamma_p, m.gamma_b, int(m.clip_attractive),
                 self.skin, self.r_max, self.numerics.max_overlap,
-                target - s.step, force_rebuild)
+                target - s.step, force_rebuild,
+                s.omega, s.alpha, self.torque, s.pair_xi, s.pair_slip,
+                self.stash_start, self.stash_other, self.stash_xi, self.stash_slip,
+                self.k_t, self.gamma_t, m.mu, self.gamma_r, int(self.rebuild_every_step))
             force_rebuild = 0
             if status == STATUS_LIST_OVERFLOW:
-                s.grow_pairs(int(s.pair_i.shape[0] * 1.6) + 64)
+                self._grow()
                 # an overflow in the initial build leaves no half-done step
                 force_rebuild = 0 if s.count[I_PENDING] else 1
                 continue
@@ -136,9 +166,10 @@ class Kernel:
             status = _core.build_pairs(
                 s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids, s.pair_i, s.pair_j,
                 s.pair_shift, s.pair_start, s.box, s.count, self.scratch, self.iscratch, self.cell_start,
-                self.order, self.skin, self.r_max)
+                self.order, self.skin, self.r_max, s.omega, s.alpha, s.pair_xi, s.pair_slip,
+                int(self.friction), self.stash_start, self.stash_other, self.stash_xi, self.stash_slip)
             if status == STATUS_LIST_OVERFLOW:
-                s.grow_pairs(int(s.pair_i.shape[0] * 1.6) + 64)
+                self._grow()
                 continue
             raise_for_status(status, s.step, self.dt)
             self._needs_build = False
@@ -163,6 +194,8 @@ def contact_sums(state: State, material: Material, with_contacts: bool = True) -
     """Stress, fabric, stiffness sums and the contact list of the current state.
 
     The list must be valid (true after any completed ``Kernel.advance``).
+    ``contact_data`` columns: l_x, l_y [m], overlap [m], f_n [N], f_t [N]
+    (along t = (-n_y, n_x), on particle i), sliding (0/1).
     """
     n = state.n
     cap = state.npairs if with_contacts else 0
@@ -170,11 +203,13 @@ def contact_sums(state: State, material: Material, with_contacts: bool = True) -
     cpp = np.zeros(n, np.int32)
     ci = np.zeros(cap, np.int32)
     cj = np.zeros(cap, np.int32)
-    cdata = np.zeros((cap, 4))
+    cdata = np.zeros((cap, 6))
     nc = _core.contact_sums(
         state.pos, state.vel, state.radius, state.pair_i, state.pair_j, state.pair_shift,
         state.npairs, state.Lx, state.Ly, float(state.box[B_LXDOT]), float(state.box[B_LYDOT]),
-        material.k, material.gamma_p, int(material.clip_attractive), out, cpp, ci, cj, cdata)
+        material.k, material.gamma_p, int(material.clip_attractive), out, cpp, ci, cj, cdata,
+        state.omega, state.pair_xi, state.pair_slip, material.k_tangential,
+        material.gamma_tangential, material.mu)
     if with_contacts:
         ci, cj, cdata = ci[:nc], cj[:nc], cdata[:nc]
     return ContactSums(out, cpp, ci, cj, cdata, nc)

@@ -23,15 +23,24 @@ from .errors import PackingFileError
 
 __all__ = ["State", "Packing", "load_packing", "FORMAT_VERSION"]
 
-FORMAT_VERSION = 1
+#: Version 2 (friction, issue 10) adds ``omega``, ``alpha``, ``pair_xi``,
+#: ``pair_slip`` and the counter I_STASHED; version-1 files still load, as
+#: frictionless states without rotation or spring history.
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 
 # the box-vector and counter layouts: the kernel's own definition (solver/_core.pyx)
 from ._core import (B_LX, B_LXDOT, B_LY, B_LY_BUILD, B_LX_BUILD, B_LYDOT, B_NSIZE, B_SXX,  # noqa: F401
                     B_SYY, I_FAIL_INDEX, I_FAIL_STEP, I_FORCES_READY, I_NPAIRS, I_NSIZE, I_PENDING,
-                    I_REBUILDS, I_STEP)
+                    I_REBUILDS, I_STASHED, I_STEP)
 
 _ARRAYS = ("pos", "vel", "acc", "ref", "radius", "invm", "ids",
-           "pair_i", "pair_j", "pair_shift", "pair_start", "box", "count")
+           "pair_i", "pair_j", "pair_shift", "pair_start", "box", "count",
+           "omega", "alpha", "pair_xi", "pair_slip")
+#: per-pair arrays, parallel to the half list (capacity long, npairs valid)
+_PAIR_ARRAYS = ("pair_i", "pair_j", "pair_shift", "pair_xi", "pair_slip")
+#: arrays added by format version 2, absent from version-1 files
+_V2_ARRAYS = ("omega", "alpha", "pair_xi", "pair_slip")
 
 
 @dataclass
@@ -60,9 +69,19 @@ class State:
     box : ndarray, shape (8,), float64
         Lx, Ly [m], Lxdot, Lydot [m/s], lengths at the last build, last
         contact stress sigma_xx, sigma_yy [N/m].
-    count : ndarray, shape (7,), int64
+    count : ndarray, shape (8,), int64
         step, npairs, pending-step flag, rebuilds, failure step and pair,
-        forces-ready flag.
+        forces-ready flag, spring-history-stashed flag.
+    omega : ndarray, shape (n,), float64 [rad/s]
+        angular velocities (counter-clockwise positive; integrated only with
+        friction, moment of inertia m r^2/2).
+    alpha : ndarray, shape (n,), float64 [rad/s^2]
+        angular accelerations of the last force evaluation.
+    pair_xi : ndarray, shape (capacity,), float64 [m]
+        tangential spring of each listed pair (Cundall-Strack, along
+        t = (-n_y, n_x)); zero out of contact; carried over rebuilds by ids.
+    pair_slip : ndarray, shape (capacity,), int8
+        1 if the pair was at the Coulomb limit at the last force evaluation.
     """
 
     pos: np.ndarray
@@ -78,6 +97,10 @@ class State:
     pair_start: np.ndarray
     box: np.ndarray
     count: np.ndarray
+    omega: np.ndarray
+    alpha: np.ndarray
+    pair_xi: np.ndarray
+    pair_slip: np.ndarray
 
     @classmethod
     def new(cls, positions, radius, mass, Lx: float, Ly: float, velocities=None,
@@ -106,7 +129,8 @@ class State:
             radius=radius.copy(), invm=1.0 / mass, ids=np.arange(n, dtype=np.int64),
             pair_i=np.zeros(capacity, np.int32), pair_j=np.zeros(capacity, np.int32),
             pair_shift=np.zeros((capacity, 2), np.int8), pair_start=np.zeros(n + 1, np.int32), box=box,
-            count=np.zeros(I_NSIZE, np.int64),
+            count=np.zeros(I_NSIZE, np.int64), omega=np.zeros(n), alpha=np.zeros(n),
+            pair_xi=np.zeros(capacity), pair_slip=np.zeros(capacity, np.int8),
         )
 
     # -- derived quantities -------------------------------------------------
@@ -152,7 +176,7 @@ class State:
 
     def grow_pairs(self, capacity: int) -> None:
         """Enlarge the neighbour-list buffers, keeping the valid pairs."""
-        for name in ("pair_i", "pair_j", "pair_shift"):
+        for name in _PAIR_ARRAYS:
             old = getattr(self, name)
             new = np.zeros((capacity,) + old.shape[1:], old.dtype)
             new[: old.shape[0]] = old
@@ -161,24 +185,38 @@ class State:
     def arrays(self) -> dict:
         npairs = self.npairs
         out = {name: getattr(self, name) for name in _ARRAYS}
-        for name in ("pair_i", "pair_j", "pair_shift"):
+        for name in _PAIR_ARRAYS:
             out[name] = out[name][:npairs]
         out["pair_capacity"] = np.array(self.pair_i.shape[0])
         return out
 
     @classmethod
-    def from_arrays(cls, data) -> "State":
-        missing = [name for name in _ARRAYS + ("pair_capacity",) if name not in data]
+    def from_arrays(cls, data, version: int = FORMAT_VERSION) -> "State":
+        """The state of saved ``arrays()``; ``version`` 1 files (before
+        friction) get zero rotation and spring history and the counters of
+        version 2."""
+        required = _ARRAYS if version >= 2 else tuple(a for a in _ARRAYS if a not in _V2_ARRAYS)
+        missing = [name for name in required + ("pair_capacity",) if name not in data]
         if missing:
             raise PackingFileError(f"packing file lacks the arrays {missing}")
-        fields = {name: np.ascontiguousarray(data[name]) for name in _ARRAYS}
+        fields = {name: np.ascontiguousarray(data[name]) for name in required}
         capacity = int(data["pair_capacity"])
         n = fields["pos"].shape[0]
+        if version < 2:
+            npairs_v1 = fields["pair_i"].shape[0]
+            fields["omega"] = np.zeros(n)
+            fields["alpha"] = np.zeros(n)
+            fields["pair_xi"] = np.zeros(npairs_v1)
+            fields["pair_slip"] = np.zeros(npairs_v1, np.int8)
+            count = np.zeros(I_NSIZE, np.int64)
+            old = np.asarray(fields["count"], dtype=np.int64)
+            count[: min(old.size, I_STASHED)] = old[:I_STASHED]
+            fields["count"] = count
         expect = {
             "pos": ((n, 2), np.float64), "vel": ((n, 2), np.float64), "acc": ((n, 2), np.float64),
             "ref": ((n, 2), np.float64), "radius": ((n,), np.float64), "invm": ((n,), np.float64),
             "ids": ((n,), np.int64), "box": ((B_NSIZE,), np.float64), "count": ((I_NSIZE,), np.int64),
-            "pair_start": ((n + 1,), np.int32),
+            "pair_start": ((n + 1,), np.int32), "omega": ((n,), np.float64), "alpha": ((n,), np.float64),
         }
         for name, (shape, dtype) in expect.items():
             arr = fields[name]
@@ -189,7 +227,8 @@ class State:
             if arr.dtype == np.float64 and not np.all(np.isfinite(arr)):
                 raise PackingFileError(f"packing array {name!r} holds non-finite values")
         npairs = int(fields["count"][I_NPAIRS])
-        for name, dtype in (("pair_i", np.int32), ("pair_j", np.int32), ("pair_shift", np.int8)):
+        for name, dtype in (("pair_i", np.int32), ("pair_j", np.int32), ("pair_shift", np.int8),
+                            ("pair_xi", np.float64), ("pair_slip", np.int8)):
             if fields[name].shape[0] != npairs or fields[name].dtype != dtype:
                 raise PackingFileError(f"packing array {name!r} does not match npairs = {npairs}")
         if npairs and (fields["pair_i"].min() < 0 or max(fields["pair_i"].max(), fields["pair_j"].max()) >= n):
@@ -197,6 +236,10 @@ class State:
         start = fields["pair_start"]
         if npairs and (start[0] != 0 or start[-1] != npairs or np.any(np.diff(start) < 0)):
             raise PackingFileError("packing neighbour list offsets (pair_start) are inconsistent")
+        if not np.all(np.isfinite(fields["pair_xi"])):
+            raise PackingFileError("packing array 'pair_xi' holds non-finite values")
+        if fields["count"][I_STASHED]:
+            raise PackingFileError("packing was saved in the middle of a neighbour-list build")
         if n < 1 or not (np.all(fields["radius"] > 0) and np.all(fields["invm"] > 0)):
             raise PackingFileError("packing radii and masses must be > 0")
         if not (fields["box"][B_LX] > 0 and fields["box"][B_LY] > 0):
@@ -251,15 +294,16 @@ def load_packing(path) -> Packing:
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
-            state = State.from_arrays(data)
+            version = meta.get("format_version")
+            if version not in READABLE_VERSIONS:
+                raise PackingFileError(
+                    f"packing file {str(path)!r} has format version {version}, "
+                    f"this biaxdem reads versions {list(READABLE_VERSIONS)}")
+            state = State.from_arrays(data, version)
     except PackingFileError:
         raise
     except Exception as exc:  # zip, npy or json corruption
         raise PackingFileError(f"packing file {str(path)!r} is not a biaxdem packing: {exc}") from None
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise PackingFileError(
-            f"packing file {str(path)!r} has format version {meta.get('format_version')}, "
-            f"this biaxdem reads version {FORMAT_VERSION}")
     try:
         material = Material(**meta["material"])
         numerics = Numerics(**meta["numerics"])

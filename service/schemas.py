@@ -124,8 +124,9 @@ class SnapshotOut(BaseModel):
     """One packing snapshot (``solver.measure.measure_with_snapshot``): the box,
     the stress, every particle and every contact.  Per-particle arrays have n
     entries in particle id order, per-contact arrays m entries; the contacts
-    sum exactly to the recorded stress: sigma_ab = (1/(Lx Ly)) sum_c force n_a
-    branch_b with n = branch/|branch|."""
+    sum exactly to the recorded stress: sigma_ab = (1/(Lx Ly)) sum_c f_a
+    branch_b with f = force n + force_t t, n = branch/|branch|, t = (-n_y, n_x)
+    (sigma_xy is the symmetric part)."""
 
     run_id: str
     index: int = Field(..., ge=0)
@@ -154,6 +155,12 @@ class SnapshotOut(BaseModel):
                          "x_i - branch, and its image from x_j to x_j + branch")
     overlap: list[float] = Field(..., description="(m,) [m]")
     force: list[float] = Field(..., description="(m,) normal force, positive repulsive [N]")
+    force_t: Optional[list[float]] = Field(
+        None, description="(m,) tangential force on i along t = (-n_y, n_x), n = branch/|branch| [N] "
+                          "(0 without friction; absent in runs stored before friction)")
+    force_total: Optional[list[float]] = Field(None, description="(m,) magnitude of the full contact force [N]")
+    sliding: Optional[list[bool]] = Field(None, description="(m,) contact at the Coulomb limit |f_t| = mu f_n")
+    omega: Optional[list[float]] = Field(None, description="(n,) angular velocity, counter-clockwise [rad/s]")
 
 
 class Health(BaseModel):

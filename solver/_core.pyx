@@ -486,7 +486,7 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
                                  double Lx, double Ly, double Dx, double Dy,
                                  double k, double gamma_p, int clip,
                                  double k_t, double gamma_t, double mu, double dt, int update,
-                                 double max_overlap, double* sxx, double* syy,
+                                 int affine_t, double max_overlap, double* sxx, double* syy,
                                  Py_ssize_t* worst) noexcept nogil:
     """Normal (eq. 5) plus tangential (``tangential_force``) contact forces
     and torques; the frictional twin of ``contact_forces``, same walk.
@@ -500,6 +500,11 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
     tau_i = -a_i f_t and tau_j = -a_j f_t (the same lever arms as in v_t, so
     the work of the contact forces is exactly minus the rate of the spring
     energies).  A pair out of contact drops its spring (xi = 0).
+
+    ``affine_t = 0`` leaves the affine term D l out of v_t: the contact
+    kinematics of LAMMPS' ``fix deform ... remap x`` (whose velocities are
+    peculiar and whose pair styles never add the affine flow), used only by
+    the golden comparison with LAMMPS; the physics is ``affine_t = 1``.
     """
     cdef Py_ssize_t p, i, j, pend
     cdef double xi_, yi, vxi, vyi, wi, ri, rj, fxi, fyi, ti
@@ -547,6 +552,8 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
             ai = ri - 0.5 * delta
             aj = rj - 0.5 * delta
             vt = -ny * dvx + nx * dvy - (ai * wi + aj * omega[j])
+            if not affine_t:
+                vt -= -ny * Dx * dx + nx * Dy * dy
             ft = tangential_force(pair_xi[p], vt, fn, k_t, gamma_t, mu, dt, update, &s, &sliding)
             pair_xi[p] = s
             pair_slip[p] = <signed char>sliding
@@ -590,7 +597,8 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
                                          int friction, double[::1] omega, double[::1] alpha,
                                          double[::1] torque, double[::1] pair_xi,
                                          signed char[::1] pair_slip, double k_t, double gamma_t,
-                                         double mu, double gamma_r, int update) noexcept nogil:
+                                         double mu, double gamma_r, int update,
+                                         int affine_t) noexcept nogil:
     """Steps 5-6 of ``advance``: contact forces (eq. 5) at the current
     positions and box rate, the contact stress into box[B_SXX], box[B_SYY],
     a = (f - gamma_b v) / m (eq. 2, background damping on the peculiar
@@ -612,7 +620,7 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
                                          &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],
                                          &pair_xi[0], &pair_slip[0], n, box[B_LX], box[B_LY], Dx, Dy,
                                          k, gamma_p, clip, k_t, gamma_t, mu, 2.0 * half, update,
-                                         max_overlap, &sxx, &syy, worst)
+                                         affine_t, max_overlap, &sxx, &syy, worst)
         for i in range(n):
             r = radius[i]
             al = 2.0 * invm[i] * (torque[i] / (r * r) - gamma_r * omega[i])
@@ -653,7 +661,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             int[::1] stash_start, long long[::1] stash_other,
             double[::1] stash_xi, signed char[::1] stash_slip,
             double k_t, double gamma_t, double mu, double gamma_r,
-            int rebuild_every_step=0):
+            int rebuild_every_step=0, int tangential_affine=1):
     """Advance the system by `nsteps` velocity-Verlet steps without the GIL.
 
     One step (the order of hooks, as in LAMMPS' Developer_flow):
@@ -678,7 +686,8 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     ``contact_forces_friction``.  With mu = 0 none of that runs: the
     frictionless step is the code of before friction, bit for bit.
     ``rebuild_every_step`` rebuilds the list at every step (a test of the
-    history bookkeeping).
+    history bookkeeping); ``tangential_affine = 0`` is the LAMMPS-kinematics
+    hook of ``contact_forces_friction`` (tests only).
     """
     cdef Py_ssize_t n = pos.shape[0], i, worst = -1
     cdef long long s
@@ -705,7 +714,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                                               pair_shift, box, force, k, gamma_p, gamma_b, clip,
                                               max_overlap, half, 0, &worst, friction, omega, alpha,
                                               torque, pair_xi, pair_slip, k_t, gamma_t, mu,
-                                              gamma_r, 0)
+                                              gamma_r, 0, tangential_affine)
             count[I_FORCES_READY] = 1
             if status != STATUS_OK:
                 count[I_FAIL_STEP] = count[I_STEP]
@@ -783,7 +792,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                                               pair_shift, box, force, k, gamma_p, gamma_b, clip,
                                               max_overlap, half, 1, &worst, friction, omega, alpha,
                                               torque, pair_xi, pair_slip, k_t, gamma_t, mu,
-                                              gamma_r, 1)
+                                              gamma_r, 1, tangential_affine)
             for a in range(2):
                 if ctrl[a, C_MODE] == MODE_STRESS:
                     box[B_LXDOT + a] = box_half_kick(box, ctrl, a, box[B_LX + 1 - a], half)

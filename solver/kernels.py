@@ -98,6 +98,9 @@ class Kernel:
         self._alloc_stash(state.pair_i.shape[0])
         #: rebuild the neighbour list at every step (tests the history bookkeeping)
         self.rebuild_every_step = False
+        #: False: the tangential velocity without the affine flow D l, the kinematics of
+        #: LAMMPS' `fix deform remap x` (for the golden comparison only; not physics)
+        self.tangential_affine = True
         if not self.friction:
             # frictionless contacts have no springs; the frictionless kernel does not keep
             # them aligned with the list, so none may survive into a later frictional run
@@ -139,7 +142,8 @@ class Kernel:
                 target - s.step, force_rebuild,
                 s.omega, s.alpha, self.torque, s.pair_xi, s.pair_slip,
                 self.stash_start, self.stash_other, self.stash_xi, self.stash_slip,
-                self.k_t, self.gamma_t, m.mu, self.gamma_r, int(self.rebuild_every_step))
+                self.k_t, self.gamma_t, m.mu, self.gamma_r, int(self.rebuild_every_step),
+                int(self.tangential_affine))
             force_rebuild = 0
             if status == STATUS_LIST_OVERFLOW:
                 self._grow()

@@ -17,6 +17,38 @@ Conventions
 * Fabric: F_ij = (1/V) sum_p V_p sum_{c in p} n_i n_j, V_p = pi r_p^2.
 * Rattlers: particles with fewer than 3 contacts (d + 1 in 2D, frictionless),
   removed iteratively; ``coordination_nonrattler`` = 2 C' / N' over the rest.
+  The same rule is kept with friction (where 3 contacts are not needed for
+  stability), so the two cases are comparable.
+
+Friction (``Material.mu > 0``)
+------------------------------
+* The contact force is f^c = f_n n + f_t t, t = (-n_y, n_x); the stress
+  sum_c f_i l_j is then not symmetric.  Its symmetric part is recorded
+  (``sigma_xy`` = (s_xy + s_yx)/2) and the antisymmetric part
+  ``sigma_skew`` = (s_xy - s_yx)/2 as a check: it equals minus the total
+  contact torque over 2V (l x f = |l| f_t and tau_p = -a_p f_t), zero in
+  equilibrium.
+* Stiffness with the tangential springs of the sticking contacts: a contact
+  of normal stiffness k and tangential k_t responds to the affine relative
+  displacement du_i = -eps_kl l_l (compression positive) with
+  df_i = (k n_i n_k + k_t t_i t_k) eps_kl l_l, so (particles not rotating
+  under the affine assumption)
+      C_ijkl = (1/V) sum_c |l|^2 (k n_i n_j n_k n_l + k_t t_i n_j t_k n_l),
+  symmetrized over i <-> j and k <-> l (strain and stress are symmetric):
+      k_t/4 (t_i n_j + t_j n_i)(t_k n_l + t_l n_k).
+  Sliding contacts have no tangential stiffness (a further load slides).
+  For the recorded diagonal components, t_x n_x = -n_x n_y and
+  t_y n_y = n_x n_y give
+      C1111 = (1/V) sum |l|^2 (k n_x^4 + k_t' n_x^2 n_y^2),
+      C2222 = (1/V) sum |l|^2 (k n_y^4 + k_t' n_x^2 n_y^2),
+      C1122 = (1/V) sum |l|^2 (k - k_t') n_x^2 n_y^2,
+  with k_t' = k_t for sticking contacts and 0 otherwise.  B and A are
+  unchanged by the tangential springs; G gains (k_t/V) sum |l|^2 n_x^2 n_y^2.
+  With mu = 0 this is the frictionless tensor above.
+* ``sliding_fraction``: contacts at the Coulomb limit / all contacts;
+  ``mobilized_friction``: mean |f_t| / (mu f_n) over contacts with f_n > 0;
+  ``rotational_kinetic_energy``: sum m r^2 omega^2 / 4;
+  ``tangential_elastic_energy``: sum k_t xi^2 / 2.  All zero for mu = 0.
 """
 from __future__ import annotations
 
@@ -25,8 +57,9 @@ import math
 import numpy as np
 
 from .config import Material
-from ._core import (S_ELASTIC, S_FAB_XX, S_FAB_XY, S_FAB_YY, S_FX_LX, S_FX_LY, S_FY_LX, S_FY_LY,
-                    S_K_XXXX, S_K_XXYY, S_K_YYYY, S_MAX_OVERLAP)
+from ._core import (S_CONTACTS, S_ELASTIC, S_FAB_XX, S_FAB_XY, S_FAB_YY, S_FX_LX, S_FX_LY, S_FY_LX,
+                    S_FY_LY, S_K_XXXX, S_K_XXYY, S_K_YYYY, S_KT_XXYY, S_LOADED, S_MAX_OVERLAP,
+                    S_MOBILIZED, S_SLIDING, S_TANGENTIAL_ELASTIC)
 from .kernels import contact_sums
 from .state import State
 
@@ -40,6 +73,8 @@ CURVE_NAMES = (
     "C1111", "C2222", "C1122", "B_c", "G_c", "A_c", "A_over_2B",
     "coordination", "coordination_nonrattler",
     "kinetic_energy", "elastic_energy", "packing_fraction", "max_overlap",
+    "sigma_skew", "sliding_fraction", "mobilized_friction",
+    "rotational_kinetic_energy", "tangential_elastic_energy",
 )
 
 CURVE_UNITS = {
@@ -49,6 +84,8 @@ CURVE_UNITS = {
     "B_c": "N/m", "G_c": "N/m", "A_c": "N/m", "A_over_2B": "1", "coordination": "1",
     "coordination_nonrattler": "1", "kinetic_energy": "J", "elastic_energy": "J",
     "packing_fraction": "1", "max_overlap": "1 (overlap / mean pair radius)",
+    "sigma_skew": "N/m", "sliding_fraction": "1", "mobilized_friction": "1",
+    "rotational_kinetic_energy": "J", "tangential_elastic_energy": "J",
 }
 
 
@@ -105,16 +142,22 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
     the particle's surface (a share of the total by the branch fraction);
     contact_i, contact_j (m,) original ids; branch (m, 2) [m], l = x_i - x_j
     across the periodic image in contact; overlap (m,) [m]; force (m,) [N],
-    the normal force (eq. 5, positive repulsive).
+    the normal force (eq. 5, positive repulsive); force_t (m,) [N], the
+    tangential force on i along t = (-n_y, n_x), n = l/|l| (0 without
+    friction); force_total (m,) [N], |f_n n + f_t t|; sliding (m,) bool, at
+    the Coulomb limit; omega (n,) [rad/s], angular velocities.
     """
     cs = contact_sums(state, material, with_contacts=True)
     s = cs.sums
     Lx, Ly = state.Lx, state.Ly
     V = Lx * Ly
     sxx, syy = s[S_FX_LX] / V, s[S_FY_LY] / V
-    sxy = 0.5 * (s[S_FX_LY] + s[S_FY_LX]) / V  # f parallel to l: the two halves are equal
+    sxy = 0.5 * (s[S_FX_LY] + s[S_FY_LX]) / V  # frictionless: f parallel to l, the halves are equal
     k = material.k
     C1111, C2222, C1122 = k * s[S_K_XXXX] / V, k * s[S_K_YYYY] / V, k * s[S_K_XXYY] / V
+    if material.frictional:
+        kt_term = material.k_tangential * s[S_KT_XXYY] / V
+        C1111, C2222, C1122 = C1111 + kt_term, C2222 + kt_term, C1122 - kt_term
     B_c = (C1111 + C2222 + 2 * C1122) / 4.0
     G_c = (C1111 + C2222 - 2 * C1122) / 4.0
     A_c = (C1111 - C2222) / 2.0
@@ -140,6 +183,11 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
         "elastic_energy": float(s[S_ELASTIC]),
         "packing_fraction": float(math.pi * np.sum(state.radius**2) / V),
         "max_overlap": float(s[S_MAX_OVERLAP]),
+        "sigma_skew": 0.5 * (s[S_FX_LY] - s[S_FY_LX]) / V,
+        "sliding_fraction": float(s[S_SLIDING] / s[S_CONTACTS]) if s[S_CONTACTS] else 0.0,
+        "mobilized_friction": float(s[S_MOBILIZED] / s[S_LOADED]) if s[S_LOADED] else 0.0,
+        "rotational_kinetic_energy": 0.25 * float(np.sum(mass * state.radius**2 * state.omega**2)),
+        "tangential_elastic_energy": float(s[S_TANGENTIAL_ELASTIC]),
     }
     if not snapshot:
         return values, None
@@ -147,9 +195,11 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
     ci, cj = cs.contact_i, cs.contact_j
     branch = cs.contact_data[:, :2].copy()
     force = cs.contact_data[:, 3].copy()
-    # particle stress trace: contact point at r_p along -n from particle p
+    force_t = cs.contact_data[:, 4].copy()
+    # particle stress trace: contact point at r_p along -n from particle p;
+    # only the normal force has a component along n
     r = state.radius
-    share_i = force * r[ci]       # f . (r_i n), n from j to i, f along n
+    share_i = force * r[ci]       # f . (r_i n), n from j to i
     share_j = force * r[cj]
     trace = np.bincount(ci, share_i, minlength=n) + np.bincount(cj, share_j, minlength=n)
     pressure = trace / (2.0 * math.pi * r**2)
@@ -167,6 +217,10 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
         "branch": branch,
         "overlap": cs.contact_data[:, 2].copy(),
         "force": force,
+        "force_t": force_t,
+        "force_total": np.hypot(force, force_t),
+        "sliding": cs.contact_data[:, 5] > 0.5,
+        "omega": state.by_id(state.omega),
     }
     return values, snap
 

@@ -158,7 +158,8 @@ class Simulation:
 
     def curves(self) -> Curves:
         """Recorded curves as float64 arrays keyed by ``CURVE_NAMES``."""
-        return {name: np.array([r[name] for r in self.records], dtype=np.float64) for name in CURVE_NAMES}
+        # records of a checkpoint from before friction lack the frictional curves (zero there)
+        return {name: np.array([r.get(name, 0.0) for r in self.records], dtype=np.float64) for name in CURVE_NAMES}
 
     # -- checkpoint ------------------------------------------------------------
     def save(self, path) -> Path:

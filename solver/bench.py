@@ -57,14 +57,20 @@ def packing_from_lammps_dump(path, material=None):
 
 
 def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed: int = 0,
-              packing_path=None) -> dict:
-    """Time pure shear; returns figures including ``particle_steps_per_s``."""
+              packing_path=None, material=None) -> dict:
+    """Time pure shear; returns figures including ``particle_steps_per_s``.
+
+    ``material`` (e.g. ``Material(mu=0.5)``) replaces the packing's for the
+    timed shear: the packing is prepared frictionless, the shear is timed
+    with that material's friction (the LAMMPS ``MU=0.5`` variant)."""
     if packing_path and str(packing_path).endswith(".dump"):
         packing = packing_from_lammps_dump(packing_path)
     elif packing_path:
         packing = load_packing(packing_path)
     else:
         packing = dense_packing(particles, seed)
+    if material is not None:
+        packing.material = material
     state = packing.state
     kernel = Kernel(state, packing.material, packing.numerics)
     kernel.invalidate()
@@ -91,4 +97,5 @@ def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed
         "pairs": state.npairs,
         "dt": dt,
         "true_strain": rate * T,
+        "mu": packing.material.mu,
     }

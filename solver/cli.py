@@ -59,6 +59,10 @@ def _cmd_run(args) -> int:
     from .state import load_packing
 
     packing = load_packing(args.packing)
+    friction = _fields(args, Material)
+    if friction:
+        # e.g. a frictionless-prepared packing sheared frictionally (--mu 0.5)
+        packing.material = validate(Material, **{**packing.material.model_dump(), **friction})
     fields = {"test": args.test, "n_records": args.records, "snapshots": args.snapshots}
     if args.strain is not None:
         fields["strain"] = args.strain
@@ -105,24 +109,33 @@ def _cmd_run(args) -> int:
 def _cmd_bench(args) -> int:
     from .bench import run_bench
 
+    from .config import validate
+
+    friction = _fields(args, Material)
+    material = validate(Material, **friction) if friction else None
     result = run_bench(args.particles, args.steps, rate=args.rate, seed=args.seed,
-                       packing_path=args.packing)
+                       packing_path=args.packing, material=material)
     if args.json:
         print(json.dumps(result))
     else:
         print(f"N={result['particles']} steps={result['steps']} wall={result['wall_seconds']:.3f} s "
               f"-> {result['particle_steps_per_s']:.4g} particle-steps/s "
               f"({result['ns_per_particle_step']:.2f} ns per particle-step), "
-              f"{result['rebuilds']} list rebuilds")
+              f"{result['rebuilds']} list rebuilds, mu={result['mu']}")
     return 0
 
 
 def _cmd_reproduce(args) -> int:
     from .experiment import reproduce
 
+    from .config import validate
+
+    friction = _fields(args, Material)
+    material = validate(Material, **friction) if friction else None
     reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
               shear_realizations=args.shear_realizations, workers=args.workers,
-              dask_address=args.dask, quick=args.quick, progress=True)
+              dask_address=args.dask, quick=args.quick, progress=True, material=material,
+              prepare_mu=args.prepare_mu)
     return 0
 
 
@@ -141,7 +154,8 @@ def _fields(args, model) -> dict:
     return {name: getattr(args, name) for name in model.model_fields if getattr(args, name, None) is not None}
 
 
-MATERIAL_OPTIONS = ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max")
+FRICTION_OPTIONS = ("mu", "k_t", "gamma_t", "gamma_r")
+MATERIAL_OPTIONS = ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max") + FRICTION_OPTIONS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -167,6 +181,8 @@ def _parser() -> argparse.ArgumentParser:
     pr.add_argument("--snapshots", type=int, default=0, help="packing snapshots K, evenly spaced (<= 50)")
     pr.add_argument("--vtk", type=Path, default=None, metavar="DIR", help="write the snapshots for ParaView here")
     pr.add_argument("--out", type=Path, required=True, help="output JSON")
+    # friction of the test, replacing the packing's (prepared frictionless, sheared frictional)
+    _model_options(pr, Material, FRICTION_OPTIONS)
     pr.set_defaults(func=_cmd_run)
 
     pb = sub.add_parser("bench", help="time pure shear of the paper's dense state")
@@ -176,6 +192,7 @@ def _parser() -> argparse.ArgumentParser:
     pb.add_argument("--seed", type=int, default=0)
     pb.add_argument("--packing", type=Path, default=None, help="use this packing instead of preparing one")
     pb.add_argument("--json", action="store_true", help="one JSON line with particle_steps_per_s")
+    _model_options(pb, Material, FRICTION_OPTIONS)
     pb.set_defaults(func=_cmd_bench)
 
     px = sub.add_parser("reproduce", help="the paper's whole experiment, with report")
@@ -186,6 +203,10 @@ def _parser() -> argparse.ArgumentParser:
     px.add_argument("--workers", type=int, default=None)
     px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
+    _model_options(px, Material, FRICTION_OPTIONS)
+    px.add_argument("--prepare-mu", dest="prepare_mu", type=float, default=None,
+                    help="friction coefficient of the preparation only (default: --mu; 0 prepares "
+                         "frictionless packings that the tests then shear with --mu)")
     px.set_defaults(func=_cmd_reproduce)
 
     # options of `serve` are those of `python -m service` (see `biaxdem serve --help`)

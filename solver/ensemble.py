@@ -136,6 +136,11 @@ class ExperimentConfig(BaseModel):
     p0: float = Field(100.0, gt=0, le=1e9, description="preparation pressure p0 [N/m]")
     material: Material = Field(default_factory=Material, description="particles and contact law (Table 1)")
     numerics: Numerics = Field(default_factory=Numerics, description="time step and neighbour search")
+    prepare_mu: Optional[float] = Field(
+        None, ge=0, le=10.0,
+        description="friction coefficient of the preparation only [-]; default material.mu. 0 prepares "
+                    "frictionless (denser) packings that the tests then shear with material.mu",
+    )
     isotropic: TestConfig = Field(
         default_factory=lambda: TestConfig(test="isotropic", snapshots=DEFAULT_SNAPSHOTS["isotropic"]),
         description="the isotropic compression test (test must be 'isotropic'); default eps_v to 0.01 in 1 s, "
@@ -174,10 +179,17 @@ class ExperimentConfig(BaseModel):
         """Number of packings prepared: max over the tests run."""
         return max(self.realizations(name) for name in self.tests)
 
+    @property
+    def prepare_material(self) -> Material:
+        """The material of the preparation: ``material`` with ``prepare_mu``."""
+        if self.prepare_mu is None or self.prepare_mu == self.material.mu:
+            return self.material
+        return Material(**{**self.material.model_dump(), "mu": self.prepare_mu})
+
     def prepare_config(self, seed: int) -> PrepareConfig:
         """The preparation of one realization."""
         return PrepareConfig(n_particles=self.n_particles, seed=seed, p0=self.p0,
-                             material=self.material, numerics=self.numerics)
+                             material=self.prepare_material, numerics=self.numerics)
 
 
 # ----------------------------------------------------------------------------- tasks
@@ -207,6 +219,7 @@ class RealizationTask:
     index: int
     prepare: PrepareConfig
     tests: tuple[tuple[str, TestConfig], ...]
+    material: Optional[Material] = None  # of the tests, if not that of the preparation
 
     @property
     def seed(self) -> int:
@@ -234,7 +247,9 @@ def make_tasks(config: ExperimentConfig) -> list[RealizationTask]:
     for r, seed in enumerate(seeds):
         tests = tuple((name, _without_snapshots(getattr(config, name)) if r else getattr(config, name))
                       for name in config.tests if r < config.realizations(name))
-        tasks.append(RealizationTask(index=r, prepare=config.prepare_config(seed), tests=tests))
+        prep = config.prepare_config(seed)
+        tasks.append(RealizationTask(index=r, prepare=prep, tests=tests,
+                                     material=None if prep.material == config.material else config.material))
     return tasks
 
 
@@ -304,6 +319,8 @@ def run_realization(task: RealizationTask, hooks: Optional[_Hooks] = None) -> Re
         result.wall_seconds = time.perf_counter() - wall
         return result
     result.packing = dict(packing.provenance.get("diagnostics", {}))
+    if task.material is not None:
+        packing.material = task.material
     done = _PREPARE_COST
     hooks.report(task.index, done / task.cost)
     for name, test in task.tests:

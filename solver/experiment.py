@@ -24,7 +24,7 @@ from typing import Callable, Optional, Union
 
 import numpy as np
 
-from .config import TestConfig
+from .config import Material, TestConfig
 from .ensemble import STRAIN_NAMES, TEST_NAMES, ExperimentConfig, ExperimentResult, run_experiment
 from .fit import PARAMETER_NAMES, FitError
 
@@ -42,6 +42,7 @@ __all__ = [
 MAIN_CURVES = (
     "sigma_v", "sigma_dev", "sigma_xx", "sigma_yy", "A_over_2B", "B_c", "G_c", "A_c",
     "F_xx", "F_yy", "coordination", "coordination_nonrattler", "packing_fraction", "kinetic_energy",
+    "sliding_fraction", "mobilized_friction",
 )
 
 PARAMETER_UNITS = {"B": "N/m", "G": "N/m", "s_max": "1", "A_max": "N/m", "beta_a": "1", "A0": "N/m"}
@@ -65,21 +66,30 @@ QUICK = {
 
 def experiment_config(particles: Optional[int] = None, iso_realizations: Optional[int] = None,
                       shear_realizations: Optional[int] = None, quick: bool = False,
-                      seed: int = 0) -> ExperimentConfig:
+                      seed: int = 0, material: Optional[Material] = None,
+                      prepare_mu: Optional[float] = None) -> ExperimentConfig:
     """The paper's experiment (``kind="identification"``).
 
     Arguments left as None take the paper's values (1000 disks, 10 isotropic
     and 100 pure shear realizations, the default quasi-static tests and fit
-    options), or with ``quick`` those of ``QUICK``.
+    options, frictionless Table 1 material), or with ``quick`` those of
+    ``QUICK``.  ``material`` (e.g. ``Material(mu=0.5)``) is that of the
+    preparation and the tests; ``prepare_mu`` gives the preparation another
+    friction coefficient (0: frictionless packings sheared frictionally).
     """
+    extra = {}
+    if material is not None:
+        extra["material"] = material
+    if prepare_mu is not None:
+        extra["prepare_mu"] = prepare_mu
     if not quick:
         return ExperimentConfig(
-            kind="identification", seed=seed,
+            kind="identification", seed=seed, **extra,
             n_particles=FULL["particles"] if particles is None else particles,
             iso_realizations=FULL["iso_realizations"] if iso_realizations is None else iso_realizations,
             shear_realizations=FULL["shear_realizations"] if shear_realizations is None else shear_realizations)
     return ExperimentConfig(
-        kind="identification", seed=seed,
+        kind="identification", seed=seed, **extra,
         n_particles=QUICK["particles"] if particles is None else particles,
         iso_realizations=QUICK["iso_realizations"] if iso_realizations is None else iso_realizations,
         shear_realizations=QUICK["shear_realizations"] if shear_realizations is None else shear_realizations,
@@ -92,7 +102,8 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
               shear_realizations: Optional[int] = None, workers: Optional[int] = None,
               dask_address: Optional[str] = None, quick: bool = False,
               progress: Union[bool, Callable[[float], None], None] = True,
-              config: Optional[ExperimentConfig] = None) -> dict:
+              config: Optional[ExperimentConfig] = None, material: Optional[Material] = None,
+              prepare_mu: Optional[float] = None) -> dict:
     """Run the paper's experiment and write its outputs to ``out_dir``.
 
     Parameters
@@ -112,8 +123,12 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
     progress : bool or callable(fraction)
         True: a tqdm bar on stderr; a callable receives the overall fraction.
     config : ExperimentConfig, optional
-        the whole experiment (overrides the size arguments and ``quick``);
-        its ``kind`` must be "identification".
+        the whole experiment (overrides the size arguments, ``quick``,
+        ``material`` and ``prepare_mu``); its ``kind`` must be "identification".
+    material : Material, optional
+        particles and contact law, friction included (default Table 1, mu = 0).
+    prepare_mu : float, optional
+        friction coefficient of the preparation only (default: material.mu).
 
     Returns
     -------
@@ -129,7 +144,8 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
         every realization of a test failed.
     """
     if config is None:
-        config = experiment_config(particles, iso_realizations, shear_realizations, quick=quick)
+        config = experiment_config(particles, iso_realizations, shear_realizations, quick=quick,
+                                   material=material, prepare_mu=prepare_mu)
     elif config.kind != "identification":
         raise ValueError(f"reproduce needs an identification experiment, got kind={config.kind!r}")
     out = Path(out_dir)

@@ -3,11 +3,13 @@
 For each snapshot k, ``write_vtk`` writes
 * ``{prefix}_particles_{k:04d}.vtu``: particles as points with point data
   ``radius`` [m], ``pressure`` [N/m] (particle stress trace / 2),
-  ``contacts``, ``rattler`` (0/1) and ``id``;
+  ``contacts``, ``rattler`` (0/1), ``id`` and ``omega`` [rad/s];
 * ``{prefix}_contacts_{k:04d}.vtu``: contacts as line cells from particle i
   to the periodic image of j in contact (x_i - l), so a contact that crosses
   the boundary is drawn with its true length (its far end lies outside the
-  box), with cell data ``force`` [N], ``overlap`` [m];
+  box), with cell data ``force`` [N] (normal), ``force_t`` [N]
+  (tangential), ``force_total`` [N] (magnitude of the full force, for force
+  chains), ``sliding`` (0/1, at the Coulomb limit), ``overlap`` [m];
 and one ``{prefix}.pvd`` series per kind with the strain as time value
 (``gamma`` for pure shear, ``eps_v`` otherwise, chosen by the caller).
 """
@@ -52,6 +54,7 @@ def write_vtk(snapshots: list[dict], out_dir, prefix: str = "packing", time_key:
             "contacts": np.ascontiguousarray(snap["contacts_per_particle"], dtype=np.float64),
             "rattler": np.ascontiguousarray(snap["rattler"], dtype=np.float64),
             "id": np.arange(n, dtype=np.float64),
+            "omega": np.ascontiguousarray(snap.get("omega", np.zeros(n)), dtype=np.float64),
         }
         path = pointsToVTK(str(out / f"{prefix}_particles_{k:04d}"), x, y, z, data=point_data)
         particles.addFile(filepath=path, sim_time=float(snap[time_key]))
@@ -65,9 +68,14 @@ def write_vtk(snapshots: list[dict], out_dir, prefix: str = "packing", time_key:
         ly = np.empty(2 * m)
         lx[0::2], lx[1::2] = start[:, 0], end[:, 0]
         ly[0::2], ly[1::2] = start[:, 1], end[:, 1]
+        force = np.asarray(snap["force"], dtype=np.float64)
+        force_t = np.asarray(snap.get("force_t", np.zeros(m)), dtype=np.float64)
         cell_data = {
-            "force": np.ascontiguousarray(snap["force"], dtype=np.float64),
+            "force": np.ascontiguousarray(force),
             "overlap": np.ascontiguousarray(snap["overlap"], dtype=np.float64),
+            "force_t": np.ascontiguousarray(force_t),
+            "force_total": np.ascontiguousarray(np.hypot(force, force_t)),
+            "sliding": np.ascontiguousarray(snap.get("sliding", np.zeros(m)), dtype=np.float64),
         }
         if m:
             path = linesToVTK(str(out / f"{prefix}_contacts_{k:04d}"), lx, ly, np.zeros(2 * m), cellData=cell_data)

@@ -264,13 +264,15 @@ def render_report(results: dict) -> str:
         "biaxdem_version": provenance.get("biaxdem_version"), "executor": provenance.get("executor"),
         "wall_seconds": provenance.get("wall_seconds"),
     }
+    summary["friction"] = _friction(config)
     title = "biaxdem: parameters of the Magnanimo-Luding model from DEM ensembles"
     return "\n".join([
         "<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
         f"<title>{html.escape(title)}</title>", f"<style>{_CSS}</style>",
         f"<script type='text/javascript'>{get_plotlyjs()}</script>", "</head><body>",
         f"<h1>{html.escape(title)}</h1>",
-        "<p>2D periodic biaxial box, frictionless disks; compression positive; stresses and moduli in N/m. "
+        f"<p>2D periodic biaxial box, {html.escape(_friction_sentence(config))}; compression positive; "
+        "stresses and moduli in N/m. "
         "Curves: one realization (dotted), the ensemble mean (solid) and mean ± one standard deviation "
         "(band).</p>",
         "<h2>Identified parameters</h2>", _parameter_table(results), _error_table(results),
@@ -279,6 +281,31 @@ def render_report(results: dict) -> str:
         "<h2>Run</h2>", f"<pre>{html.escape(json.dumps(summary, indent=1))}</pre>",
         "</body></html>",
     ])
+
+
+def _friction(config: dict) -> dict:
+    """The friction of the experiment's tests and preparation (resolved defaults)."""
+    from .config import Material
+
+    material = Material(**(config.get("material") or {}))
+    prepare_mu = config.get("prepare_mu")
+    out = {"mu": material.mu, "prepare_mu": material.mu if prepare_mu is None else prepare_mu}
+    if material.frictional or out["prepare_mu"] > 0:
+        out.update({"k_t [N/m]": material.k_tangential, "gamma_t [N s/m]": material.gamma_tangential,
+                    "gamma_r [N s/m]": material.gamma_rotational})
+    return out
+
+
+def _friction_sentence(config: dict) -> str:
+    f = _friction(config)
+    if f["mu"] == 0 and f["prepare_mu"] == 0:
+        return "frictionless disks (mu = 0)"
+    text = (f"frictional disks: Coulomb mu = {f['mu']:g}, tangential spring k_t = {f['k_t [N/m]']:.4g} N/m, "
+            f"tangential damping gamma_t = {f['gamma_t [N s/m]']:.4g} N s/m, rotational damping "
+            f"gamma_r = {f['gamma_r [N s/m]']:.4g} N s/m")
+    if f["prepare_mu"] != f["mu"]:
+        text += f"; packings prepared with mu = {f['prepare_mu']:g}"
+    return text
 
 
 def write_report(results: dict, path) -> Path:

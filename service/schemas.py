@@ -1,4 +1,4 @@
-"""REST schemas.  The experiment itself is ``solver.ensemble.ExperimentConfig``
+"""REST schemas.  The experiment itself is ``solver.config.ExperimentConfig``
 (the one source of truth for the API, the CLI and the page); this module only
 wraps it with what the service adds: a run's name, status and links.
 """
@@ -9,7 +9,7 @@ from typing import Any, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from solver.ensemble import ExperimentConfig
+from solver.config import ExperimentConfig
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunError", "RunPage", "CurvesOut", "FitOut", "ModelOut",
            "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health", "Readiness", "RunStatus", "run_out"]

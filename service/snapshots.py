@@ -14,7 +14,7 @@ not one JSON document but ``snapshots.ndjson``:
   ``strain_name`` and ``strain`` added.
 
 Snapshots are numbered k = 0, 1, ... over the tests in the order of
-``solver.ensemble.TEST_NAMES``, then in record order.  Listing reads line 1;
+``solver.config.TEST_NAMES``, then in record order.  Listing reads line 1;
 an item is one seek and one read, with no parsing (the run id is spliced in).
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ import json
 from pathlib import Path
 from typing import Optional
 
-from solver.ensemble import STRAIN_NAMES, TEST_NAMES
+from solver.config import STRAIN_NAMES, TEST_NAMES
 
 __all__ = ["FILE", "FORMAT", "encode_snapshots", "read_index", "read_snapshot", "public_entry"]
 

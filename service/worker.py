@@ -141,7 +141,8 @@ def run_child(run_id: str, config_json: str, run_dir: str, progress_value, cance
         return cancel_event.is_set()
 
     try:
-        from solver.ensemble import ExperimentConfig, run_experiment
+        from solver.config import ExperimentConfig
+        from solver.experiment import run_experiment
 
         config = ExperimentConfig.model_validate_json(config_json)
         result = run_experiment(config, workers=workers, dask_address=dask_address,

@@ -15,6 +15,8 @@ _EXPORTS = {
     "PrepareConfig": "config",
     "StrainLeg": "config",
     "TestConfig": "config",
+    "ExperimentConfig": "config",
+    "FitOptions": "config",
     "default_time_step": "config",
     "contact_time": "config",
     # errors
@@ -36,7 +38,6 @@ _EXPORTS = {
     "integrate": "model",
     "anisotropy_closed_form": "model",
     "identify": "fit",
-    "FitOptions": "fit",
     "FitError": "fit",
     "FitResult": "fit",
     "IsotropicData": "fit",
@@ -44,9 +45,9 @@ _EXPORTS = {
     "predict": "fit",
     "prediction_error": "fit",
     # ensembles and the experiment
-    "ExperimentConfig": "ensemble",
-    "run_experiment": "ensemble",
-    "reproduce": "experiment",
+    "ExperimentResult": "experiment",
+    "run_experiment": "experiment",
+    "reproduce": "outputs",
     "write_vtk": "export",
 }
 

@@ -13,23 +13,10 @@ from pathlib import Path
 
 from . import __version__
 from .config import Material, Numerics, PrepareConfig
+from .jsonio import write_json_atomic
 from .progress import ProgressBar
 
 __all__ = ["main"]
-
-
-def _to_jsonable(obj):
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {k: _to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 def _cmd_prepare(args) -> int:
@@ -78,8 +65,8 @@ def _cmd_run(args) -> int:
         files = write_vtk(snapshots, args.vtk, time_key="gamma" if args.test == "pure_shear" else "eps_v")
         print(f"wrote {len(files['particles'])} VTK snapshots and {files['pvd'][0]} to {args.vtk}")
     out = {
-        "curves": _to_jsonable(curves),
-        "snapshots": _to_jsonable(snapshots),
+        "curves": curves,
+        "snapshots": snapshots,
         "parameters": {
             "test": test.model_dump(mode="json"),
             "material": packing.material.model_dump(mode="json"),
@@ -88,13 +75,11 @@ def _cmd_run(args) -> int:
         "provenance": {
             "biaxdem_version": __version__,
             "packing_file": str(args.packing),
-            "packing": _to_jsonable(packing.provenance),
+            "packing": packing.provenance,
             "wall_seconds": wall,
         },
     }
-    tmp = Path(str(args.out) + ".tmp")
-    tmp.write_text(json.dumps(out))
-    tmp.replace(args.out)
+    write_json_atomic(args.out, out)
     c = curves
     print(f"wrote {args.out}: {len(c['time'])} records; final eps_v={c['eps_v'][-1]:.5g} "
           f"gamma={c['gamma'][-1]:.5g} sigma_v={c['sigma_v'][-1]:.5g} N/m "
@@ -118,7 +103,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .experiment import reproduce
+    from .outputs import reproduce
 
     reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
               shear_realizations=args.shear_realizations, workers=args.workers,

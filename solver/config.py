@@ -23,6 +23,14 @@ __all__ = [
     "PrepareConfig",
     "StrainLeg",
     "TestConfig",
+    "FitOptions",
+    "ExperimentConfig",
+    "TEST_NAMES",
+    "STRAIN_NAMES",
+    "PARAMETER_NAMES",
+    "PARAMETER_UNITS",
+    "DEFAULT_SNAPSHOTS",
+    "leg_steps",
     "contact_time",
     "default_time_step",
     "validate",
@@ -161,7 +169,16 @@ class StrainLeg(_Frozen):
         return self
 
 
+#: The element tests (METHOD.md 3.2) and the strain each is plotted and
+#: fitted against (METHOD.md section 5).  ``TestName`` is their type.
+TEST_NAMES = ("isotropic", "pure_shear")
 TestName = Literal["isotropic", "pure_shear"]
+STRAIN_NAMES = {"isotropic": "eps_v", "pure_shear": "gamma"}
+StrainName = Literal["eps_v", "gamma"]
+
+#: The identified parameters of the Magnanimo-Luding model and their SI units.
+PARAMETER_NAMES = ("B", "G", "s_max", "A_max", "beta_a", "A0")
+PARAMETER_UNITS = {"B": "N/m", "G": "N/m", "s_max": "1", "A_max": "N/m", "beta_a": "1", "A0": "N/m"}
 
 #: Snapshot bound: a snapshot costs about 90 bytes per particle plus 95 per
 #: contact as JSON at full precision (measured: ~0.3 MB for 1000 disks), so at
@@ -204,6 +221,10 @@ class TestConfig(_Frozen):
     box_mass: float = Field(2.0, gt=0, le=1e9, description="box mass m_L for stress-controlled axes [kg]")
     gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping for stress-controlled axes [N s/m]")
 
+    def steps(self, dt: float) -> list[int]:
+        """Steps of each leg at time step ``dt`` (``leg_steps``)."""
+        return leg_steps(self.resolved_legs(), dt)
+
     def resolved_legs(self) -> list[StrainLeg]:
         """The strain path as legs."""
         if self.legs is not None:
@@ -215,6 +236,12 @@ class TestConfig(_Frozen):
         return [StrainLeg(d_eps_xx=strain, d_eps_yy=-strain, duration=duration)]
 
 
+def leg_steps(legs: list[StrainLeg], dt: float) -> list[int]:
+    """Whole steps of each leg at time step ``dt`` [s]: durations are rounded
+    to whole steps, at least one (the schedule the simulation runs)."""
+    return [max(1, int(round(leg.duration / dt))) for leg in legs]
+
+
 def validate(model_cls, **fields):
     """Build ``model_cls(**fields)``; pydantic errors become a ConfigError
     whose message names each field, the value and the allowed range."""
@@ -224,3 +251,162 @@ def validate(model_cls, **fields):
         return model_cls(**fields)
     except ValidationError as exc:
         raise ConfigError.from_validation(exc, model_cls.__name__) from None
+
+
+class FitOptions(BaseModel):
+    """Choices of the identification, with the defaults used in the project.
+
+    Windows are taken on the monotonic loading part of each curve: the points
+    from the first one up to the largest eps_v (isotropic) or gamma (pure
+    shear).  Strains in the shear windows are measured from the first point,
+    gamma - gamma[0].
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    iso_window: tuple[float, float] = Field(
+        (0.0, 1.0),
+        description="fractions (lo, hi) of the eps_v range of the loading part used for the linear fit "
+                    "sigma_v = c + 2B eps_v; default the whole loading curve, as the paper fits one line",
+    )
+    shear_initial_window: float = Field(
+        0.005, gt=0,
+        description="upper bound of gamma - gamma[0] [-] for the initial slope 2G; 0.005 keeps a few tens "
+                    "of points of a default DEM record (200 points, half-cosine to 0.1) in the window",
+    )
+    plateau_window: float = Field(
+        0.3, gt=0, le=1,
+        description="fraction of the gamma range at its end taken as the saturated regime (s_max); last 30%",
+    )
+    plateau_tolerance: float = Field(
+        0.05, gt=0,
+        description="largest relative growth of s = sigma_dev/sigma_v across the plateau window (from a "
+                    "linear trend) accepted as saturated; beyond it the fit fails asking for more strain. "
+                    "A decrease (softening after a peak of s) counts as saturated",
+    )
+    shear_method: Literal["model", "paper"] = Field(
+        "model",
+        description="'model': G and s_max from the integrated form of the model's shear law "
+                    "(exact for model curves, uses S inside the windows); 'paper': straight line over "
+                    "the initial window and plain plateau mean of s",
+    )
+    anisotropy_window: tuple[float, float] = Field(
+        (0.0, 1.0),
+        description="fractions (lo, hi) of the gamma range used for the eq. 21 fit of A/(2B); default all",
+    )
+    a0_mode: Literal["prepared", "free"] = Field(
+        "prepared",
+        description="'prepared': a0 = A0/(2B) is the mean A/(2B) at the first point (the prepared state) "
+                    "and is held fixed in the eq. 21 fit; 'free': a0 is a third fit parameter",
+    )
+    anisotropy_min_saturation: float = Field(
+        3.0, ge=0,
+        description="smallest beta_a times the fitted gamma range accepted: 3 means A/(2B) came within "
+                    "exp(-3) = 5% of its saturation, else A_max and beta_a are not separable; 0 disables",
+    )
+    B_source: Literal["fit", "tensor"] = Field(
+        "fit",
+        description="B converting A/(2B) to A: 'fit' (the identified B) or 'tensor' (mean B_c of the "
+                    "stiffness tensor over the anisotropy window of the pure shear, eq. 15)",
+    )
+    n_bootstrap: int = Field(200, ge=2, le=100_000, description="bootstrap resamples over realizations")
+    seed: int = Field(0, ge=0, description="seed of the bootstrap resampling")
+    min_window_points: int = Field(5, ge=3, description="fewest points accepted in any fit window")
+
+    @model_validator(mode="after")
+    def _windows(self):
+        for name in ("iso_window", "anisotropy_window"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo < hi <= 1.0:
+                raise ValueError(f"{name} must satisfy 0 <= lo < hi <= 1, got ({lo}, {hi})")
+        return self
+
+
+#: Snapshots of realization 0 in the default experiment (module docstring:
+#: about 0.3 MB each for 1000 disks, 5 MB for the 16).
+DEFAULT_SNAPSHOTS = {"isotropic": 5, "pure_shear": 11}
+
+class ExperimentConfig(_Frozen):
+    """An ensemble experiment: packings, element tests and (optionally) the
+    identification of the constitutive model (METHOD.md sections 3, 7).
+
+    Realization r prepares packing r (seed derived from ``seed``, see the
+    module docstring) and runs the isotropic test on it if
+    r < ``iso_realizations`` and the pure shear if r < ``shear_realizations``.
+    ``kind`` selects which tests run: one of them, or both followed by the
+    identification and the model prediction.
+    """
+
+    kind: Literal["isotropic", "pure_shear", "identification"] = Field(
+        "identification",
+        description="'isotropic' or 'pure_shear': that ensemble only; 'identification': both ensembles, "
+                    "then the parameter identification and the model prediction",
+    )
+    n_particles: int = Field(1000, ge=2, le=20_000, description="number of disks N per realization")
+    iso_realizations: int = Field(
+        10, ge=1, le=1000,
+        description="realizations of the isotropic compression (the paper: 10); ignored for kind='pure_shear'",
+    )
+    shear_realizations: int = Field(
+        100, ge=1, le=1000,
+        description="realizations of the pure shear (the paper: 100); ignored for kind='isotropic'",
+    )
+    seed: int = Field(
+        0, ge=0, le=2**63 - 1,
+        description="root seed; realization r uses a seed spawned from it (numpy SeedSequence)",
+    )
+    p0: float = Field(100.0, gt=0, le=1e9, description="preparation pressure p0 [N/m]")
+    material: Material = Field(default_factory=Material, description="particles and contact law (Table 1)")
+    numerics: Numerics = Field(default_factory=Numerics, description="time step and neighbour search")
+    isotropic: TestConfig = Field(
+        default_factory=lambda: TestConfig(test="isotropic", snapshots=DEFAULT_SNAPSHOTS["isotropic"]),
+        description="the isotropic compression test (test must be 'isotropic'); default eps_v to 0.01 in 1 s, "
+                    "5 snapshots of realization 0",
+    )
+    pure_shear: TestConfig = Field(
+        default_factory=lambda: TestConfig(test="pure_shear", snapshots=DEFAULT_SNAPSHOTS["pure_shear"]),
+        description="the pure shear test (test must be 'pure_shear'); default gamma to 0.1 in 5 s, "
+                    "11 snapshots of realization 0",
+    )
+    fit: FitOptions = Field(default_factory=FitOptions, description="identification windows and choices")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        for name in TEST_NAMES:
+            test = getattr(self, name)
+            if test.test != name:
+                raise ValueError(f"{name}.test must be {name!r}, got {test.test!r}")
+        try:
+            self.numerics.check(self.material)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
+        return self
+
+    @property
+    def tests(self) -> tuple[str, ...]:
+        """Names of the tests this experiment runs."""
+        return TEST_NAMES if self.kind == "identification" else (self.kind,)
+
+    def realizations(self, test: str) -> int:
+        """Number of realizations of ``test``."""
+        return self.iso_realizations if test == "isotropic" else self.shear_realizations
+
+    @property
+    def n_realizations(self) -> int:
+        """Number of packings prepared: max over the tests run."""
+        return max(self.realizations(name) for name in self.tests)
+
+    def prepare_config(self, seed: int) -> PrepareConfig:
+        """The preparation of one realization."""
+        return PrepareConfig(n_particles=self.n_particles, seed=seed, p0=self.p0,
+                             material=self.material, numerics=self.numerics)
+
+    def stage_steps(self) -> dict[str, int]:
+        """Time steps of each stage of one realization: the preparation at
+        most (``PrepareConfig.max_time``/dt), then each test run (its legs
+        rounded to whole steps, as the simulation schedules them)."""
+        dt = self.numerics.time_step(self.material)
+        steps = {"prepare": int(math.ceil(self.prepare_config(0).max_time / dt))}
+        for name in self.tests:
+            steps[name] = int(sum(getattr(self, name).steps(dt)))
+        return steps

@@ -1,248 +1,193 @@
-"""The paper's whole experiment in one call (METHOD.md section 7).
+"""One experiment: ensembles, then the identification and the model
+prediction (METHOD.md sections 6-7).
 
-One job: packings, isotropic compression and pure shear ensembles, parameter
-identification and model prediction, written to a directory:
-
-* ``results.json``: top-level ``parameters`` ({name: {"value", "stderr"}} for
-  B, G, s_max, A_max, beta_a, A0 in SI units, see ``parameter_units``), the
-  fit with its options and diagnostics, curves (single, mean, std per test),
-  model, prediction errors, failures, config and provenance;
-* ``curves_isotropic.csv``, ``curves_pure_shear.csv``: the strain grid, mean,
-  std and single realization of each main curve, and the model beside them;
-* ``realizations.npz``: every realization's curves (for refitting);
-* ``report.html``: the self-contained report (``solver.report``).
-
-``reproduce`` is what ``biaxdem reproduce`` calls.
+One job: run the realizations of an ``ExperimentConfig`` (``solver.ensemble``
+on an executor of ``solver.executors``), fit the constitutive model to the
+isotropic and pure-shear ensembles (``solver.fit``), integrate the identified
+model along the simulated mean strain paths and compare (``ExperimentResult``).
+Writing the result to disk is ``solver.outputs``.
 """
 from __future__ import annotations
 
-import csv
-import json
-import math
-from pathlib import Path
-from typing import Callable, Optional, Union
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
 
 import numpy as np
 
-from .config import TestConfig
-from .ensemble import STRAIN_NAMES, TEST_NAMES, ExperimentConfig, ExperimentResult, run_experiment
-from .fit import PARAMETER_NAMES, FitError
+from . import __version__
+from .config import TEST_NAMES, ExperimentConfig
+from .ensemble import EnsembleCurves, Failure, ensemble_curves, make_tasks, run_ensemble
+from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
+from .executors import make_executor
+from .jsonio import clean
 
-__all__ = [
-    "reproduce",
-    "experiment_config",
-    "write_outputs",
-    "MAIN_CURVES",
-    "PARAMETER_UNITS",
-    "QUICK",
-    "FULL",
-]
-
-#: Curves written to the CSV files (mean, std and single realization of each).
-MAIN_CURVES = (
-    "sigma_v", "sigma_dev", "sigma_xx", "sigma_yy", "A_over_2B", "B_c", "G_c", "A_c",
-    "F_xx", "F_yy", "coordination", "coordination_nonrattler", "packing_fraction", "kinetic_energy",
-)
-
-PARAMETER_UNITS = {"B": "N/m", "G": "N/m", "s_max": "1", "A_max": "N/m", "beta_a": "1", "A0": "N/m"}
-
-#: The paper's experiment sizes (METHOD.md section 7).
-FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100}
-
-#: The ``quick`` experiment: well under two minutes on two cores (measured
-#: 20-30 s end to end on the project's 2-core machine, 2 worker processes).  500 disks, 2 + 8 realizations, each
-#: test at twice the default rate (isotropic eps_v to 0.01 in 0.5 s, pure shear
-#: gamma to 0.1 in 2.5 s: peak inertial number 3.2e-4, still quasi-static).
-#: The default fit options apply.
-QUICK = {
-    "particles": 500,
-    "iso_realizations": 2,
-    "shear_realizations": 8,
-    "iso_duration": 0.5,
-    "shear_duration": 2.5,
-}
+__all__ = ["ExperimentResult", "run_experiment", "identify_experiment"]
 
 
-def experiment_config(particles: Optional[int] = None, iso_realizations: Optional[int] = None,
-                      shear_realizations: Optional[int] = None, quick: bool = False,
-                      seed: int = 0) -> ExperimentConfig:
-    """The paper's experiment (``kind="identification"``).
+@dataclass
+class ExperimentResult:
+    """Everything an experiment produced (``to_json`` for storage)."""
 
-    Arguments left as None take the paper's values (1000 disks, 10 isotropic
-    and 100 pure shear realizations, the default quasi-static tests and fit
-    options), or with ``quick`` those of ``QUICK``.
-    """
-    if not quick:
-        return ExperimentConfig(
-            kind="identification", seed=seed,
-            n_particles=FULL["particles"] if particles is None else particles,
-            iso_realizations=FULL["iso_realizations"] if iso_realizations is None else iso_realizations,
-            shear_realizations=FULL["shear_realizations"] if shear_realizations is None else shear_realizations)
-    return ExperimentConfig(
-        kind="identification", seed=seed,
-        n_particles=QUICK["particles"] if particles is None else particles,
-        iso_realizations=QUICK["iso_realizations"] if iso_realizations is None else iso_realizations,
-        shear_realizations=QUICK["shear_realizations"] if shear_realizations is None else shear_realizations,
-        isotropic=TestConfig(test="isotropic", duration=QUICK["iso_duration"]),
-        pure_shear=TestConfig(test="pure_shear", duration=QUICK["shear_duration"]),
-    )
+    config: ExperimentConfig
+    curves: dict[str, EnsembleCurves]
+    failures: list[Failure]
+    fit: Any = None  # solver.fit.FitResult
+    fit_error: Optional[dict] = None
+    model: Optional[dict[str, dict[str, np.ndarray]]] = None
+    prediction_error: Optional[dict[str, dict]] = None
+    provenance: dict = field(default_factory=dict)
+    #: per test, the snapshots of realization 0 (module docstring: snapshots)
+    snapshots: dict[str, list[dict]] = field(default_factory=dict)
+
+    def to_json(self, include_realizations: bool = False) -> dict:
+        """Plain JSON-safe dict (lists, not arrays; non-finite numbers as None).
+
+        Keys: config, curves (per test: strain_name, strain, single, mean,
+        std, n_ok, ...; tests not run are None), failures, fit
+        (``FitResult.to_dict()`` or None), fit_error, model (per test: the
+        strain path and sigma_v, sigma_dev, A, S of the identified model, and
+        for pure shear the eq. 21 fit A_over_2B_fit; or None),
+        prediction_error, provenance, snapshots (per test: the list of
+        realization 0's snapshots, each the ``measure_with_snapshot`` dict as
+        lists plus ``realization`` and ``record``, the index into that
+        realization's curves; None for a test not run or without snapshots).
+        ``include_realizations`` adds every realization's curves (large:
+        R x 28 x (n_records + 1) numbers).
+        """
+        return {
+            "config": self.config.model_dump(mode="json"),
+            "curves": {name: (self.curves[name].to_json(include_realizations) if name in self.curves else None)
+                       for name in TEST_NAMES},
+            "failures": [f.to_json() for f in self.failures],
+            "fit": self.fit.to_dict() if self.fit is not None else None,
+            "fit_error": self.fit_error,
+            "model": clean(self.model),
+            "prediction_error": clean(self.prediction_error),
+            "provenance": clean(self.provenance),
+            "snapshots": {name: (clean(self.snapshots[name]) if self.snapshots.get(name) else None)
+                          for name in TEST_NAMES},
+        }
 
 
-def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Optional[int] = None,
-              shear_realizations: Optional[int] = None, workers: Optional[int] = None,
-              dask_address: Optional[str] = None, quick: bool = False,
-              progress: Union[bool, Callable[[float], None], None] = True,
-              config: Optional[ExperimentConfig] = None) -> dict:
-    """Run the paper's experiment and write its outputs to ``out_dir``.
+def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask_address: Optional[str] = None,
+                   progress: Optional[Callable[[float], None]] = None,
+                   cancel: Optional[Callable[[], bool]] = None) -> ExperimentResult:
+    """Run an ensemble experiment (and, for ``kind="identification"``, the
+    identification and the model prediction of METHOD.md section 7).
 
     Parameters
     ----------
-    out_dir : path
-        created if missing; existing output files are overwritten.
-    particles, iso_realizations, shear_realizations : int, optional
-        default 1000, 10, 100 (``quick``: 500, 2, 8); with ``quick``, other
-        values given explicitly override the quick ones (see
-        ``experiment_config``).
+    config : ExperimentConfig
     workers : int, optional
-        local worker processes (default ``os.cpu_count()``; 0: in this process).
+        local worker processes (default ``os.cpu_count()``, capped at the
+        number of realizations; 0: serial, in this process).  Ignored with
+        ``dask_address``.
     dask_address : str, optional
         scheduler address of an existing Dask distributed cluster.
-    quick : bool
-        the small experiment of ``QUICK`` (about a minute on two cores).
-    progress : bool or callable(fraction)
-        True: a tqdm bar on stderr; a callable receives the overall fraction.
-    config : ExperimentConfig, optional
-        the whole experiment (overrides the size arguments and ``quick``);
-        its ``kind`` must be "identification".
+    progress : callable(fraction) or None
+        overall fraction in [0, 1]: the ensemble up to 0.95, then the fit.
+    cancel : callable() -> bool or None
+        polled while running; True raises ``Cancelled``.
 
     Returns
     -------
-    dict
-        what was written to ``results.json`` (plus ``files``: the paths written).
+    ExperimentResult
+        ``fit`` is None and ``fit_error`` says why when the identification
+        fails (the curves are kept).
 
     Raises
     ------
-    FitError
-        the identification failed; everything else (curves, CSV, report
-        without the model) is written first and the message says where.
     SimulationError
-        every realization of a test failed.
+        every realization of a test failed (the message quotes the first error).
+    Cancelled
     """
-    if config is None:
-        config = experiment_config(particles, iso_realizations, shear_realizations, quick=quick)
-    elif config.kind != "identification":
-        raise ValueError(f"reproduce needs an identification experiment, got kind={config.kind!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if not isinstance(config, ExperimentConfig):
+        raise ConfigError(f"config must be an ExperimentConfig, got {type(config).__name__}")
+    wall = time.perf_counter()
+    tasks = make_tasks(config)
+    identification = config.kind == "identification"
+    share = 0.95 if identification else 1.0
 
-    bar = None
-    if progress is True:
-        from .progress import ProgressBar
+    def ensemble_progress(fraction: float) -> None:
+        if progress is not None:
+            progress(share * fraction)
 
-        bar = callback = ProgressBar("biaxdem reproduce")
-    else:
-        callback = progress if callable(progress) else None
+    if workers is not None and not dask_address and int(workers) > 0:
+        workers = min(int(workers), len(tasks))
+    elif workers is None and not dask_address:
+        workers = min(os.cpu_count() or 1, len(tasks))
+    with make_executor(workers, dask_address) as executor:
+        described = executor.describe()
+        results = run_ensemble(tasks, executor, progress=ensemble_progress, cancel=cancel)
+
+    failures = [f for r in results for f in r.failures]
+    curves = {}
+    for name in config.tests:
+        ens = ensemble_curves(name, results)
+        if ens is None:
+            first = next(f for f in failures if f.test == name)
+            raise SimulationError(
+                f"all {config.realizations(name)} {name} realizations failed; the first (realization "
+                f"{first.index}, seed {first.seed}, in {first.stage}): {first.error_type}: {first.message}")
+        curves[name] = ens
+
+    snapshots = {name: [dict(snap, realization=r.index) for snap in r.snapshots[name]]
+                 for r in results if r.index == 0 for name in r.snapshots}
+    result = ExperimentResult(config=config, curves=curves, failures=failures, snapshots=snapshots)
+    if identification:
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled before the identification")
+        identify_experiment(result)
+    result.provenance = {
+        "biaxdem_version": __version__,
+        "seeds": {"root": config.seed, "realizations": [task.seed for task in tasks]},
+        "wall_seconds": time.perf_counter() - wall,
+        "executor": described,
+        "realizations": [{"index": r.index, "seed": r.seed, "wall_seconds": r.wall_seconds,
+                          "packing": r.packing, "tests": sorted(r.curves)} for r in results],
+    }
+    if progress is not None:
+        progress(1.0)
+    return result
+
+
+def identify_experiment(result: ExperimentResult) -> None:
+    """Fit the model to the ensembles, then integrate it along the simulated
+    mean strain paths from the simulated initial mean stresses."""
+    from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
+    from .model import anisotropy_closed_form
+
+    iso, shear = result.curves["isotropic"], result.curves["pure_shear"]
+    iso_data = IsotropicData(eps_v=iso.strain, sigma_v=iso.realizations["sigma_v"],
+                             sigma_dev=iso.realizations["sigma_dev"])
+    shear_data = PureShearData(gamma=shear.strain, sigma_v=shear.realizations["sigma_v"],
+                               sigma_dev=shear.realizations["sigma_dev"],
+                               A_over_2B=shear.realizations["A_over_2B"], B_c=shear.realizations["B_c"])
     try:
-        result = run_experiment(config, workers=workers, dask_address=dask_address, progress=callback)
-    finally:
-        if bar is not None:
-            bar.close()
-    results = write_outputs(result, out)
-    if result.fit is None:
-        raise FitError(f"the identification failed ({result.fit_error['message']}); the curves and the report "
-                       f"without the model are in {out}")
-    return results
-
-
-def write_outputs(result: ExperimentResult, out_dir) -> dict:
-    """Write results.json, the CSV files, realizations.npz and report.html.
-
-    Returns
-    -------
-    dict
-        the content of results.json plus ``files`` (name -> path).
-    """
-    from .report import write_report
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    data = result.to_json()
-    data["parameters"] = _parameters(data["fit"])
-    data["parameter_units"] = dict(PARAMETER_UNITS)
-    files = {}
-    for name in TEST_NAMES:
-        if name in result.curves:
-            path = out / f"curves_{name}.csv"
-            _write_csv(path, result, name)
-            files[f"curves_{name}"] = str(path)
-    path = out / "realizations.npz"
-    _write_realizations(path, result)
-    files["realizations"] = str(path)
-    # snapshots (realization 0 only, ~0.3 MB each for 1000 disks) go to their
-    # own compact file and to ParaView files, not into results.json
-    snapshots = data.pop("snapshots", None) or {}
-    if any(snapshots.values()):
-        from .export import write_vtk
-
-        path = out / "snapshots.json"
-        path.write_text(json.dumps(snapshots, separators=(",", ":"), allow_nan=False))
-        files["snapshots"] = str(path)
-        for name, snaps in snapshots.items():
-            if snaps:
-                written = write_vtk(snaps, out / "vtk", prefix=name, time_key=STRAIN_NAMES[name])
-                files[f"vtk_{name}"] = written["pvd"][0]
-    ordered = {"parameters": data.pop("parameters"), "parameter_units": data.pop("parameter_units"), **data}
-    path = out / "results.json"
-    path.write_text(json.dumps(ordered, indent=1, allow_nan=False))
-    files["results"] = str(path)
-    path = out / "report.html"
-    write_report(ordered, path)
-    files["report"] = str(path)
-    ordered["files"] = files
-    return ordered
-
-
-def _parameters(fit: Optional[dict]) -> Optional[dict]:
-    if fit is None:
-        return None
-    return {name: {"value": fit["parameters"][name]["value"], "stderr": fit["parameters"][name]["stderr"]}
-            for name in PARAMETER_NAMES}
-
-
-def _write_csv(path: Path, result: ExperimentResult, test: str) -> None:
-    """One header row, then one row per recorded point: strain, time, then
-    ``<curve>_mean``, ``<curve>_std``, ``<curve>_single`` of each main curve,
-    then ``model_<name>`` when there is a model (SI units, compression positive;
-    the single realization is ``curves[test]["single_index"]`` of results.json)."""
-    ens = result.curves[test]
-    mean, std, single = ens.mean, ens.std, ens.single
-    columns = {ens.strain_name: ens.strain, "time": mean["time"]}
-    for name in MAIN_CURVES:
-        columns[f"{name}_mean"] = mean[name]
-        columns[f"{name}_std"] = std[name]
-        columns[f"{name}_single"] = single[name]
-    model = (result.model or {}).get(test)
-    if model is not None:
-        for key, values in model.items():
-            if key != ens.strain_name:
-                columns[f"model_{key}"] = values
-    with open(path, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(list(columns))
-        for k in range(ens.strain.size):
-            writer.writerow([_fmt(values[k]) for values in columns.values()])
-
-
-def _fmt(x) -> str:
-    x = float(x)
-    return repr(x) if math.isfinite(x) else ""
-
-
-def _write_realizations(path: Path, result: ExperimentResult) -> None:
-    arrays = {}
-    for name, ens in result.curves.items():
-        arrays[f"{name}/indices"] = np.asarray(ens.indices, dtype=np.int64)
-        arrays[f"{name}/seeds"] = np.asarray(ens.seeds, dtype=np.uint64)
-        for curve, values in ens.realizations.items():
-            arrays[f"{name}/{curve}"] = values
-    np.savez_compressed(path, **arrays)
+        fit = identify(iso_data, shear_data, result.config.fit)
+    except BiaxdemError as exc:
+        result.fit_error = {"error_type": type(exc).__name__, "message": str(exc)}
+        return
+    result.fit = fit
+    model, errors = {}, {}
+    for name, ens in (("isotropic", iso), ("pure_shear", shear)):
+        strain = ens.strain
+        zeros = np.zeros_like(strain)
+        eps_v, gamma = (strain, zeros) if name == "isotropic" else (zeros, strain)
+        mean = ens.mean
+        try:
+            pred = predict(fit, gamma=gamma, eps_v=eps_v, sigma_v0=float(mean["sigma_v"][0]),
+                           sigma_dev0=float(mean["sigma_dev"][0]))
+        except (BiaxdemError, ValueError) as exc:
+            errors[name] = {"error_type": type(exc).__name__, "message": str(exc)}
+            continue
+        curves = {ens.strain_name: strain, **{key: pred[key] for key in ("sigma_v", "sigma_dev", "A", "S")}}
+        if name == "pure_shear":
+            curves["A_over_2B_fit"] = anisotropy_closed_form(strain - strain[0], fit.a_max,
+                                                             fit.beta_a.value, fit.a0)
+        model[name] = curves
+        errors[name] = prediction_error(pred, mean["sigma_v"], mean["sigma_dev"])
+    result.model = model
+    result.prediction_error = errors

@@ -283,6 +283,6 @@ def render_report(results: dict) -> str:
 
 def write_report(results: dict, path) -> Path:
     """Write ``render_report(results)`` to ``path`` (UTF-8) and return the path."""
-    path = Path(path)
-    path.write_text(render_report(results), encoding="utf-8")
-    return path
+    from .jsonio import write_text_atomic
+
+    return write_text_atomic(path, render_report(results))

@@ -25,7 +25,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .config import StrainLeg, TestConfig
+from .config import StrainLeg, TestConfig, leg_steps
 from .errors import Cancelled, PackingFileError
 from .kernels import BoxControl, Kernel
 from .measure import CURVE_NAMES, measure_with_snapshot
@@ -77,8 +77,7 @@ class Simulation:
     # -- schedule ------------------------------------------------------------
     def _schedule(self) -> None:
         """Leg ends and record points, in steps from the test start."""
-        leg_steps = [max(1, int(round(leg.duration / self.dt))) for leg in self.legs]
-        self.leg_ends = np.cumsum(leg_steps).tolist()
+        self.leg_ends = np.cumsum(leg_steps(self.legs, self.dt)).tolist()
         total = self.leg_ends[-1]
         n = min(self.test.n_records, total)
         self.record_steps = sorted(set(int(round(i * total / n)) for i in range(n + 1)))

@@ -11,6 +11,7 @@ it saves to a single ``.npz`` file.
 """
 from __future__ import annotations
 
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ import numpy as np
 
 from .config import Material, Numerics
 from .errors import PackingFileError
+from .jsonio import write_bytes_atomic
 
 __all__ = ["State", "Packing", "load_packing", "FORMAT_VERSION"]
 
@@ -235,11 +237,9 @@ class Packing:
             "numerics": self.numerics.model_dump(),
             "provenance": self.provenance,
         }
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            np.savez(fh, meta=np.array(json.dumps(meta)), **self.state.arrays())
-        tmp.replace(path)
-        return path
+        buffer = io.BytesIO()
+        np.savez(buffer, meta=np.array(json.dumps(meta)), **self.state.arrays())
+        return write_bytes_atomic(path, buffer.getvalue())
 
 
 def load_packing(path) -> Packing:

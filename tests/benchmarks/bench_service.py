@@ -1,7 +1,7 @@
 """Service benchmarks (opt-in): ``pytest tests/benchmarks/bench_service.py -m benchmark -s``.
 
 * overhead: wall time from POST /api/runs to a succeeded run, against the same
-  experiment through ``solver.ensemble.run_experiment`` in this process; both
+  experiment through ``solver.experiment.run_experiment`` in this process; both
   serial (workers 0), so the difference is the service: queueing, the spawned
   child's interpreter and imports, result files, polling.
 * curves latency: GET /api/runs/{id}/curves of a stored 100-realization
@@ -26,7 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "service"))
 from service.app import create_app  # noqa: E402
 from service.store import RunStore  # noqa: E402
 from service.worker import encode_part, part_file, split_result, write_bytes_atomic  # noqa: E402
-from solver.ensemble import EnsembleCurves, ExperimentConfig, run_experiment  # noqa: E402
+from solver.config import ExperimentConfig  # noqa: E402
+from solver.ensemble import EnsembleCurves  # noqa: E402
+from solver.experiment import run_experiment  # noqa: E402
 from solver.measure import CURVE_NAMES  # noqa: E402
 from svc_helpers import ServerProcess, service_settings, tiny, wait_for  # noqa: E402
 

@@ -7,7 +7,7 @@ import signal
 import pytest
 
 from service.store import STATUSES
-from solver.ensemble import ExperimentConfig
+from solver.config import ExperimentConfig
 from solver.measure import CURVE_NAMES
 
 from svc_helpers import tiny, wait_for

@@ -13,17 +13,11 @@ from solver.config import PrepareConfig, TestConfig
 from solver.errors import Cancelled, SimulationError
 from solver.measure import CURVE_NAMES
 from solver.protocols import prepare, run_test
-from solver import ensemble
-from solver.ensemble import (
-    ExperimentConfig,
-    ProcessExecutor,
-    SerialExecutor,
-    ensemble_curves,
-    make_tasks,
-    realization_seeds,
-    run_ensemble,
-    run_experiment,
-)
+from solver import ensemble, experiment
+from solver.config import ExperimentConfig
+from solver.ensemble import ensemble_curves, make_tasks, realization_seeds, run_ensemble
+from solver.executors import ProcessExecutor, SerialExecutor
+from solver.experiment import run_experiment
 
 
 def tiny_config(**overrides) -> ExperimentConfig:
@@ -201,7 +195,7 @@ def test_failed_realization_is_reported_and_statistics_use_the_rest(serial_resul
 
 def test_run_experiment_reports_failures_and_raises_when_all_fail(monkeypatch):
     real = ensemble.make_tasks
-    monkeypatch.setattr(ensemble, "make_tasks", lambda config: _break_realization(real(config), 0))
+    monkeypatch.setattr(experiment, "make_tasks", lambda config: _break_realization(real(config), 0))
     result = run_experiment(tiny_config(kind="pure_shear", shear_realizations=2), workers=0)
     assert [(f.index, f.test) for f in result.failures] == [(0, "pure_shear")]
     assert result.curves["pure_shear"].indices == [1]
@@ -213,7 +207,7 @@ def test_run_experiment_reports_failures_and_raises_when_all_fail(monkeypatch):
             _break_realization(tasks, k)
         return tasks
 
-    monkeypatch.setattr(ensemble, "make_tasks", all_broken)
+    monkeypatch.setattr(experiment, "make_tasks", all_broken)
     with pytest.raises(SimulationError, match="all 2 pure_shear realizations failed.*did not converge"):
         run_experiment(tiny_config(kind="pure_shear", shear_realizations=2), workers=0)
 

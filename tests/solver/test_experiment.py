@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from solver.config import TestConfig
-from solver.ensemble import ExperimentConfig
-from solver.experiment import MAIN_CURVES, QUICK, experiment_config, reproduce
+from solver.config import ExperimentConfig
+from solver.outputs import MAIN_CURVES, QUICK, experiment_config, reproduce
 from solver.fit import FitOptions
 from solver.model import integrate
 

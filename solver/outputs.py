@@ -1,0 +1,250 @@
+"""The outputs of an experiment on disk, and the paper's whole experiment in
+one call (METHOD.md section 7).
+
+One job: write an ``ExperimentResult`` (``solver.experiment``) to a directory,
+and ``reproduce``, which runs the paper's experiment and writes it:
+
+* ``results.json``: top-level ``parameters`` ({name: {"value", "stderr"}} for
+  B, G, s_max, A_max, beta_a, A0 in SI units, see ``parameter_units``), the
+  fit with its options and diagnostics, curves (single, mean, std per test),
+  model, prediction errors, failures, config and provenance;
+* ``curves_isotropic.csv``, ``curves_pure_shear.csv``: the strain grid, mean,
+  std and single realization of each main curve, and the model beside them;
+* ``realizations.npz``: every realization's curves (for refitting);
+* ``report.html``: the self-contained report (``solver.report``).
+
+``reproduce`` is what ``biaxdem reproduce`` calls.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Callable, Optional, Union
+
+import numpy as np
+
+from .config import PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig, TestConfig
+from .experiment import ExperimentResult, run_experiment
+from .fit import FitError
+from .jsonio import dumps, write_bytes_atomic, write_text_atomic
+
+__all__ = [
+    "reproduce",
+    "experiment_config",
+    "write_outputs",
+    "MAIN_CURVES",
+    "QUICK",
+    "FULL",
+]
+
+#: Curves written to the CSV files (mean, std and single realization of each).
+MAIN_CURVES = (
+    "sigma_v", "sigma_dev", "sigma_xx", "sigma_yy", "A_over_2B", "B_c", "G_c", "A_c",
+    "F_xx", "F_yy", "coordination", "coordination_nonrattler", "packing_fraction", "kinetic_energy",
+)
+
+#: The paper's experiment sizes (METHOD.md section 7).
+FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100}
+
+#: The ``quick`` experiment: well under two minutes on two cores (measured
+#: 20-30 s end to end on the project's 2-core machine, 2 worker processes).  500 disks, 2 + 8 realizations, each
+#: test at twice the default rate (isotropic eps_v to 0.01 in 0.5 s, pure shear
+#: gamma to 0.1 in 2.5 s: peak inertial number 3.2e-4, still quasi-static).
+#: The default fit options apply.
+QUICK = {
+    "particles": 500,
+    "iso_realizations": 2,
+    "shear_realizations": 8,
+    "iso_duration": 0.5,
+    "shear_duration": 2.5,
+}
+
+
+def experiment_config(particles: Optional[int] = None, iso_realizations: Optional[int] = None,
+                      shear_realizations: Optional[int] = None, quick: bool = False,
+                      seed: int = 0) -> ExperimentConfig:
+    """The paper's experiment (``kind="identification"``).
+
+    Arguments left as None take the paper's values (1000 disks, 10 isotropic
+    and 100 pure shear realizations, the default quasi-static tests and fit
+    options), or with ``quick`` those of ``QUICK``.
+    """
+    if not quick:
+        return ExperimentConfig(
+            kind="identification", seed=seed,
+            n_particles=FULL["particles"] if particles is None else particles,
+            iso_realizations=FULL["iso_realizations"] if iso_realizations is None else iso_realizations,
+            shear_realizations=FULL["shear_realizations"] if shear_realizations is None else shear_realizations)
+    return ExperimentConfig(
+        kind="identification", seed=seed,
+        n_particles=QUICK["particles"] if particles is None else particles,
+        iso_realizations=QUICK["iso_realizations"] if iso_realizations is None else iso_realizations,
+        shear_realizations=QUICK["shear_realizations"] if shear_realizations is None else shear_realizations,
+        isotropic=TestConfig(test="isotropic", duration=QUICK["iso_duration"]),
+        pure_shear=TestConfig(test="pure_shear", duration=QUICK["shear_duration"]),
+    )
+
+
+def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Optional[int] = None,
+              shear_realizations: Optional[int] = None, workers: Optional[int] = None,
+              dask_address: Optional[str] = None, quick: bool = False,
+              progress: Union[bool, Callable[[float], None], None] = True,
+              config: Optional[ExperimentConfig] = None) -> dict:
+    """Run the paper's experiment and write its outputs to ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path
+        created if missing; existing output files are overwritten.
+    particles, iso_realizations, shear_realizations : int, optional
+        default 1000, 10, 100 (``quick``: 500, 2, 8); with ``quick``, other
+        values given explicitly override the quick ones (see
+        ``experiment_config``).
+    workers : int, optional
+        local worker processes (default ``os.cpu_count()``; 0: in this process).
+    dask_address : str, optional
+        scheduler address of an existing Dask distributed cluster.
+    quick : bool
+        the small experiment of ``QUICK`` (about a minute on two cores).
+    progress : bool or callable(fraction)
+        True: a tqdm bar on stderr; a callable receives the overall fraction.
+    config : ExperimentConfig, optional
+        the whole experiment (overrides the size arguments and ``quick``);
+        its ``kind`` must be "identification".
+
+    Returns
+    -------
+    dict
+        what was written to ``results.json`` (plus ``files``: the paths written).
+
+    Raises
+    ------
+    FitError
+        the identification failed; everything else (curves, CSV, report
+        without the model) is written first and the message says where.
+    SimulationError
+        every realization of a test failed.
+    """
+    if config is None:
+        config = experiment_config(particles, iso_realizations, shear_realizations, quick=quick)
+    elif config.kind != "identification":
+        raise ValueError(f"reproduce needs an identification experiment, got kind={config.kind!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    bar = None
+    if progress is True:
+        from .progress import ProgressBar
+
+        bar = callback = ProgressBar("biaxdem reproduce")
+    else:
+        callback = progress if callable(progress) else None
+    try:
+        result = run_experiment(config, workers=workers, dask_address=dask_address, progress=callback)
+    finally:
+        if bar is not None:
+            bar.close()
+    results = write_outputs(result, out)
+    if result.fit is None:
+        raise FitError(f"the identification failed ({result.fit_error['message']}); the curves and the report "
+                       f"without the model are in {out}")
+    return results
+
+
+def write_outputs(result: ExperimentResult, out_dir) -> dict:
+    """Write results.json, the CSV files, realizations.npz and report.html.
+
+    Returns
+    -------
+    dict
+        the content of results.json plus ``files`` (name -> path).
+    """
+    from .report import write_report
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    data = result.to_json()
+    data["parameters"] = _parameters(data["fit"])
+    data["parameter_units"] = dict(PARAMETER_UNITS)
+    files = {}
+    for name in TEST_NAMES:
+        if name in result.curves:
+            path = out / f"curves_{name}.csv"
+            _write_csv(path, result, name)
+            files[f"curves_{name}"] = str(path)
+    path = out / "realizations.npz"
+    _write_realizations(path, result)
+    files["realizations"] = str(path)
+    # snapshots (realization 0 only, ~0.3 MB each for 1000 disks) go to their
+    # own compact file and to ParaView files, not into results.json
+    snapshots = data.pop("snapshots", None) or {}
+    if any(snapshots.values()):
+        from .export import write_vtk
+
+        path = out / "snapshots.json"
+        write_text_atomic(path, dumps(snapshots))
+        files["snapshots"] = str(path)
+        for name, snaps in snapshots.items():
+            if snaps:
+                written = write_vtk(snaps, out / "vtk", prefix=name, time_key=STRAIN_NAMES[name])
+                files[f"vtk_{name}"] = written["pvd"][0]
+    ordered = {"parameters": data.pop("parameters"), "parameter_units": data.pop("parameter_units"), **data}
+    path = out / "results.json"
+    write_text_atomic(path, dumps(ordered, indent=1))
+    files["results"] = str(path)
+    path = out / "report.html"
+    write_report(ordered, path)
+    files["report"] = str(path)
+    ordered["files"] = files
+    return ordered
+
+
+def _parameters(fit: Optional[dict]) -> Optional[dict]:
+    if fit is None:
+        return None
+    return {name: {"value": fit["parameters"][name]["value"], "stderr": fit["parameters"][name]["stderr"]}
+            for name in PARAMETER_NAMES}
+
+
+def _write_csv(path: Path, result: ExperimentResult, test: str) -> None:
+    """One header row, then one row per recorded point: strain, time, then
+    ``<curve>_mean``, ``<curve>_std``, ``<curve>_single`` of each main curve,
+    then ``model_<name>`` when there is a model (SI units, compression positive;
+    the single realization is ``curves[test]["single_index"]`` of results.json)."""
+    ens = result.curves[test]
+    mean, std, single = ens.mean, ens.std, ens.single
+    columns = {ens.strain_name: ens.strain, "time": mean["time"]}
+    for name in MAIN_CURVES:
+        columns[f"{name}_mean"] = mean[name]
+        columns[f"{name}_std"] = std[name]
+        columns[f"{name}_single"] = single[name]
+    model = (result.model or {}).get(test)
+    if model is not None:
+        for key, values in model.items():
+            if key != ens.strain_name:
+                columns[f"model_{key}"] = values
+    handle = io.StringIO(newline="")
+    writer = csv.writer(handle)
+    writer.writerow(list(columns))
+    for k in range(ens.strain.size):
+        writer.writerow([_fmt(values[k]) for values in columns.values()])
+    write_text_atomic(path, handle.getvalue())
+
+
+def _fmt(x) -> str:
+    x = float(x)
+    return repr(x) if math.isfinite(x) else ""
+
+
+def _write_realizations(path: Path, result: ExperimentResult) -> None:
+    arrays = {}
+    for name, ens in result.curves.items():
+        arrays[f"{name}/indices"] = np.asarray(ens.indices, dtype=np.int64)
+        arrays[f"{name}/seeds"] = np.asarray(ens.seeds, dtype=np.uint64)
+        for curve, values in ens.realizations.items():
+            arrays[f"{name}/{curve}"] = values
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    write_bytes_atomic(path, buffer.getvalue())

@@ -24,6 +24,7 @@ __all__ = [
     "StrainLeg",
     "TestConfig",
     "FitOptions",
+    "ValidationPath",
     "ExperimentConfig",
     "TEST_NAMES",
     "STRAIN_NAMES",
@@ -190,6 +191,57 @@ MAX_SNAPSHOTS = 50
 #: default gives I = 1.6e-4 at p = 100 N/m and the isotropic one 8e-5.
 DEFAULT_STRAIN = {"isotropic": 0.01, "pure_shear": 0.1}
 DEFAULT_DURATION = {"isotropic": 1.0, "pure_shear": 5.0}
+
+
+class ValidationPath(_Frozen):
+    """A strain path on which the identified model is validated against the
+    DEM (``solver.paths``): a built-in ``name`` with optional ``amplitude``,
+    ``secondary_amplitude`` and ``duration``, or any ``legs`` under a name of
+    your own.  Runs on the identification's packings (realization r on
+    packing r)."""
+
+    name: str = Field(..., pattern=r"^[a-z][a-z0-9_]{0,39}$",
+                      description="built-in path (shear_reversal, cyclic_shear, biaxial, iso_after_shear, "
+                                  "iso_unloading) or, with legs, a name of your own (lower case, digits, _)")
+    amplitude: Optional[float] = Field(None, gt=0, le=0.5, description="strain amplitude a of a built-in path [-]")
+    secondary_amplitude: Optional[float] = Field(
+        None, gt=0, le=0.5, description="second amplitude b (iso_after_shear: the isotropic eps_v) [-]")
+    duration: Optional[float] = Field(None, gt=0, le=1e5, description="total duration of a built-in path [s]")
+    legs: Optional[list[StrainLeg]] = Field(None, min_length=1, max_length=1000,
+                                            description="explicit strain path (a custom path)")
+    n_records: int = Field(200, ge=2, le=100_000, description="recorded points over the whole path")
+
+    @model_validator(mode="after")
+    def _builtin_or_custom(self):
+        from .paths import BUILTIN_PATHS
+
+        if self.legs is None and self.name not in BUILTIN_PATHS:
+            raise ValueError(f"validation path {self.name!r} is not built in ({', '.join(BUILTIN_PATHS)}); "
+                             "give its legs for a custom path")
+        if self.legs is not None and self.name in BUILTIN_PATHS:
+            raise ValueError(f"{self.name!r} is a built-in path: give amplitude/duration, or legs under another name")
+        if self.legs is not None and any(v is not None for v in (self.amplitude, self.secondary_amplitude,
+                                                                 self.duration)):
+            raise ValueError("amplitude, secondary_amplitude and duration apply to built-in paths only")
+        return self
+
+    def resolved_legs(self, p0: float, time_scale: float = 1.0) -> list[StrainLeg]:
+        """The path as legs (``p0``: the held stress of ``biaxial`` [N/m];
+        ``time_scale`` multiplies the default duration of a built-in path)."""
+        from .paths import BUILTIN_PATHS, path_legs
+
+        if self.legs is not None:
+            return list(self.legs)
+        a, b, duration = BUILTIN_PATHS[self.name][:3]
+        return path_legs(self.name, self.amplitude or a, self.secondary_amplitude or b,
+                         self.duration or duration * time_scale, p0)
+
+    @property
+    def abscissa(self) -> str:
+        """The curve this path is plotted against (``solver.paths.path_abscissa``)."""
+        from .paths import path_abscissa
+
+        return path_abscissa(self.name, self.legs or [])
 
 
 class TestConfig(_Frozen):
@@ -369,6 +421,15 @@ class ExperimentConfig(_Frozen):
                     "11 snapshots of realization 0",
     )
     fit: FitOptions = Field(default_factory=FitOptions, description="identification windows and choices")
+    validation: list[ValidationPath] = Field(
+        default_factory=list, max_length=20,
+        description="paths the identified model is validated on (kind 'identification' only); empty: none",
+    )
+    validation_realizations: int = Field(10, ge=1, le=1000, description="realizations of each validation path")
+    validation_time_scale: float = Field(
+        1.0, gt=0, le=100.0,
+        description="factor on the default durations of built-in validation paths (0.5: twice the rate)",
+    )
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -376,6 +437,13 @@ class ExperimentConfig(_Frozen):
             test = getattr(self, name)
             if test.test != name:
                 raise ValueError(f"{name}.test must be {name!r}, got {test.test!r}")
+        names = [path.name for path in self.validation]
+        if len(set(names)) != len(names):
+            raise ValueError(f"validation path names must be unique, got {names}")
+        if set(names) & set(TEST_NAMES):
+            raise ValueError("a validation path may not be named isotropic or pure_shear")
+        if self.validation and self.kind != "identification":
+            raise ValueError("validation paths need kind='identification' (the model must be identified first)")
         try:
             self.numerics.check(self.material)
         except ConfigError as exc:
@@ -384,12 +452,32 @@ class ExperimentConfig(_Frozen):
 
     @property
     def tests(self) -> tuple[str, ...]:
-        """Names of the tests this experiment runs."""
-        return TEST_NAMES if self.kind == "identification" else (self.kind,)
+        """Names of the tests this experiment runs: the element tests, then
+        the validation paths."""
+        tests = TEST_NAMES if self.kind == "identification" else (self.kind,)
+        return tests + tuple(path.name for path in self.validation)
+
+    def test_config(self, name: str) -> "TestConfig":
+        """The ``TestConfig`` of test or validation path ``name``."""
+        if name in TEST_NAMES:
+            return getattr(self, name)
+        path = next(p for p in self.validation if p.name == name)
+        return TestConfig(test="pure_shear", legs=path.resolved_legs(self.p0, self.validation_time_scale),
+                          n_records=path.n_records)
+
+    def strain_name(self, name: str) -> str:
+        """The abscissa of test or validation path ``name``."""
+        if name in TEST_NAMES:
+            return STRAIN_NAMES[name]
+        return next(p for p in self.validation if p.name == name).abscissa
 
     def realizations(self, test: str) -> int:
         """Number of realizations of ``test``."""
-        return self.iso_realizations if test == "isotropic" else self.shear_realizations
+        if test == "isotropic":
+            return self.iso_realizations
+        if test == "pure_shear":
+            return self.shear_realizations
+        return self.validation_realizations
 
     @property
     def n_realizations(self) -> int:
@@ -408,5 +496,5 @@ class ExperimentConfig(_Frozen):
         dt = self.numerics.time_step(self.material)
         steps = {"prepare": int(math.ceil(self.prepare_config(0).max_time / dt))}
         for name in self.tests:
-            steps[name] = int(sum(getattr(self, name).steps(dt)))
+            steps[name] = int(sum(self.test_config(name).steps(dt)))
         return steps

@@ -116,7 +116,7 @@ def make_tasks(config: ExperimentConfig) -> list[RealizationTask]:
     seeds = realization_seeds(config.seed, config.n_realizations)
     tasks = []
     for r, seed in enumerate(seeds):
-        tests = tuple((name, _without_snapshots(getattr(config, name)) if r else getattr(config, name))
+        tests = tuple((name, _without_snapshots(config.test_config(name)) if r else config.test_config(name))
                       for name in config.tests if r < config.realizations(name))
         tasks.append(RealizationTask(index=r, prepare=config.prepare_config(seed), tests=tests))
     return tasks
@@ -362,8 +362,13 @@ class EnsembleCurves:
 _GRID_ATOL = 1e-9
 
 
-def ensemble_curves(test: str, results: Sequence[RealizationResult]) -> Optional[EnsembleCurves]:
+def ensemble_curves(test: str, results: Sequence[RealizationResult],
+                    strain_name: Optional[str] = None) -> Optional[EnsembleCurves]:
     """Stack the successful realizations of ``test``; None if there are none.
+
+    ``strain_name`` is the abscissa (default ``STRAIN_NAMES[test]``); for
+    ``"path_strain"`` the arc length sum sqrt(d eps_v^2 + d gamma^2) of each
+    realization's path is added to its curves.
 
     Raises
     ------
@@ -382,7 +387,10 @@ def ensemble_curves(test: str, results: Sequence[RealizationResult]) -> Optional
             raise SimulationError(f"{test}: realizations recorded different numbers of points "
                                   f"({sorted({a.size for a in arrays})}); they must share one TestConfig")
         stacked[name] = np.vstack(arrays)
-    strain_name = STRAIN_NAMES[test]
+    strain_name = strain_name or STRAIN_NAMES[test]
+    if strain_name == "path_strain":
+        step = np.hypot(np.diff(stacked["eps_v"], axis=1), np.diff(stacked["gamma"], axis=1))
+        stacked["path_strain"] = np.concatenate((np.zeros((len(rows), 1)), np.cumsum(step, axis=1)), axis=1)
     for name in ("time", strain_name):
         spread = float(np.max(np.ptp(stacked[name], axis=0))) if len(rows) > 1 else 0.0
         if spread > _GRID_ATOL:

@@ -23,7 +23,7 @@ from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
 from .executors import make_executor
 from .jsonio import clean
 
-__all__ = ["ExperimentResult", "run_experiment", "identify_experiment"]
+__all__ = ["ExperimentResult", "run_experiment", "identify_experiment", "validate_experiment"]
 
 
 @dataclass
@@ -40,6 +40,11 @@ class ExperimentResult:
     provenance: dict = field(default_factory=dict)
     #: per test, the snapshots of realization 0 (module docstring: snapshots)
     snapshots: dict[str, list[dict]] = field(default_factory=dict)
+    #: per validation path (``solver.validation``): its ensemble, the model
+    #: under the same control and the error figures
+    validation: dict[str, Any] = field(default_factory=dict)
+    #: validation paths whose every realization failed: name -> error
+    validation_errors: dict[str, dict] = field(default_factory=dict)
 
     def to_json(self, include_realizations: bool = False) -> dict:
         """Plain JSON-safe dict (lists, not arrays; non-finite numbers as None).
@@ -52,7 +57,9 @@ class ExperimentResult:
         prediction_error, provenance, snapshots (per test: the list of
         realization 0's snapshots, each the ``measure_with_snapshot`` dict as
         lists plus ``realization`` and ``record``, the index into that
-        realization's curves; None for a test not run or without snapshots).
+        realization's curves; None for a test not run or without snapshots),
+        validation (per path: legs, curves, model, error, within_band,
+        model_error; or error_type/message when no realization finished).
         ``include_realizations`` adds every realization's curves (large:
         R x 28 x (n_records + 1) numbers).
         """
@@ -68,6 +75,8 @@ class ExperimentResult:
             "provenance": clean(self.provenance),
             "snapshots": {name: (clean(self.snapshots[name]) if self.snapshots.get(name) else None)
                           for name in TEST_NAMES},
+            "validation": {**{name: path.to_json(include_realizations) for name, path in self.validation.items()},
+                           **self.validation_errors},
         }
 
 
@@ -123,23 +132,32 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
         results = run_ensemble(tasks, executor, progress=ensemble_progress, cancel=cancel)
 
     failures = [f for r in results for f in r.failures]
-    curves = {}
+    curves, validation_curves, validation_errors = {}, {}, {}
     for name in config.tests:
-        ens = ensemble_curves(name, results)
+        ens = ensemble_curves(name, results, config.strain_name(name))
+        if ens is None and name not in TEST_NAMES:
+            first = next(f for f in failures if f.test == name)
+            validation_errors[name] = {"error_type": first.error_type, "message": (
+                f"all {config.realizations(name)} realizations failed; the first (realization {first.index}, "
+                f"seed {first.seed}): {first.message}")}
+            continue
         if ens is None:
             first = next(f for f in failures if f.test == name)
             raise SimulationError(
                 f"all {config.realizations(name)} {name} realizations failed; the first (realization "
                 f"{first.index}, seed {first.seed}, in {first.stage}): {first.error_type}: {first.message}")
-        curves[name] = ens
+        (curves if name in TEST_NAMES else validation_curves)[name] = ens
 
     snapshots = {name: [dict(snap, realization=r.index) for snap in r.snapshots[name]]
                  for r in results if r.index == 0 for name in r.snapshots}
-    result = ExperimentResult(config=config, curves=curves, failures=failures, snapshots=snapshots)
+    result = ExperimentResult(config=config, curves=curves, failures=failures, snapshots=snapshots,
+                              validation_errors=validation_errors)
     if identification:
         if cancel is not None and cancel():
             raise Cancelled("cancelled before the identification")
         identify_experiment(result)
+        if result.fit is not None:
+            validate_experiment(result, validation_curves)
     result.provenance = {
         "biaxdem_version": __version__,
         "seeds": {"root": config.seed, "realizations": [task.seed for task in tasks]},
@@ -158,6 +176,7 @@ def identify_experiment(result: ExperimentResult) -> None:
     mean strain paths from the simulated initial mean stresses."""
     from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
     from .model import anisotropy_closed_form
+    from .validation import within_band
 
     iso, shear = result.curves["isotropic"], result.curves["pure_shear"]
     iso_data = IsotropicData(eps_v=iso.strain, sigma_v=iso.realizations["sigma_v"],
@@ -187,7 +206,41 @@ def identify_experiment(result: ExperimentResult) -> None:
         if name == "pure_shear":
             curves["A_over_2B_fit"] = anisotropy_closed_form(strain - strain[0], fit.a_max,
                                                              fit.beta_a.value, fit.a0)
+            # the diagnosis of the sigma_v prediction: the model raises sigma_v
+            # at the rate A (d sigma_v = A d gamma at eps_v = 0); beside it the
+            # rate the simulation shows and the tensor A it measures
+            curves["dsigma_v_dgamma_sim"] = smoothed_slope(mean["sigma_v"], strain)
+            curves["A_c_sim"] = mean["A_c"]
         model[name] = curves
         errors[name] = prediction_error(pred, mean["sigma_v"], mean["sigma_dev"])
+        errors[name]["within_band"] = {key: within_band(pred[key], mean[key], ens.std[key])
+                                       for key in ("sigma_v", "sigma_dev")}
     result.model = model
     result.prediction_error = errors
+
+
+def validate_experiment(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:
+    """The identified model on each validation path (``solver.validation``),
+    under the path's own control, on its record grid."""
+    from .validation import validate_path
+
+    config = result.config
+    params = result.fit.model_parameters()
+    dt = config.numerics.time_step(config.material)
+    for name, ens in curves.items():
+        legs = config.test_config(name).resolved_legs()
+        result.validation[name] = validate_path(name, legs, ens, params, dt)
+
+
+def smoothed_slope(y: np.ndarray, x: np.ndarray, half_width: int = 4) -> np.ndarray:
+    """dy/dx of a recorded curve: the slope of a least-squares line through
+    the 2 half_width + 1 points around each point (fewer at the ends), so
+    the noise of the ensemble mean is averaged over a few records."""
+    y, x = np.asarray(y, dtype=float), np.asarray(x, dtype=float)
+    out = np.empty_like(y)
+    for k in range(y.size):
+        lo, hi = max(0, k - half_width), min(y.size, k + half_width + 1)
+        dx = x[lo:hi] - x[lo:hi].mean()
+        sxx = float(dx @ dx)
+        out[k] = float(dx @ (y[lo:hi] - y[lo:hi].mean())) / sxx if sxx > 0 else np.nan
+    return out

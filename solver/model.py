@@ -23,6 +23,7 @@ __all__ = [
     "ModelParameters",
     "ModelError",
     "integrate",
+    "integrate_mixed",
     "anisotropy_closed_form",
 ]
 
@@ -178,10 +179,6 @@ def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0
     if not math.isfinite(sigma_dev0):
         raise ValueError(f"sigma_dev0 must be finite [N/m], got {sigma_dev0}")
 
-    B, G, s_max = params.B, params.G, params.s_max
-    A_max, beta_a = params.A_max, params.beta_a
-    rate_is_S = params.anisotropy_rate_factor == "S"
-
     m = eps_v.size
     out_sv = np.empty(m)
     out_sd = np.empty(m)
@@ -190,41 +187,155 @@ def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0
     sv, sd, A = sigma_v0, sigma_dev0, float(params.A0)
     out_sv[0], out_sd[0], out_A[0] = sv, sd, A
     first_sign = float(np.sign(gamma[1] - gamma[0])) if m > 1 else 0.0
-    out_S[0] = 1.0 - first_sign * sd / (s_max * sv)
+    out_S[0] = 1.0 - first_sign * sd / (params.s_max * sv)
 
     d_eps = np.diff(eps_v) / substeps
     d_gam = np.diff(gamma) / substeps
     for k in range(m - 1):
-        de, dg = float(d_eps[k]), float(d_gam[k])
-        sgn = math.copysign(1.0, dg) if dg != 0.0 else 0.0
-        abs_dg = abs(dg)
-        target = sgn * A_max
-        for _ in range(substeps):
-            # stage 1: first-order state at the midpoint, coefficients from the start
-            S0 = 1.0 - sgn * sd / (s_max * sv)
-            r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
-            mean_A_half = target + (A - target) * _phi(0.5 * r0)
-            sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half)
-            lam0 = 2.0 * G * abs_dg / (s_max * sv)
-            q0 = de * mean_A_half + 2.0 * G * dg
-            sd_half = sd + 0.5 * (q0 - lam0 * sd) * _phi(0.5 * lam0)
-            if sv_half <= 0.0:
-                raise ModelError(_nonpositive_message(k, sv_half))
-
-            # stage 2: full sub-increment with coefficients frozen at the midpoint
-            S_half = 1.0 - sgn * sd_half / (s_max * sv_half)
-            r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
-            mean_A = target + (A - target) * _phi(r)
-            lam = 2.0 * G * abs_dg / (s_max * sv_half)
-            q = de * mean_A + 2.0 * G * dg
-            sd = sd + (q - lam * sd) * _phi(lam)
-            sv = sv + 2.0 * B * de + dg * mean_A
-            A = target + (A - target) * math.exp(-r)
-            if sv <= 0.0:
-                raise ModelError(_nonpositive_message(k, sv))
-        out_sv[k + 1], out_sd[k + 1], out_A[k + 1] = sv, sd, A
-        out_S[k + 1] = 1.0 - sgn * sd / (s_max * sv)
+        sv, sd, A, S = _increment(params, sv, sd, A, float(d_eps[k]), float(d_gam[k]), substeps, k)
+        out_sv[k + 1], out_sd[k + 1], out_A[k + 1], out_S[k + 1] = sv, sd, A, S
     return {"sigma_v": out_sv, "sigma_dev": out_sd, "A": out_A, "S": out_S}
+
+
+def _increment(params: ModelParameters, sv: float, sd: float, A: float, de: float, dg: float,
+               substeps: int, k: int) -> tuple[float, float, float, float]:
+    """``substeps`` sub-increments (de, dg) of the scheme of ``integrate``
+    from (sigma_v, sigma_dev, A); returns them and S at the end (``k``: the
+    increment's index, for the error message)."""
+    B, G, s_max = params.B, params.G, params.s_max
+    A_max, beta_a = params.A_max, params.beta_a
+    rate_is_S = params.anisotropy_rate_factor == "S"
+    sgn = math.copysign(1.0, dg) if dg != 0.0 else 0.0
+    abs_dg = abs(dg)
+    target = sgn * A_max
+    for _ in range(substeps):
+        # stage 1: first-order state at the midpoint, coefficients from the start
+        S0 = 1.0 - sgn * sd / (s_max * sv)
+        r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
+        mean_A_half = target + (A - target) * _phi(0.5 * r0)
+        sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half)
+        lam0 = 2.0 * G * abs_dg / (s_max * sv)
+        q0 = de * mean_A_half + 2.0 * G * dg
+        sd_half = sd + 0.5 * (q0 - lam0 * sd) * _phi(0.5 * lam0)
+        if sv_half <= 0.0:
+            raise ModelError(_nonpositive_message(k, sv_half))
+
+        # stage 2: full sub-increment with coefficients frozen at the midpoint
+        S_half = 1.0 - sgn * sd_half / (s_max * sv_half)
+        r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
+        mean_A = target + (A - target) * _phi(r)
+        lam = 2.0 * G * abs_dg / (s_max * sv_half)
+        q = de * mean_A + 2.0 * G * dg
+        sd = sd + (q - lam * sd) * _phi(lam)
+        sv = sv + 2.0 * B * de + dg * mean_A
+        A = target + (A - target) * math.exp(-r)
+        if sv <= 0.0:
+            raise ModelError(_nonpositive_message(k, sv))
+    return sv, sd, A, 1.0 - sgn * sd / (s_max * sv)
+
+
+def integrate_mixed(params: ModelParameters, eps_xx, eps_yy, sigma_xx, sigma_yy, sigma_v0: float,
+                    sigma_dev0: float, substeps: int = 4) -> dict[str, np.ndarray]:
+    """Integrate the model under mixed control: per increment, each axis is
+    strain- or stress-controlled, as in the DEM's box (eqs. 7-8).
+
+    Point k+1 of axis a is stress-controlled where ``eps_aa[k+1]`` is NaN:
+    its strain increment is then the root of
+    sigma_aa(end of increment) = ``sigma_aa[k+1]`` (the target [N/m]), with
+    sigma_xx = sigma_v + sigma_dev and sigma_yy = sigma_v - sigma_dev, each
+    trial increment integrated by the scheme of ``integrate``
+    (``scipy.optimize.brentq`` on a bracket grown from the tangent-stiffness
+    guess, to round-off).  Elsewhere the strains are prescribed.  One
+    stress-controlled axis per increment at most.
+
+    Parameters
+    ----------
+    params : ModelParameters
+    eps_xx, eps_yy : array_like, shape (m,), float64 [-]
+        Prescribed strains (compression positive); NaN where the axis is
+        stress-controlled.  ``eps_xx[0]`` and ``eps_yy[0]`` must be given.
+    sigma_xx, sigma_yy : array_like, shape (m,), float64 [N/m]
+        Target stresses where the axis is stress-controlled (ignored
+        elsewhere; NaN allowed there).
+    sigma_v0, sigma_dev0 : float [N/m]
+        Stresses at the first point.
+    substeps : int
+        Sub-increments per increment.
+
+    Returns
+    -------
+    dict of ndarray, each shape (m,)
+        ``eps_xx``, ``eps_yy``, ``eps_v``, ``gamma`` (with the solved free
+        strains), ``sigma_xx``, ``sigma_yy``, ``sigma_v``, ``sigma_dev``, ``A``,
+        ``S``.
+    """
+    from scipy.optimize import brentq
+
+    exx = np.array(eps_xx, dtype=float)
+    eyy = np.array(eps_yy, dtype=float)
+    txx = np.asarray(sigma_xx, dtype=float)
+    tyy = np.asarray(sigma_yy, dtype=float)
+    m = exx.size
+    if not (eyy.shape == txx.shape == tyy.shape == exx.shape) or exx.ndim != 1:
+        raise ValueError("eps_xx, eps_yy, sigma_xx and sigma_yy must be one-dimensional of one length")
+    if not (np.isfinite(exx[0]) and np.isfinite(eyy[0])):
+        raise ValueError("eps_xx[0] and eps_yy[0] must be given (the start of the path)")
+    free_x, free_y = np.isnan(exx), np.isnan(eyy)
+    both = np.flatnonzero(free_x & free_y)
+    if both.size:
+        raise ValueError(f"point {int(both[0])}: both axes stress-controlled; give one strain")
+    for name, free, target in (("sigma_xx", free_x, txx), ("sigma_yy", free_y, tyy)):
+        if np.any(free & ~np.isfinite(target)):
+            raise ValueError(f"{name} must be finite where its axis is stress-controlled")
+    sigma_v0, sigma_dev0 = float(sigma_v0), float(sigma_dev0)
+    if not (math.isfinite(sigma_v0) and sigma_v0 > 0.0 and math.isfinite(sigma_dev0)):
+        raise ValueError(f"sigma_v0 must be finite and > 0 and sigma_dev0 finite [N/m], got {sigma_v0}, {sigma_dev0}")
+    sv, sd, A = sigma_v0, sigma_dev0, float(params.A0)
+    out = {name: np.empty(m) for name in ("sigma_v", "sigma_dev", "A", "S")}
+    out["sigma_v"][0], out["sigma_dev"][0], out["A"][0] = sv, sd, A
+    out["S"][0] = 1.0
+    for k in range(m - 1):
+        dyy = eyy[k + 1] - eyy[k]
+        dxx = exx[k + 1] - exx[k]
+
+        def step(d_xx: float, d_yy: float):
+            de = 0.5 * (d_xx + d_yy) / substeps
+            dg = 0.5 * (d_xx - d_yy) / substeps
+            return _increment(params, sv, sd, A, de, dg, substeps, k)
+
+        if free_x[k + 1] or free_y[k + 1]:
+            axis_sign = 1.0 if free_x[k + 1] else -1.0   # sigma_xx = sv + sd, sigma_yy = sv - sd
+            target = txx[k + 1] if free_x[k + 1] else tyy[k + 1]
+
+            def residual(d_free: float) -> float:
+                new = step(d_free, dyy) if free_x[k + 1] else step(dxx, d_free)
+                return new[0] + axis_sign * new[1] - target
+
+            scale = max(abs(dyy if free_x[k + 1] else dxx), 1e-12)
+            f0 = residual(0.0)
+            slope = (residual(scale) - f0) / scale
+            guess = -f0 / slope if slope > 0.0 else 0.0
+            lo, hi, width = guess - scale, guess + scale, scale
+            for _ in range(60):
+                f_lo, f_hi = residual(lo), residual(hi)
+                if f_lo * f_hi <= 0.0:
+                    break
+                width *= 2.0
+                lo, hi = guess - width, guess + width
+            else:
+                raise ModelError(f"increment {k + 1}: no strain holds the controlled stress at {target:.6g} N/m")
+            root = brentq(residual, lo, hi, xtol=1e-300, rtol=1e-15, maxiter=200)
+            if free_x[k + 1]:
+                exx[k + 1], dxx = exx[k] + root, root
+            else:
+                eyy[k + 1], dyy = eyy[k] + root, root
+        sv, sd, A, S = step(dxx, dyy)
+        out["sigma_v"][k + 1], out["sigma_dev"][k + 1], out["A"][k + 1], out["S"][k + 1] = sv, sd, A, S
+    first_sign = float(np.sign((exx[1] - eyy[1]) - (exx[0] - eyy[0]))) if m > 1 else 0.0
+    out["S"][0] = 1.0 - first_sign * sigma_dev0 / (params.s_max * sigma_v0)
+    out.update(eps_xx=exx, eps_yy=eyy, eps_v=0.5 * (exx + eyy), gamma=0.5 * (exx - eyy),
+               sigma_xx=out["sigma_v"] + out["sigma_dev"], sigma_yy=out["sigma_v"] - out["sigma_dev"])
+    return out
 
 
 def _nonpositive_message(k: int, sigma_v: float) -> str:

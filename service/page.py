@@ -2,6 +2,7 @@
 plotly.js from the installed plotly package, so the page needs no internet."""
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
@@ -13,8 +14,10 @@ __all__ = ["router", "asset", "plotly_js"]
 
 router = APIRouter(include_in_schema=False)
 
-_ASSETS = {"index.html": "text/html; charset=utf-8", "app.js": "text/javascript; charset=utf-8",
-           "style.css": "text/css; charset=utf-8"}
+# by suffix: module scripts are only run when served with a JavaScript MIME type
+_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+          ".css": "text/css; charset=utf-8"}
+_ASSET_NAME = re.compile(r"[A-Za-z0-9_-]+\.(html|js|css)")
 _REPO_STATIC = Path(__file__).resolve().parents[1] / "static"
 
 
@@ -44,19 +47,19 @@ def plotly_js() -> bytes:
 @router.get("/", response_class=HTMLResponse)
 def index() -> Response:
     """The page."""
-    return Response(asset("index.html"), media_type=_ASSETS["index.html"],
+    return Response(asset("index.html"), media_type=_TYPES[".html"],
                     headers={"Cache-Control": "no-cache"})
 
 
 @router.get("/static/plotly.min.js")
 def plotly() -> Response:
     """plotly.js, from the plotly package."""
-    return Response(plotly_js(), media_type=_ASSETS["app.js"], headers={"Cache-Control": "public, max-age=86400"})
+    return Response(plotly_js(), media_type=_TYPES[".js"], headers={"Cache-Control": "public, max-age=86400"})
 
 
 @router.get("/static/{name}")
 def static(name: str) -> Response:
-    """app.js and style.css."""
-    if name not in _ASSETS:
+    """The page's files: index.html, its ES modules (app.js and what it imports), style.css."""
+    if not _ASSET_NAME.fullmatch(name) or not _static_dir().joinpath(name).is_file():
         raise HTTPException(404, detail=f"no static file {name!r}")
-    return Response(asset(name), media_type=_ASSETS[name], headers={"Cache-Control": "no-cache"})
+    return Response(asset(name), media_type=_TYPES[Path(name).suffix], headers={"Cache-Control": "no-cache"})

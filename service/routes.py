@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Res
 from fastapi.responses import JSONResponse
 
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
+from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
                       RunStatus, SnapshotList, SnapshotOut, run_out)
@@ -157,6 +158,12 @@ def get_snapshot(run_id: str, k: Annotated[int, Path(ge=0, le=10_000)], request:
 def get_defaults() -> dict:
     """The default experiment (ExperimentConfig with every field at its default)."""
     return ExperimentConfig().model_dump(mode="json")
+
+
+@router.get("/schema", response_model=SchemaOut, response_model_exclude_none=True, tags=["experiment"])
+def get_schema() -> SchemaOut:
+    """Unit, description and range of every experiment field, and the units of curves, parameters, snapshots."""
+    return experiment_schema()
 
 
 @router.get("/limits", tags=["experiment"])

@@ -109,6 +109,29 @@ def check_packing_view(page, server, run_id, k):
     return snap
 
 
+def _leaf(tree, dotted):
+    for key in dotted.split("."):
+        tree = tree[key]
+    return tree
+
+
+def check_form_shows_defaults(page, server):
+    """Every config input of the form holds its value of /api/defaults (the
+    page's only source of defaults): numbers equal, null as an empty field."""
+    defaults = httpx.get(f"{server.url}/api/defaults", timeout=10).json()
+    shown = page.eval_on_selector_all("[name^='config.']", "els => els.map(el => [el.name, el.value])")
+    assert len(shown) >= 20, shown
+    for name, value in shown:
+        want = _leaf({"config": defaults}, name)
+        if want is None:
+            assert value == "", (name, value)
+        elif isinstance(want, str):
+            assert value == want, (name, value, want)
+        else:
+            assert float(value) == want, (name, value, want)
+    return defaults
+
+
 def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page, tmp_path):
     server = server_factory().start()
     page, console = browser_page
@@ -118,6 +141,11 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     # prefilled from /api/defaults
     assert page.input_value("[name='config.n_particles']") == "1000"
     assert page.input_value("[name='config.material.k']") == "10000"
+    check_form_shows_defaults(page, server)
+    # units on the labels come from /api/schema
+    units = httpx.get(f"{server.url}/api/schema", timeout=10).json()["fields"]
+    assert page.text_content("label:has([name='config.p0']) .caption") == f"p0 [{units['p0']['unit']}]"
+    assert page.text_content("label:has([name='config.material.gamma_p']) .caption") == "gamma_p [N s/m]"
 
     # a field error shows beside its field (the 422 loc mapped to the input) ...
     # (and one of a field that only the advanced JSON sets, beside that textarea)
@@ -180,6 +208,19 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     check_packing_view(page, server, run_id, 2)
     assert page.eval_on_selector("#snap-slider", "el => el.max") == "2"
     assert "ε_v" in page.text_content("#snap-label")
+
+    # the Defaults button puts back exactly /api/defaults; reopening the run
+    # from the list loads its config into the form ...
+    page.click("#reset")
+    check_form_shows_defaults(page, server)
+    page.click("#runs li")
+    page.wait_for_function("document.querySelector(\"[name='config.n_particles']\").value === '%d'"
+                           % TINY["n_particles"], timeout=20_000)
+    assert page.input_value("[name='name']") == "browser"
+    assert page.input_value("[name='config.pure_shear.snapshots']") == "5"
+    # ... and Defaults puts the defaults back
+    page.click("#reset")
+    check_form_shows_defaults(page, server)
 
     assert (tmp_path / "page.png").stat().st_size > 10_000
     assert (tmp_path / "packing.png").stat().st_size > 10_000

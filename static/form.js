@@ -1,0 +1,194 @@
+// The run form: owns its values (filled only from /api/defaults or a reopened
+// run's config), the units, descriptions and ranges shown on its fields (from
+// /api/schema and /api/limits), reading it into a RunRequest, submitting it,
+// the write token, and showing errors beside the field they name.
+// Inputs are named by the dotted path of their field in the request body
+// ("config.material.k"), so a 422's loc ["body", "config", "material", "k"]
+// finds its input directly.
+
+import { api, ApiError } from "./api.js";
+import { bracket, field } from "./units.js";
+
+const form = document.getElementById("run-form");
+const TOKEN_KEY = "biaxdem-token";
+// defaults: /api/defaults; base: the experiment the form edits (the defaults,
+// or a reopened run's config), so that fields the form lacks keep their value
+const state = { defaults: null, base: null };
+
+function getPath(obj, path) {
+  return path.split(".").reduce((o, k) => (o == null ? undefined : o[k]), obj);
+}
+
+function setPath(obj, path, value) {
+  const keys = path.split(".");
+  let o = obj;
+  for (const k of keys.slice(0, -1)) {
+    if (o[k] == null || typeof o[k] !== "object") o[k] = {};
+    o = o[k];
+  }
+  o[keys[keys.length - 1]] = value;
+}
+
+function deepMerge(target, extra) {
+  for (const [k, v] of Object.entries(extra)) {
+    if (v && typeof v === "object" && !Array.isArray(v) && target[k] && typeof target[k] === "object") {
+      deepMerge(target[k], v);
+    } else {
+      target[k] = v;
+    }
+  }
+  return target;
+}
+
+const configInputs = () => form.querySelectorAll("[name^='config.']");
+
+function describeFields(limits) {
+  // the service's caps are tighter than the model's bounds
+  const caps = { n_particles: limits.max_particles, iso_realizations: limits.max_realizations,
+    shear_realizations: limits.max_realizations };
+  for (const el of configInputs()) {
+    const path = el.name.slice("config.".length);
+    const f = field(path);
+    const label = el.closest("label");
+    const caption = label && label.querySelector(".caption");
+    if (caption) caption.append(bracket(f.unit));
+    if (label && f.description) label.title = f.description;
+    if (el.type !== "number") continue;
+    el.step = f.type === "integer" ? "1" : "any";
+    const min = f.minimum ?? f.exclusive_minimum;
+    const max = Math.min(f.maximum ?? f.exclusive_maximum ?? Infinity, caps[path] ?? Infinity);
+    if (min != null) el.min = String(min);
+    if (Number.isFinite(max)) el.max = String(max);
+    if (f.nullable) el.placeholder = f.null_means != null ? `default ${f.null_means}` : "default";
+  }
+}
+
+export function fillForm(config, name) {
+  state.base = config;
+  for (const el of configInputs()) {
+    const value = getPath({ config }, el.name);
+    el.value = value == null ? "" : String(value);
+  }
+  form.elements.name.value = name || "";
+  form.elements.advanced.value = "";
+  clearErrors();
+}
+
+function clearErrors() {
+  for (const el of form.querySelectorAll(".error")) el.textContent = "";
+  for (const el of form.querySelectorAll("[aria-invalid]")) el.removeAttribute("aria-invalid");
+  document.getElementById("form-error").textContent = "";
+}
+
+export function showError(path, message) {
+  // the field itself, else its nearest enclosing field on the form, else the
+  // advanced JSON (a field that only it can set), else the form
+  let p = path;
+  const onForm = (q) => form.querySelector(`[data-error-for="${CSS.escape(q)}"]`);
+  if (path.startsWith("config.") && !onForm(path) && form.elements.advanced.value.trim()) {
+    const parent = path.slice(0, path.lastIndexOf("."));
+    if (!onForm(parent) || parent === "config") {
+      message = `${path.slice("config.".length)}: ${message}`;
+      p = "advanced";
+    }
+  }
+  while (p) {
+    const slot = onForm(p);
+    if (slot) {
+      slot.textContent = slot.textContent ? `${slot.textContent}; ${message}` : message;
+      const input = form.elements[p];
+      if (input && input.setAttribute) input.setAttribute("aria-invalid", "true");
+      return;
+    }
+    p = p.includes(".") ? p.slice(0, p.lastIndexOf(".")) : "";
+  }
+  const box = document.getElementById("form-error");
+  const where = path ? `${path}: ` : "";
+  box.textContent = box.textContent ? `${box.textContent}\n${where}${message}` : `${where}${message}`;
+}
+
+/** The write token typed into the form ("" if none). */
+export function token() {
+  return form.elements.token.value.trim();
+}
+
+/** Show the token field with why it is needed (after a 401). */
+export function askForToken(message) {
+  document.getElementById("token-row").hidden = false;
+  showError("token", message);
+}
+
+function readForm() {
+  const body = { name: form.elements.name.value, config: structuredClone(state.base) };
+  for (const el of configInputs()) {
+    const raw = el.value.trim();
+    if (el.tagName === "SELECT") {
+      setPath(body, el.name, raw);
+    } else if (raw === "") {
+      setPath(body, el.name, getPath({ config: state.defaults }, el.name) ?? null); // empty: the default
+    } else {
+      const num = Number(raw);
+      // a non-number goes to the server as typed: its 422 names the field
+      setPath(body, el.name, Number.isFinite(num) ? num : raw);
+    }
+  }
+  const advanced = form.elements.advanced.value.trim();
+  if (advanced) {
+    let extra;
+    try {
+      extra = JSON.parse(advanced);
+    } catch (err) {
+      throw Object.assign(new Error(`not valid JSON: ${err.message}`), { field: "advanced" });
+    }
+    if (!extra || typeof extra !== "object" || Array.isArray(extra)) {
+      throw Object.assign(new Error("must be a JSON object of experiment fields"), { field: "advanced" });
+    }
+    deepMerge(body.config, extra);
+  }
+  return body;
+}
+
+async function submitRun(event, onSubmitted) {
+  event.preventDefault();
+  clearErrors();
+  let body;
+  try {
+    body = readForm();
+  } catch (err) {
+    showError(err.field || "", err.message);
+    return;
+  }
+  const button = document.getElementById("submit");
+  button.disabled = true;
+  try {
+    const run = await api.submit(body, token());
+    onSubmitted(run);
+  } catch (err) {
+    if (!(err instanceof ApiError)) {
+      showError("", `could not submit: ${err.message}`);
+    } else if (err.status === 422 && Array.isArray(err.detail)) {
+      for (const e of err.detail) {
+        const loc = (e.loc || []).slice(1).map(String); // drop "body"
+        showError(loc.join("."), e.msg);
+      }
+    } else if (err.status === 401) {
+      askForToken(err.text || "a write token is needed");
+    } else {
+      showError("", `HTTP ${err.status}: ${err.text}`);
+    }
+  } finally {
+    button.disabled = false;
+  }
+}
+
+/** Fill the form from the defaults, label its fields, and submit runs to onSubmitted(run). */
+export function initForm({ defaults, limits, onSubmitted }) {
+  state.defaults = defaults;
+  describeFields(limits);
+  fillForm(defaults, "");
+  document.getElementById("token-row").hidden = !limits.writes_need_token;
+  form.elements.token.value = sessionStorage.getItem(TOKEN_KEY) || "";
+  form.elements.token.addEventListener("change", () => sessionStorage.setItem(TOKEN_KEY, form.elements.token.value));
+  form.addEventListener("submit", (event) => submitRun(event, onSubmitted));
+  document.getElementById("reset").addEventListener("click", () => fillForm(state.defaults, ""));
+}

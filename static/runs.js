@@ -1,0 +1,142 @@
+// Runs: owns the list of runs, the open run (its status panel, polling it
+// while it is queued or running, cancelling it) and, once it has succeeded,
+// loading its results into the plots and the packing view.
+
+import { api } from "./api.js";
+import { askForToken, fillForm, token } from "./form.js";
+import { clearPacking, openPacking } from "./packing.js";
+import { clearPlots, drawResults } from "./plots.js";
+
+// runId: the open run; drawn: the run whose results are drawn
+const state = { runId: null, pollTimer: null, drawn: null };
+const $ = (sel) => document.querySelector(sel);
+
+function describe(run) {
+  // the list of runs carries no config (a run's own record does)
+  if (!run.config) return run.kind;
+  const c = run.config;
+  const real = c.kind === "isotropic" ? c.iso_realizations
+    : c.kind === "pure_shear" ? c.shear_realizations : `${c.iso_realizations}+${c.shear_realizations}`;
+  return `${c.kind}, N=${c.n_particles}, R=${real}, seed ${c.seed}`;
+}
+
+export async function refreshRuns() {
+  let page;
+  try {
+    page = await api.runs(50);
+  } catch (err) {
+    return;
+  }
+  const list = $("#runs");
+  list.replaceChildren();
+  for (const run of page.items) {
+    const li = document.createElement("li");
+    li.dataset.id = run.id;
+    if (run.id === state.runId) li.classList.add("current");
+    const title = document.createElement("div");
+    const badge = document.createElement("span");
+    badge.className = `state ${run.status}`;
+    badge.textContent = run.status === "running" ? `running ${Math.round(100 * run.progress)}%` : run.status;
+    title.append(`${run.name || run.id.slice(0, 8)} `, badge);
+    const meta = document.createElement("div");
+    meta.className = "meta";
+    meta.textContent = `${describe(run)} · ${new Date(run.created_at).toLocaleString()}`;
+    li.append(title, meta);
+    li.addEventListener("click", () => openRun(run.id, run, true));
+    list.append(li);
+  }
+}
+
+function showStatus(run) {
+  $("#run-status").hidden = false;
+  $("#placeholder").hidden = true;
+  $("#run-title").textContent = run.name || `run ${run.id.slice(0, 8)}`;
+  const badge = $("#run-state");
+  badge.className = `state ${run.status}`;
+  badge.textContent = run.status + (run.attempts > 1 ? ` (attempt ${run.attempts})` : "");
+  $("#run-progress").value = run.status === "succeeded" ? 1 : run.progress;
+  $("#cancel").hidden = !(run.status === "queued" || run.status === "running") || run.cancel_requested;
+  const msg = $("#run-message");
+  msg.classList.toggle("bad", run.status === "failed");
+  if (run.error) {
+    msg.textContent = `${run.error.type}: ${run.error.message}`;
+  } else if (run.status === "running" || run.status === "queued") {
+    msg.textContent = `${describe(run)}${run.cancel_requested ? " · cancelling" : ""}`;
+  } else {
+    msg.textContent = describe(run);
+  }
+}
+
+function hideResults() {
+  clearPlots();
+  clearPacking();
+  state.drawn = null;
+}
+
+/** Open run id (run: its record if known; intoForm: load its config into the form). */
+export function openRun(id, run, intoForm) {
+  if (state.pollTimer) clearTimeout(state.pollTimer);
+  state.runId = id;
+  hideResults();
+  for (const li of document.querySelectorAll("#runs li")) li.classList.toggle("current", li.dataset.id === id);
+  if (intoForm && run && run.config) fillForm(run.config, run.name);
+  if (run) showStatus(run);
+  poll(intoForm && !(run && run.config));
+}
+
+async function poll(fillFromRecord = false) {
+  const id = state.runId;
+  let run;
+  try {
+    run = await api.run(id);
+  } catch (err) {
+    if (err.status === 404) {
+      $("#run-message").textContent = `no run ${id}`;
+    } else if (id === state.runId) {
+      state.pollTimer = setTimeout(() => poll(fillFromRecord), 2000);
+    }
+    return;
+  }
+  if (id !== state.runId) return;
+  if (fillFromRecord) fillForm(run.config, run.name);
+  showStatus(run);
+  if (run.status === "queued" || run.status === "running") {
+    state.pollTimer = setTimeout(poll, 500);
+    return;
+  }
+  refreshRuns();
+  if (run.status === "succeeded" && state.drawn !== id) {
+    state.drawn = id;
+    try {
+      const [curves, model, fit] = await Promise.all([api.curves(id), api.model(id), api.fit(id)]);
+      if (id !== state.runId) return;
+      const failures = curves.failures || [];
+      if (failures.length) {
+        const first = failures[0];
+        $("#run-message").textContent += `\n${failures.length} realization test${failures.length === 1 ? "" : "s"} `
+          + `failed and left out of the statistics; first: realization ${first.index} (${first.test}, ${first.stage}): `
+          + `${first.error_type}: ${first.message}`;
+      }
+      await drawResults(curves.curves, model.model, fit);
+      if (id === state.runId) document.body.dataset.drawn = id;
+    } catch (err) {
+      $("#run-message").textContent = `could not load the results: ${err.message}`;
+      return;
+    }
+    try {
+      if (id === state.runId) await openPacking(id);
+    } catch (err) {
+      if (id === state.runId) $("#packing-note").textContent = `could not load the snapshots: ${err.message}`;
+    }
+  }
+}
+
+export async function cancelRun() {
+  const id = state.runId;
+  if (!id) return;
+  try {
+    showStatus(await api.cancel(id, token()));
+  } catch (err) {
+    if (err.status === 401) askForToken("cancelling needs the write token");
+  }
+}

@@ -1,0 +1,37 @@
+// Units and number formatting: owns the units the service reported in
+// /api/schema (fields, curves, parameters, snapshot quantities; the page
+// hard-codes none) and how numbers and units are printed.
+
+const known = { fields: {}, curve_units: {}, parameter_units: {}, snapshot_units: {} };
+
+export function setSchema(schema) {
+  Object.assign(known, schema);
+}
+
+/** The schema entry of the experiment field at a dotted path ("material.k"), or {}. */
+export function field(path) {
+  return known.fields[path] || {};
+}
+
+export const curveUnit = (name) => known.curve_units[name];
+export const parameterUnit = (name) => known.parameter_units[name];
+export const snapshotUnit = (name) => known.snapshot_units[name];
+
+/** A unit as printed: "kg/m^2" as kg/m², the pure number "1" as "-". */
+export function unitText(unit) {
+  if (unit == null) return "";
+  if (unit === "1") return "-";
+  return unit.replace(/\^2\b/g, "²").replace(/\^3\b/g, "³").replace(/\^-1\b/g, "⁻¹");
+}
+
+/** " [unit]" for a label or axis title, "" for a quantity without a unit. */
+export function bracket(unit) {
+  const text = unitText(unit);
+  return text ? ` [${text}]` : "";
+}
+
+export function fmt(x) {
+  if (x == null) return "–";
+  const a = Math.abs(x);
+  return a !== 0 && (a < 1e-3 || a >= 1e5) ? x.toExponential(3) : x.toPrecision(4);
+}

@@ -2,6 +2,10 @@
 
 ``create_app(settings)`` builds a FastAPI app whose lifespan starts the
 dispatcher (unless ``settings.dispatch`` is off) and stops it on shutdown.
+The app maps the service's exceptions to answers in one place each:
+``Conflict`` (a request that does not fit the run's status) -> 409,
+``MissingResult`` -> 404 and ``DamagedResult`` -> 500 with what happened.
+Requests pass ``SecurityGuard`` (``service.security``) first.
 """
 from __future__ import annotations
 
@@ -19,8 +23,11 @@ from solver import __version__
 from . import page, routes
 from .dispatcher import Dispatcher
 from .limits import refine_validation_errors
+from .rundir import DamagedResult, MissingResult
 from .schemas import RunRequest
+from .security import SecurityGuard
 from .settings import Settings
+from .states import Conflict
 from .store import RunStore
 
 __all__ = ["create_app", "BodySizeLimit"]
@@ -28,13 +35,15 @@ __all__ = ["create_app", "BodySizeLimit"]
 
 class BodySizeLimit:
     """413 for request bodies above ``max_bytes``: a declared Content-Length is
-    checked first, then the bytes actually streamed (chunked uploads have none)."""
+    checked first, then the bytes actually streamed (chunked uploads have none).
+    A body that is not UTF-8 text is a 422 (in the validation-error shape), as
+    any other undecodable JSON, rather than a bare 400."""
 
     def __init__(self, app, max_bytes: int):
         self.app = app
         self.max_bytes = max_bytes
 
-    async def _reject(self, send, status: int, detail: str) -> None:
+    async def _reject(self, send, status: int, detail) -> None:
         body = json.dumps({"detail": detail}).encode()
         await send({"type": "http.response.start", "status": status,
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
@@ -71,6 +80,12 @@ class BodySizeLimit:
             if not message.get("more_body", False):
                 break
         body = b"".join(chunks)
+        try:
+            body.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            await self._reject(send, 422, [{"type": "json_invalid", "loc": ["body", exc.start],
+                                            "msg": f"the body is not UTF-8 text (byte {exc.start})"}])
+            return
         replayed = False
 
         async def replay():
@@ -116,10 +131,23 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         return JSONResponse(status_code=422, content={"detail": refine_validation_errors(exc.errors(), RunRequest)})
 
+    @app.exception_handler(Conflict)
+    async def conflict(request: Request, exc: Conflict) -> JSONResponse:
+        return JSONResponse(status_code=409, content={"detail": exc.detail()})
+
+    @app.exception_handler(MissingResult)
+    async def missing_result(request: Request, exc: MissingResult) -> JSONResponse:
+        return JSONResponse(status_code=404, content={"detail": str(exc)})
+
+    @app.exception_handler(DamagedResult)
+    async def damaged_result(request: Request, exc: DamagedResult) -> JSONResponse:
+        return JSONResponse(status_code=500, content={"detail": {"type": "DamagedResult", "msg": str(exc)}})
+
     app.include_router(routes.router)
     app.include_router(routes.health)
     app.include_router(page.router)
     # level 1: a 0.6 MB curves answer compresses in ~6 ms (level 9: ~70 ms) to nearly the same size
     app.add_middleware(GZipMiddleware, minimum_size=4096, compresslevel=1)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(SecurityGuard, settings=settings)  # outermost: before anything reads the body
     return app

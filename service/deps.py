@@ -1,10 +1,10 @@
-"""Typed dependencies of the routes: settings, store, dispatcher, the write guard."""
+"""Typed dependencies of the routes: settings, store, dispatcher, and the
+declaration of the write token (checked by ``service.security.SecurityGuard``)."""
 from __future__ import annotations
 
-import secrets
 from typing import Annotated, Optional
 
-from fastapi import Depends, HTTPException, Request, status
+from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from .dispatcher import Dispatcher
@@ -33,16 +33,6 @@ DispatcherDep = Annotated[Optional[Dispatcher], Depends(get_dispatcher)]
 _bearer = HTTPBearer(auto_error=False, description="the service's write token (BIAXDEM_TOKEN)")
 
 
-def require_writer(settings: SettingsDep,
-                   credentials: Annotated[Optional[HTTPAuthorizationCredentials], Depends(_bearer)]) -> None:
-    """Writes need ``Authorization: Bearer <token>`` whenever a token is configured."""
-    expected = settings.token_value
-    if expected is None:
-        return
-    given = credentials.credentials if credentials is not None else ""
-    if not secrets.compare_digest(given.encode(), expected.encode()):
-        raise HTTPException(
-            status_code=status.HTTP_401_UNAUTHORIZED,
-            detail="writes need the header 'Authorization: Bearer <token>' with this service's token",
-            headers={"WWW-Authenticate": "Bearer"},
-        )
+def require_writer(credentials: Annotated[Optional[HTTPAuthorizationCredentials], Depends(_bearer)]) -> None:
+    """Writes need ``Authorization: Bearer <token>`` whenever a token is configured
+    (the OpenAPI declaration; ``SecurityGuard`` checks it before the route runs)."""

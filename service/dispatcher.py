@@ -4,8 +4,10 @@ in its own child process.
 Its loop, every ``tick_seconds``::
 
     reap children that exited        -> finish(succeeded | failed | cancelled)
-    heartbeat the living ones        -> lease renewed, progress stored, cancel flags read
-    sweep stalled leases (sometimes) -> requeue_stalled
+    reap orphaned ensemble workers   -> no zombies when the server is PID 1
+    heartbeat the living ones        -> lease renewed, progress stored, cancel flags
+                                        read, wall-clock limit enforced
+    sweep stalled leases (sometimes) -> requeue_stalled, then the retention rule
     while a slot is free and a run is queued: lease it and spawn its child
 
 All status changes go through the store; the child only writes files.  The
@@ -16,7 +18,6 @@ remains the rule for a dispatcher that hangs without dying).
 """
 from __future__ import annotations
 
-import json
 import logging
 import multiprocessing
 import os
@@ -28,9 +29,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
+from solver import jsonio
+
+from . import procs
+from .rundir import RunDir, delete_run
 from .settings import Settings
+from .states import RunStatus
 from .store import RunStore
-from .worker import ERROR, SUMMARY, clear_outcome, run_child
+from .worker import run_child
 
 try:
     import fcntl
@@ -52,7 +58,10 @@ class _Active:
     process: multiprocessing.process.BaseProcess
     progress: object
     cancel_event: object
+    error_conn: object = None
     cancel_sent_at: Optional[float] = None
+    timed_out: bool = False
+    started: float = field(default_factory=time.monotonic)
     last_beat: float = field(default_factory=time.monotonic)
 
 
@@ -97,11 +106,9 @@ class Dispatcher:
             self._kill(active)
             active.process.join(timeout)
             self.store.release(active.run_id, self.owner)
-            try:
-                active.process.close()
-            except ValueError:  # still alive after SIGKILL and the timeout: leave it to the OS
-                log.error("run %s: process %s did not exit", active.run_id, active.process.pid)
+            self._close(active)
         self._active.clear()
+        procs.reap_orphans()
         if self._lock_file is not None:
             self._lock_file.close()
             self._lock_file = None
@@ -153,56 +160,64 @@ class Dispatcher:
 
     def _step(self) -> None:
         self._reap()
+        procs.reap_orphans(keep=[a.process.pid for a in self._active.values()])
         self._heartbeat()
         now = time.monotonic()
         if now - self._last_sweep >= self.settings.lease_seconds / 2.0:
             self._last_sweep = now
             for run_id, status in self.store.requeue_stalled(self.settings.max_attempts):
                 log.warning("run %s: lease expired, now %s", run_id, status)
+            self.retain()
         while len(self._active) < self.settings.max_parallel_runs and not self._stop.is_set():
             row = self.store.lease(self.owner, self.settings.lease_seconds)
             if row is None:
                 break
             self._launch(row)
 
-    def run_dir(self, run_id: str) -> Path:
-        return self.settings.runs_dir / run_id
+    def run_dir(self, run_id: str) -> RunDir:
+        return RunDir(self.settings.runs_dir, run_id)
 
     def _launch(self, row: dict) -> None:
         run_id = row["id"]
-        run_dir = self.run_dir(run_id)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        clear_outcome(run_dir)
+        try:
+            self.run_dir(run_id).prepare()
+        except OSError as exc:
+            self.store.finish(run_id, self.owner, RunStatus.failed, "ResultWriteError",
+                              f"could not prepare the run's directory: {exc}")
+            return
         progress = self._ctx.Value("d", 0.0, lock=False)
         cancel_event = self._ctx.Event()
+        error_recv, error_send = self._ctx.Pipe(duplex=False)
         process = self._ctx.Process(
             target=run_child, name=f"biaxdem-run-{run_id[:8]}",
-            args=(run_id, json.dumps(row["config"]), str(run_dir), progress, cancel_event, os.getpid()),
-            kwargs={"workers": self.settings.workers_per_run, "dask_address": self.settings.dask_address})
+            args=(run_id, jsonio.dumps(row["config"]), str(self.settings.runs_dir), progress, cancel_event,
+                  os.getpid()),
+            kwargs={"workers": self.settings.workers_per_run, "dask_address": self.settings.dask_address,
+                    "error_conn": error_send})
         try:
             process.start()
         except Exception as exc:  # noqa: BLE001 - a run that cannot start is a failed run
-            self.store.finish(run_id, self.owner, "failed", "WorkerStartError", f"could not start the run: {exc}")
+            error_recv.close()
+            self.store.finish(run_id, self.owner, RunStatus.failed, "WorkerStartError",
+                              f"could not start the run: {exc}")
             return
-        self._active[run_id] = _Active(run_id, process, progress, cancel_event)
+        finally:
+            error_send.close()
+        self._active[run_id] = _Active(run_id, process, progress, cancel_event, error_recv)
         log.info("run %s: started (attempt %s, pid %s)", run_id, row["attempts"], process.pid)
 
     def _kill(self, active: _Active) -> None:
         """SIGKILL the run's whole process group (the child leads its own group)."""
-        pid = active.process.pid
-        if pid is None or active.process.exitcode is not None:
-            return
+        procs.kill_group(active.process)
+
+    @staticmethod
+    def _close(active: _Active) -> None:
+        if active.error_conn is not None:
+            active.error_conn.close()
         try:
-            if hasattr(os, "killpg"):
-                os.killpg(pid, signal.SIGKILL)
-            else:  # pragma: no cover
-                active.process.kill()
-        except (ProcessLookupError, PermissionError):
-            # the child may not have called setpgrp yet: kill the process itself
-            try:
-                active.process.kill()
-            except (ProcessLookupError, ValueError):
-                pass
+            active.process.close()
+        except ValueError:  # still alive after SIGKILL and the timeout: leave it to the OS
+            log.error("run %s: process %s did not exit", active.run_id, active.process.pid)
 
     def _heartbeat(self) -> None:
         now = time.monotonic()
@@ -211,6 +226,13 @@ class Dispatcher:
                 continue
             if active.cancel_sent_at is not None and now - active.cancel_sent_at > self.settings.cancel_grace_seconds:
                 self._kill(active)
+                continue
+            limit = self.settings.max_run_seconds
+            if limit is not None and not active.timed_out and now - active.started > limit:
+                log.warning("run %s: over the wall-clock limit of %s s, stopping it", active.run_id, limit)
+                active.timed_out = True
+                active.cancel_event.set()
+                active.cancel_sent_at = now
                 continue
             if now - active.last_beat < self.heartbeat_seconds and active.cancel_sent_at is None:
                 continue
@@ -226,7 +248,26 @@ class Dispatcher:
                 active.cancel_event.set()
                 active.cancel_sent_at = now
 
+    def retain(self) -> list[str]:
+        """Delete the oldest finished runs beyond the retention settings
+        (``keep_runs`` runs, ``keep_bytes`` bytes of their files); returns their ids."""
+        keep_runs, keep_bytes = self.settings.keep_runs, self.settings.keep_bytes
+        if keep_runs is None and keep_bytes is None:
+            return []
+        finished = self.store.finished_oldest_first()
+        sizes = [self.run_dir(row["id"]).size_bytes() if keep_bytes is not None else 0 for row in finished]
+        count, total, removed = len(finished), sum(sizes), []
+        for row, size in zip(finished, sizes):
+            if not ((keep_runs is not None and count > keep_runs) or (keep_bytes is not None and total > keep_bytes)):
+                break
+            if delete_run(self.store, self.settings.runs_dir, row["id"]) is not None:
+                removed.append(row["id"])
+                log.info("run %s: deleted by the retention rule", row["id"])
+            count, total = count - 1, total - size
+        return removed
+
     def _reap(self) -> None:
+        finished = False
         for active in list(self._active.values()):
             process = active.process
             if process.exitcode is None:
@@ -238,27 +279,42 @@ class Dispatcher:
                 log.warning("run %s: finished after losing its lease; outcome dropped", active.run_id)
             else:
                 log.info("run %s: %s", active.run_id, status)
-            process.close()
+            self._close(active)
             del self._active[active.run_id]
+            finished = True
+        if finished:
+            self.retain()
+
+    @staticmethod
+    def _sent_error(active: _Active) -> Optional[tuple[str, str]]:
+        """The ``(type, message)`` the child sent before exiting, if any."""
+        try:
+            if active.error_conn is not None and active.error_conn.poll():
+                etype, message = active.error_conn.recv()
+                return str(etype), str(message)
+        except (EOFError, OSError, ValueError, TypeError):
+            pass
+        return None
 
     def _outcome(self, active: _Active, code: int) -> tuple[str, Optional[str], Optional[str]]:
         run_dir = self.run_dir(active.run_id)
-        if code == 0 and (run_dir / SUMMARY).exists():
-            return "succeeded", None, None
-        error_path = run_dir / ERROR
-        if error_path.exists():
-            try:
-                error = json.loads(error_path.read_text())
-                etype, message = str(error.get("type", "Error")), str(error.get("message", ""))
-            except (OSError, ValueError) as exc:
-                etype, message = "ResultFileError", f"unreadable error record: {exc}"
-            return ("cancelled" if etype == "Cancelled" else "failed"), etype, message
+        if active.timed_out:
+            limit = self.settings.max_run_seconds
+            return (RunStatus.failed, "TimeLimitExceeded",
+                    f"the run took longer than this service's wall-clock limit of {limit:g} s per run "
+                    f"(BIAXDEM_MAX_RUN_SECONDS) and was stopped; ask for less work or raise the limit")
+        if code == 0 and run_dir.complete:
+            return RunStatus.succeeded, None, None
+        error = self._sent_error(active) or run_dir.read_error()
+        if error is not None:
+            etype, message = error
+            return (RunStatus.cancelled if etype == "Cancelled" else RunStatus.failed), etype, message
         if active.cancel_sent_at is not None:
-            return "cancelled", "Cancelled", "cancelled; the run did not stop in time and was killed"
+            return RunStatus.cancelled, "Cancelled", "cancelled; the run did not stop in time and was killed"
         if code < 0:
             how = f"was killed by {_signal_name(code)}"
             if code == -signal.SIGKILL:
                 how += " (out of memory?)"
         else:
             how = f"exited with code {code} without a result"
-        return "failed", "WorkerCrashed", f"the run's process {how}"
+        return RunStatus.failed, "WorkerCrashed", f"the run's process {how}"

@@ -1,7 +1,9 @@
 """What one request may ask of this machine, and 422 answers that name the field.
 
 The solver's models say what is physically valid; the caps here (from
-``Settings``) say what this deployment accepts.  Both answer in FastAPI's
+``Settings``) say what this deployment accepts.  Step counts are the
+solver's own (``ExperimentConfig.stage_steps``: durations rounded to whole
+steps, as the simulation schedules them).  Both answer in FastAPI's
 validation-error shape, ``{"detail": [{"loc", "msg", "type", ...}]}``, so the
 page maps every 422 to the offending input the same way.
 """
@@ -19,6 +21,8 @@ from .settings import Settings
 __all__ = ["cap_errors", "refine_validation_errors"]
 
 _BODY = ("body", "config")
+#: the ExperimentConfig field that counts the realizations of each test
+_REALIZATION_FIELDS = {"isotropic": "iso_realizations", "pure_shear": "shear_realizations"}
 
 
 def _cap(loc: tuple, value: Any, limit: Any, msg: str) -> dict:
@@ -33,15 +37,23 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
                            f"n_particles = {config.n_particles} is above this service's cap of "
                            f"{settings.max_particles} particles"))
     for test in config.tests:
-        field = "iso_realizations" if test == "isotropic" else "shear_realizations"
-        value = getattr(config, field)
+        field = _REALIZATION_FIELDS[test]
+        value = config.realizations(test)
         if value > settings.max_realizations:
             errors.append(_cap((field,), value, settings.max_realizations,
                                f"{field} = {value} is above this service's cap of {settings.max_realizations}"))
+    if config.kind == "identification" and config.fit.n_bootstrap > settings.max_bootstrap:
+        errors.append(_cap(("fit", "n_bootstrap"), config.fit.n_bootstrap, settings.max_bootstrap,
+                           f"fit.n_bootstrap = {config.fit.n_bootstrap} is above this service's cap of "
+                           f"{settings.max_bootstrap} bootstrap resamples"))
     dt = config.numerics.time_step(config.material)
     dt_field = ("numerics", "dt") if config.numerics.dt is not None else ("numerics", "dt_divisor")
     max_time = config.prepare_config(0).max_time
-    prepare_steps = max_time / dt
+    try:
+        stage_steps = config.stage_steps()
+    except (OverflowError, ValueError):  # a time step so small that the step counts are not finite
+        stage_steps = dict.fromkeys(("prepare", *config.tests), math.inf)
+    prepare_steps = stage_steps["prepare"]
     if prepare_steps > settings.max_stage_steps:
         errors.append(_cap(dt_field, getattr(config.numerics, dt_field[1]), settings.max_stage_steps,
                            f"time step {dt:.3g} s: the preparation may take up to {prepare_steps:.3g} steps "
@@ -51,7 +63,7 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
     for test in config.tests:
         tc = getattr(config, test)
         duration = sum(leg.duration for leg in tc.resolved_legs())
-        steps = duration / dt
+        steps = stage_steps[test]
         work += config.n_particles * config.realizations(test) * steps
         if steps > settings.max_stage_steps:
             field = "legs" if tc.legs is not None else "duration"
@@ -134,10 +146,11 @@ def refine_validation_errors(errors: list[dict], body_model: type[BaseModel]) ->
                 names = _extend(model, match.group(1))
                 if names:
                     loc = loc + names
-        err["loc"] = loc
+        err["loc"] = [_text(part) if isinstance(part, str) else part for part in loc]
+        err["msg"] = _text(str(err.get("msg", "")))
         if "ctx" in err:
-            err["ctx"] = {k: (v if isinstance(v, (str, int, float, bool, type(None))) and
-                              not (isinstance(v, float) and not math.isfinite(v)) else str(v))
+            err["ctx"] = {_text(str(k)): (v if isinstance(v, (int, float, bool, type(None))) and
+                                         not (isinstance(v, float) and not math.isfinite(v)) else _text(str(v)))
                           for k, v in err["ctx"].items()}
         if "input" in err:
             err["input"] = _json_input(err["input"])
@@ -145,17 +158,24 @@ def refine_validation_errors(errors: list[dict], body_model: type[BaseModel]) ->
     return out
 
 
+def _text(value: str) -> str:
+    """``value`` as encodable text: lone surrogates shown as ``\\udXXX`` escapes."""
+    return value.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def _json_input(value: Any, depth: int = 0) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
-    if isinstance(value, (str, int, float, bool, type(None))):
+    if isinstance(value, str):
+        return _text(value)
+    if isinstance(value, (int, float, bool, type(None))):
         return value
     if depth > 6:
         return str(value)
     if isinstance(value, dict):
-        return {str(k): _json_input(v, depth + 1) for k, v in value.items()}
+        return {_text(str(k)): _json_input(v, depth + 1) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_json_input(v, depth + 1) for v in value]
     if isinstance(value, bytes):
         return value.decode("utf-8", "replace")
-    return str(value)
+    return _text(str(value))

@@ -1,18 +1,22 @@
 """The REST routes: thin, one job each; the store and the dispatcher do the work."""
 from __future__ import annotations
 
-import json
+import shutil
 from typing import Annotated, Optional
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Response, status
 from fastapi.responses import JSONResponse
 
+from solver import jsonio
+
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors
+from .rundir import RunDir, delete_run
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
-                      RunStatus, SnapshotList, SnapshotOut, run_out)
-from .snapshots import FILE as SNAPSHOTS_FILE, public_entry, read_index, read_snapshot
+                      RunStatus, SnapshotList, SnapshotOut, run_out, run_summary)
+from .snapshots import public_entry
+from .states import Conflict
 from .store import QueueFull
 
 __all__ = ["router", "health"]
@@ -22,6 +26,12 @@ health = APIRouter(tags=["health"])
 
 _NOT_FOUND = {"description": "no run with this id"}
 _NOT_DONE = {"description": "the run has not succeeded (queued, running, failed or cancelled)"}
+_DAMAGED = {"description": "a stored result file differs from what was written (DamagedResult)"}
+_WRITE = {400: {"description": "the Host header is not one this service answers to"},
+          401: {"description": "a token is configured and the request lacks it"},
+          403: {"description": "a cross-site request, or a write from another machine to a service without token"},
+          429: {"description": "too many failed authentications from this address, or the queue is full"}}
+_RESULT = {404: _NOT_FOUND, 409: _NOT_DONE, 500: _DAMAGED}
 
 
 def _run_or_404(store, run_id: str) -> dict:
@@ -31,29 +41,22 @@ def _run_or_404(store, run_id: str) -> dict:
     return row
 
 
-def _result_path(request: Request, store, run_id: str, part: str, name: Optional[str] = None):
+def _result_dir(request: Request, store, run_id: str, part: str) -> RunDir:
     row = _run_or_404(store, run_id)
-    if row["status"] != "succeeded":
-        raise HTTPException(status.HTTP_409_CONFLICT, detail={
-            "status": row["status"],
-            "msg": f"run {run_id} is {row['status']}: its {part} exist once it has succeeded",
-        })
-    return request.app.state.settings.runs_dir / run_id / (name or f"{part}.json")
+    if row["status"] != RunStatus.succeeded:
+        raise Conflict(row["status"], f"run {run_id} is {row['status']}: its {part} exist once it has succeeded")
+    return RunDir(request.app.state.settings.runs_dir, run_id)
 
 
 def _result_bytes(request: Request, store, run_id: str, part: str) -> bytes:
-    path = _result_path(request, store, run_id, part)
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise HTTPException(status.HTTP_404_NOT_FOUND,
-                            detail=f"the {part} of run {run_id} are missing from the data directory") from None
+    return _result_dir(request, store, run_id, part).read_part(part)
 
 
 def _with_run_id(run_id: str, data: bytes) -> Response:
-    # a stored part is a non-empty JSON object written by the worker: splice the
-    # run id in rather than parse and re-encode a 100-realization result
-    head = json.dumps({"run_id": run_id}).encode()[:-1]
+    # a stored part is a non-empty JSON object written by the worker (checked
+    # against its manifest): splice the run id in rather than parse and
+    # re-encode a 100-realization result
+    head = jsonio.encode({"run_id": run_id})[:-1]
     rest = data.strip()[1:].lstrip()
     body = head + (b"}" if rest == b"}" else b"," + rest)
     return Response(content=body, media_type="application/json")
@@ -61,16 +64,21 @@ def _with_run_id(run_id: str, data: bytes) -> Response:
 
 @router.post("/runs", status_code=status.HTTP_202_ACCEPTED, response_model=Run,
              dependencies=[Depends(require_writer)],
-             responses={400: {"description": "the body is not decodable JSON"},
-                        401: {"description": "a token is configured and the request lacks it"},
+             responses={**_WRITE, 400: {"description": "the body is not decodable JSON, or the Host is not trusted"},
                         413: {"description": "request body larger than the service accepts"},
-                        429: {"description": "the queue is full; retry later"}})
+                        507: {"description": "free disk space is below this service's threshold"}})
 def submit_run(body: RunRequest, request: Request, response: Response, settings: SettingsDep,
                store: StoreDep) -> Run:
     """Queue an experiment; 202 with the run and its Location."""
     errors = cap_errors(body.config, settings)
     if errors:
         return JSONResponse(status_code=422, content={"detail": errors})
+    free = shutil.disk_usage(settings.data_dir).free
+    if free < settings.min_free_bytes:
+        raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE,
+                            detail=f"only {free / 1e6:.0f} MB free under the data directory, below this service's "
+                                   f"threshold of {settings.min_free_bytes / 1e6:.0f} MB (BIAXDEM_MIN_FREE_BYTES); "
+                                   "delete finished runs (DELETE /api/runs/{id}) or free space")
     try:
         row = store.submit(body.config.kind, body.config.model_dump(mode="json"), body.name,
                            max_queued=settings.max_queued_runs)
@@ -87,12 +95,12 @@ def list_runs(store: StoreDep,
               offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
               limit: Annotated[int, Query(ge=1, le=100)] = 20,
               status_: Annotated[Optional[RunStatus], Query(alias="status")] = None) -> RunPage:
-    """Runs, newest first, one page at a time."""
-    rows, total = store.page(offset, limit, status_)
+    """Runs, newest first, one page at a time: summaries (no config) with a link to each run."""
+    rows, total = store.page(offset, limit, status_, with_config=False)
     nxt = None
     if offset + len(rows) < total:
         nxt = f"/api/runs?offset={offset + limit}&limit={limit}" + (f"&status={status_}" if status_ else "")
-    return RunPage(items=[run_out(r) for r in rows], total=total, offset=offset, limit=limit, next=nxt)
+    return RunPage(items=[run_summary(r) for r in rows], total=total, offset=offset, limit=limit, next=nxt)
 
 
 @router.get("/runs/{run_id}", response_model=Run, responses={404: _NOT_FOUND})
@@ -102,56 +110,62 @@ def get_run(run_id: str, store: StoreDep) -> Run:
 
 
 @router.post("/runs/{run_id}/cancel", response_model=Run, dependencies=[Depends(require_writer)],
-             responses={202: {"model": Run, "description": "running: it stops at its next check"},
-                        401: {"description": "a token is configured and the request lacks it"},
+             responses={**_WRITE, 202: {"model": Run, "description": "running: it stops at its next check"},
                         404: _NOT_FOUND, 409: {"description": "the run has already succeeded or failed"}})
 def cancel_run(run_id: str, store: StoreDep) -> Response:
     """Cancel a queued run now, or ask a running one to stop (202)."""
-    row = _run_or_404(store, run_id)
-    if row["status"] in ("succeeded", "failed"):
-        raise HTTPException(status.HTTP_409_CONFLICT, detail={
-            "status": row["status"], "msg": f"run {run_id} has already {row['status']}; nothing to cancel"})
     row = store.request_cancel(run_id)
-    code = status.HTTP_202_ACCEPTED if row["status"] == "running" else status.HTTP_200_OK
+    if row is None:
+        _run_or_404(store, run_id)
+    code = status.HTTP_202_ACCEPTED if row["status"] == RunStatus.running else status.HTTP_200_OK
     return JSONResponse(status_code=code, content=run_out(row).model_dump(mode="json"))
 
 
-@router.get("/runs/{run_id}/curves", response_model=CurvesOut, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+@router.delete("/runs/{run_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Depends(require_writer)],
+               responses={**_WRITE, 404: _NOT_FOUND, 409: {"description": "the run is running: cancel it first"}})
+def delete_run_route(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
+    """Delete a run that is not running, with its files."""
+    if delete_run(store, settings.runs_dir, run_id) is None:
+        _run_or_404(store, run_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/runs/{run_id}/curves", response_model=CurvesOut, responses=_RESULT)
 def get_curves(run_id: str, request: Request, store: StoreDep) -> Response:
     """Ensemble curves per test: one realization, mean and standard deviation."""
     return _with_run_id(run_id, _result_bytes(request, store, run_id, "curves"))
 
 
-@router.get("/runs/{run_id}/fit", response_model=FitOut, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+@router.get("/runs/{run_id}/fit", response_model=FitOut, responses=_RESULT)
 def get_fit(run_id: str, request: Request, store: StoreDep) -> Response:
     """Identified model parameters with uncertainties."""
     return _with_run_id(run_id, _result_bytes(request, store, run_id, "fit"))
 
 
-@router.get("/runs/{run_id}/model", response_model=ModelOut, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+@router.get("/runs/{run_id}/model", response_model=ModelOut, responses=_RESULT)
 def get_model(run_id: str, request: Request, store: StoreDep) -> Response:
     """The model prediction on each test's strain grid."""
     return _with_run_id(run_id, _result_bytes(request, store, run_id, "model"))
 
 
-@router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses={404: _NOT_FOUND, 409: _NOT_DONE})
+@router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses=_RESULT)
 def list_snapshots(run_id: str, request: Request, store: StoreDep) -> SnapshotList:
     """Packing snapshots of realization 0: test, record, strain, counts and stress of each."""
-    entries = read_index(_result_path(request, store, run_id, "snapshots", SNAPSHOTS_FILE)) or []
+    entries = _result_dir(request, store, run_id, "snapshots").snapshot_index() or []
     return SnapshotList(run_id=run_id, snapshots=[public_entry(entry) for entry in entries])
 
 
 @router.get("/runs/{run_id}/snapshots/{k}", response_model=SnapshotOut,
-            responses={404: {"description": "no run with this id, or no snapshot k"}, 409: _NOT_DONE})
+            responses={**_RESULT, 404: {"description": "no run with this id, or no snapshot k"}})
 def get_snapshot(run_id: str, k: Annotated[int, Path(ge=0, le=10_000)], request: Request,
                  store: StoreDep) -> Response:
     """Snapshot k: box, stress, particles (positions, radii, rattlers) and contacts (branch, force)."""
-    path = _result_path(request, store, run_id, "snapshots", SNAPSHOTS_FILE)
-    entries = read_index(path) or []
+    run_dir = _result_dir(request, store, run_id, "snapshots")
+    entries = run_dir.snapshot_index() or []
     if k >= len(entries):
         have = f"k = 0..{len(entries) - 1}" if entries else "it has none"
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"run {run_id} has no snapshot {k} ({have})")
-    return _with_run_id(run_id, read_snapshot(path, entries[k]))
+    return _with_run_id(run_id, run_dir.snapshot(entries[k]))
 
 
 @router.get("/defaults", tags=["experiment"])
@@ -176,9 +190,15 @@ def get_limits(settings: SettingsDep) -> dict:
         "max_particle_steps": settings.max_particle_steps,
         "max_records": settings.max_records,
         "max_snapshot_particles": settings.max_snapshot_particles,
+        "max_bootstrap": settings.max_bootstrap,
+        "max_run_seconds": settings.max_run_seconds,
         "max_queued_runs": settings.max_queued_runs,
         "max_body_bytes": settings.max_body_bytes,
+        "min_free_bytes": settings.min_free_bytes,
+        "keep_runs": settings.keep_runs,
+        "keep_bytes": settings.keep_bytes,
         "writes_need_token": settings.writes_need_token,
+        "reads_need_token": settings.token_for_reads,
     }
 
 

@@ -1,20 +1,50 @@
 """REST schemas.  The experiment itself is ``solver.config.ExperimentConfig``
-(the one source of truth for the API, the CLI and the page); this module only
-wraps it with what the service adds: a run's name, status and links.
+(the one source of truth for the API, the CLI and the page), as are the test
+and strain names; this module only wraps it with what the service adds: a
+run's name, status (``service.states.RunStatus``) and links.
 """
 from __future__ import annotations
 
 from datetime import datetime, timezone
 from typing import Any, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from solver.config import ExperimentConfig
+from solver.config import ExperimentConfig, StrainName, TestName
 
-__all__ = ["ExperimentConfig", "RunRequest", "Run", "RunError", "RunPage", "CurvesOut", "FitOut", "ModelOut",
-           "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health", "Readiness", "RunStatus", "run_out"]
+from .states import RunStatus
 
-RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+__all__ = ["ExperimentConfig", "RunRequest", "Run", "RunSummary", "RunError", "RunPage", "CurvesOut", "FitOut",
+           "ModelOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health", "Readiness", "RunStatus", "run_out",
+           "run_summary", "invalid_text"]
+
+
+def _is_text(value: str) -> bool:
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def invalid_text(value: Any, path: str = "") -> Optional[str]:
+    """Where the first string (value or key) in ``value`` that is not valid
+    Unicode text (a lone surrogate) is, or None."""
+    if isinstance(value, str):
+        return None if _is_text(value) else (path or "the body")
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if isinstance(key, str) and not _is_text(key):
+                return f"a key of {path or 'the body'}"
+            found = invalid_text(item, f"{path}.{key}" if path else str(key))
+            if found is not None:
+                return found
+    elif isinstance(value, (list, tuple)):
+        for k, item in enumerate(value):
+            found = invalid_text(item, f"{path}[{k}]")
+            if found is not None:
+                return found
+    return None
 
 
 class RunRequest(BaseModel):
@@ -26,6 +56,14 @@ class RunRequest(BaseModel):
     config: ExperimentConfig = Field(
         default_factory=ExperimentConfig, description="the experiment")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _valid_text(cls, data):
+        where = invalid_text(data)
+        if where is not None:
+            raise ValueError(f"{where} is not valid Unicode text (a lone surrogate, say)")
+        return data
+
 
 class RunError(BaseModel):
     """Why a run failed or was cancelled (a failed simulation is data, not a server error)."""
@@ -34,8 +72,9 @@ class RunError(BaseModel):
     message: str = Field(..., description="what happened and, where known, what to change")
 
 
-class Run(BaseModel):
-    """A run's record: status, progress, timestamps (UTC) and links to its results."""
+class RunSummary(BaseModel):
+    """A run in the list of runs: status, progress, timestamps (UTC), error and
+    links; its config is at ``links.self``."""
 
     id: str
     name: str
@@ -49,14 +88,19 @@ class Run(BaseModel):
     finished_at: Optional[datetime] = None
     updated_at: datetime
     error: Optional[RunError] = None
-    config: dict[str, Any] = Field(..., description="the ExperimentConfig, as submitted and validated")
     links: dict[str, str]
+
+
+class Run(RunSummary):
+    """A run's record: status, progress, timestamps (UTC), its config and links to its results."""
+
+    config: dict[str, Any] = Field(..., description="the ExperimentConfig, as submitted and validated")
 
 
 class RunPage(BaseModel):
     """One page of runs, newest first."""
 
-    items: list[Run]
+    items: list[RunSummary]
     total: int
     offset: int
     limit: int
@@ -91,10 +135,6 @@ class ModelOut(BaseModel):
 
     run_id: str
     model: Optional[dict[str, Optional[dict[str, Any]]]] = None
-
-
-TestName = Literal["isotropic", "pure_shear"]
-StrainName = Literal["eps_v", "gamma"]
 
 
 class SnapshotInfo(BaseModel):
@@ -172,19 +212,27 @@ def _ts(value: Optional[float]) -> Optional[datetime]:
     return None if value is None else datetime.fromtimestamp(value, tz=timezone.utc)
 
 
-def run_out(row: dict, base: str = "/api/runs") -> Run:
-    """The API view of a store row."""
+def _fields(row: dict, base: str) -> dict:
     run_id = row["id"]
     error = None
     if row.get("error_type"):
         error = RunError(type=row["error_type"], message=row.get("error_message") or "")
     url = f"{base}/{run_id}"
-    return Run(
+    return dict(
         id=run_id, name=row["name"], kind=row["kind"], status=row["status"], progress=row["progress"],
         attempts=row["attempts"], cancel_requested=row["cancel_requested"],
         created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]),
         finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
-        config=row["config"],
         links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
                "model": f"{url}/model", "snapshots": f"{url}/snapshots"},
     )
+
+
+def run_out(row: dict, base: str = "/api/runs") -> Run:
+    """The API view of a store row."""
+    return Run(**_fields(row, base), config=row["config"])
+
+
+def run_summary(row: dict, base: str = "/api/runs") -> RunSummary:
+    """The list view of a store row (its config, if read, is left out)."""
+    return RunSummary(**_fields(row, base))

@@ -13,11 +13,13 @@ import os
 from pathlib import Path
 from typing import Optional
 
-from pydantic import BaseModel, ConfigDict, Field, SecretStr, model_validator
+from pydantic import BaseModel, ConfigDict, Field, SecretStr, field_validator, model_validator
 
-__all__ = ["Settings", "ENV_PREFIX", "is_loopback", "default_data_dir"]
+__all__ = ["Settings", "ENV_PREFIX", "MIN_TOKEN_LENGTH", "is_loopback", "default_data_dir"]
 
 ENV_PREFIX = "BIAXDEM_"
+#: shortest accepted token: 16 characters are about 95 bits of a random base64 string
+MIN_TOKEN_LENGTH = 16
 
 
 def default_data_dir() -> Path:
@@ -46,7 +48,20 @@ class Settings(BaseModel):
     host: str = Field("127.0.0.1", description="bind address; any non-loopback address requires a token")
     port: int = Field(8000, ge=0, le=65535, description="bind port")
     token: Optional[SecretStr] = Field(
-        None, description="bearer token for writes (POST); required when host is not a loopback address")
+        None, description=f"bearer token for writes (POST, DELETE), at least {MIN_TOKEN_LENGTH} characters; "
+                          "required when host is not a loopback address.  Without a token, writes are accepted "
+                          "from loopback clients only")
+    token_for_reads: bool = Field(
+        False, description="require the token for the API's reads too (GET /api/...; the page's files and "
+                           "/livez, /readyz stay open)")
+    trusted_hosts: Optional[list[str]] = Field(
+        None, description="Host header names the service answers (comma-separated in the environment; '*' for "
+                          "any).  Default: on a loopback bind, loopback names and addresses only (against DNS "
+                          "rebinding); otherwise any")
+    auth_max_failures: int = Field(
+        10, ge=1, description="failed authentications from one client address within auth_window_seconds "
+                              "after which its requests are answered 429 until the window has passed")
+    auth_window_seconds: float = Field(60.0, gt=0, description="window of auth_max_failures [s]")
 
     max_particles: int = Field(20_000, ge=2, description="cap on n_particles of a submitted run")
     max_realizations: int = Field(200, ge=1, description="cap on iso_realizations and shear_realizations")
@@ -64,7 +79,20 @@ class Settings(BaseModel):
         description="cap on the stored snapshots of a run: n_particles x the snapshots of its tests (about 300 "
                     "bytes each as JSON at 2.2 contacts per disk; the default, 20 000 disks x the default 16 "
                     "snapshots, is about 120 MB)")
+    max_bootstrap: int = Field(
+        2_000, ge=2, description="cap on fit.n_bootstrap (each resample refits the model on resampled curves)")
+    max_run_seconds: Optional[float] = Field(
+        None, gt=0, description="wall-clock limit of one run [s]; a run still going then fails with "
+                                "TimeLimitExceeded (default: none)")
     max_queued_runs: int = Field(100, ge=1, description="queued runs beyond which POST /api/runs answers 429")
+    keep_runs: Optional[int] = Field(
+        None, ge=0, description="finished runs kept; beyond, the oldest finished are deleted (default: all)")
+    keep_bytes: Optional[int] = Field(
+        None, ge=0, description="bytes of finished runs' files kept on disk; beyond, the oldest finished are "
+                                "deleted (default: no limit)")
+    min_free_bytes: int = Field(
+        100_000_000, ge=0, description="free disk space under the data directory below which new runs are "
+                                       "refused (507)")
     max_body_bytes: int = Field(65_536, ge=1024, description="largest accepted request body; beyond: 413")
 
     max_parallel_runs: int = Field(1, ge=1, description="runs executing at the same time (one child process each)")
@@ -83,12 +111,28 @@ class Settings(BaseModel):
         5.0, ge=0, description="time a cancelled run has to stop by itself before its processes are killed")
     dispatch: bool = Field(True, description="start the dispatcher with the app (off: queue only, nothing runs)")
 
+    @field_validator("trusted_hosts", mode="before")
+    @classmethod
+    def _split_hosts(cls, value):
+        if isinstance(value, str):
+            return [part.strip() for part in value.split(",") if part.strip()]
+        return value
+
     @model_validator(mode="after")
     def _token_off_loopback(self):
+        if self.token is not None:
+            value = self.token.get_secret_value()
+            if value and (not value.strip() or len(value) < MIN_TOKEN_LENGTH):
+                raise ValueError(
+                    f"{ENV_PREFIX}TOKEN must be at least {MIN_TOKEN_LENGTH} characters and not only whitespace "
+                    f"(it has {len(value)}); generate one with: python -c \"import secrets; "
+                    f"print(secrets.token_urlsafe(24))\"")
         if not is_loopback(self.host) and not self.token_value:
             raise ValueError(
                 f"host {self.host!r} is not a loopback address: set a write token "
                 f"({ENV_PREFIX}TOKEN) or bind 127.0.0.1")
+        if self.token_for_reads and not self.token_value:
+            raise ValueError(f"{ENV_PREFIX}TOKEN_FOR_READS needs a token ({ENV_PREFIX}TOKEN)")
         return self
 
     @property
@@ -101,6 +145,14 @@ class Settings(BaseModel):
     def writes_need_token(self) -> bool:
         """Writes are authenticated whenever a token is configured (always, off loopback)."""
         return self.token_value is not None
+
+    def host_trusted(self, host: str) -> bool:
+        """Whether a request's Host header (without port) names this service."""
+        host = host.strip().lower().rstrip(".")
+        if self.trusted_hosts is None:
+            return not is_loopback(self.host) or is_loopback(host)
+        return any(h == "*" or h.lower() == host or (h.startswith("*.") and host.endswith(h[1:].lower()))
+                   for h in self.trusted_hosts)
 
     @property
     def db_path(self) -> Path:

@@ -13,8 +13,10 @@ At-least-once execution with queryable status, in the manner of procrastinate:
 * ``finish`` records the outcome, only for the current lease owner, so a
   dispatcher that lost its lease cannot overwrite a newer attempt.
 
-Status moves only along queued -> running -> {succeeded, failed, cancelled},
-queued -> cancelled, and running -> queued (stalled or released).  The
+Status moves only as ``service.states.TRANSITIONS`` allows (queued ->
+running -> {succeeded, failed, cancelled}, queued -> cancelled, running ->
+queued when stalled or released): every change goes through
+``check_transition``, which raises ``InvalidTransition``.  The
 database is in WAL mode, so readers never wait for the writer; connections
 are short-lived, one per operation, which makes the store safe to share
 between the event loop's thread pool and the dispatcher thread.
@@ -29,20 +31,22 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Optional
 
+from .states import TERMINAL, Conflict, InvalidTransition, RunStatus, check_transition, sql_check
+
 __all__ = ["RunStore", "QueueFull", "STATUSES", "TERMINAL"]
 
-STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
-TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
+STATUSES = tuple(status.value for status in RunStatus)
+_Q, _R = RunStatus.queued.value, RunStatus.running.value
 
 _SCHEMA_VERSION = 1
-_SCHEMA = """
+_SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS runs (
     seq              INTEGER PRIMARY KEY AUTOINCREMENT,
     id               TEXT    NOT NULL UNIQUE,
     name             TEXT    NOT NULL DEFAULT '',
     kind             TEXT    NOT NULL,
     config           TEXT    NOT NULL,
-    status           TEXT    NOT NULL CHECK (status IN ('queued','running','succeeded','failed','cancelled')),
+    status           TEXT    NOT NULL {sql_check("status")},
     progress         REAL    NOT NULL DEFAULT 0,
     attempts         INTEGER NOT NULL DEFAULT 0,
     cancel_requested INTEGER NOT NULL DEFAULT 0,
@@ -72,11 +76,13 @@ class QueueFull(Exception):
         self.limit = limit
 
 
-def _row(row: Optional[sqlite3.Row]) -> Optional[dict]:
+def _row(row: Optional[sqlite3.Row], columns=_COLUMNS) -> Optional[dict]:
     if row is None:
         return None
-    out = dict(zip(_COLUMNS, row))
-    out["config"] = json.loads(out["config"])
+    out = dict(zip(columns, row))
+    if "config" in out:
+        out["config"] = json.loads(out["config"])
+    out["status"] = RunStatus(out["status"])
     out["cancel_requested"] = bool(out["cancel_requested"])
     return out
 
@@ -121,9 +127,13 @@ class RunStore:
             db.execute("COMMIT")
 
     @staticmethod
-    def _select(db, where: str = "", params=(), suffix: str = "") -> list[dict]:
-        sql = f"SELECT {', '.join(_COLUMNS)} FROM runs {where} {suffix}"
-        return [_row(r) for r in db.execute(sql, params).fetchall()]
+    def _select(db, where: str = "", params=(), suffix: str = "", columns=_COLUMNS) -> list[dict]:
+        sql = f"SELECT {', '.join(columns)} FROM runs {where} {suffix}"
+        return [_row(r, columns) for r in db.execute(sql, params).fetchall()]
+
+    def _one(self, db, run_id: str) -> Optional[dict]:
+        rows = self._select(db, "WHERE id = ?", (run_id,))
+        return rows[0] if rows else None
 
     # -- API side -----------------------------------------------------------------
     def submit(self, kind: str, config: dict, name: str = "", max_queued: Optional[int] = None) -> dict:
@@ -132,26 +142,29 @@ class RunStore:
         run_id = uuid.uuid4().hex
         with self._write() as db:
             if max_queued is not None:
-                queued = db.execute("SELECT COUNT(*) FROM runs WHERE status = 'queued'").fetchone()[0]
+                queued = db.execute("SELECT COUNT(*) FROM runs WHERE status = ?", (_Q,)).fetchone()[0]
                 if queued >= max_queued:
                     raise QueueFull(queued, max_queued)
             db.execute(
                 "INSERT INTO runs (id, name, kind, config, status, created_at, updated_at) "
-                "VALUES (?, ?, ?, ?, 'queued', ?, ?)",
-                (run_id, name, kind, json.dumps(config), now, now))
-            return self._select(db, "WHERE id = ?", (run_id,))[0]
+                "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (run_id, name, kind, json.dumps(config), _Q, now, now))
+            return self._one(db, run_id)
 
     def get(self, run_id: str) -> Optional[dict]:
         with self._connect() as db:
-            rows = self._select(db, "WHERE id = ?", (run_id,))
-        return rows[0] if rows else None
+            return self._one(db, run_id)
 
-    def page(self, offset: int = 0, limit: int = 20, status: Optional[str] = None) -> tuple[list[dict], int]:
-        """Runs newest first, and the total count (of that status, if given)."""
-        where, params = ("WHERE status = ?", (status,)) if status else ("", ())
+    def page(self, offset: int = 0, limit: int = 20, status: Optional[str] = None,
+             with_config: bool = True) -> tuple[list[dict], int]:
+        """Runs newest first, and the total count (of that status, if given);
+        ``with_config=False`` leaves the (possibly large) config column unread."""
+        where, params = ("WHERE status = ?", (str(status),)) if status else ("", ())
+        columns = _COLUMNS if with_config else tuple(c for c in _COLUMNS if c != "config")
         with self._connect() as db:
             total = db.execute(f"SELECT COUNT(*) FROM runs {where}", params).fetchone()[0]
-            rows = self._select(db, where, params + (limit, offset), "ORDER BY seq DESC LIMIT ? OFFSET ?")
+            rows = self._select(db, where, params + (limit, offset), "ORDER BY seq DESC LIMIT ? OFFSET ?",
+                                columns)
         return rows, total
 
     def counts(self) -> dict[str, int]:
@@ -163,32 +176,60 @@ class RunStore:
     def request_cancel(self, run_id: str) -> Optional[dict]:
         """Cancel a queued run at once; flag a running one for its dispatcher.
 
-        Returns the row after the change (unchanged when already terminal),
-        or None for an unknown id.
+        Returns the row after the change (unchanged when already cancelled),
+        or None for an unknown id; raises ``InvalidTransition`` for a run
+        that has succeeded or failed.
         """
         now = time.time()
         with self._write() as db:
-            db.execute("UPDATE runs SET status = 'cancelled', cancel_requested = 1, finished_at = ?, "
-                       "updated_at = ?, error_type = 'Cancelled', error_message = 'cancelled while queued' "
-                       "WHERE id = ? AND status = 'queued'", (now, now, run_id))
-            db.execute("UPDATE runs SET cancel_requested = 1, updated_at = ? WHERE id = ? AND status = 'running'",
-                       (now, run_id))
-            rows = self._select(db, "WHERE id = ?", (run_id,))
-        return rows[0] if rows else None
+            row = self._one(db, run_id)
+            if row is None or row["status"] == RunStatus.cancelled:
+                return row
+            if row["status"] == RunStatus.running:
+                db.execute("UPDATE runs SET cancel_requested = 1, updated_at = ? WHERE id = ?", (now, run_id))
+            else:
+                check_transition(run_id, row["status"], RunStatus.cancelled,
+                                 f"run {run_id} has already {row['status']}; nothing to cancel")
+                db.execute("UPDATE runs SET status = ?, cancel_requested = 1, finished_at = ?, updated_at = ?, "
+                           "error_type = 'Cancelled', error_message = 'cancelled while queued' WHERE id = ?",
+                           (RunStatus.cancelled.value, now, now, run_id))
+            return self._one(db, run_id)
+
+    def delete(self, run_id: str) -> Optional[dict]:
+        """Remove a run that is not running (its row; the caller removes its
+        files).  Returns the removed row, None for an unknown id; raises
+        ``Conflict`` for a running run (cancel it first)."""
+        with self._write() as db:
+            row = self._one(db, run_id)
+            if row is None:
+                return None
+            if row["status"] == RunStatus.running:
+                raise Conflict(row["status"], f"run {run_id} is running: cancel it first, then delete it")
+            db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
+            return row
+
+    def finished_oldest_first(self) -> list[dict]:
+        """The terminal runs (id, status, finished_at), oldest finished first."""
+        marks = ",".join("?" * len(TERMINAL))
+        with self._connect() as db:
+            rows = db.execute(f"SELECT id, status, finished_at FROM runs WHERE status IN ({marks}) "
+                              "ORDER BY finished_at, seq", tuple(s.value for s in TERMINAL)).fetchall()
+        return [{"id": r[0], "status": RunStatus(r[1]), "finished_at": r[2]} for r in rows]
 
     # -- dispatcher side ----------------------------------------------------------
     def lease(self, owner: str, lease_seconds: float) -> Optional[dict]:
         """Move the oldest queued run to running for ``owner``; None if the queue is empty."""
         now = time.time()
         with self._write() as db:
-            rows = self._select(db, "WHERE status = 'queued'", (), "ORDER BY seq LIMIT 1")
+            rows = self._select(db, "WHERE status = ?", (_Q,), "ORDER BY seq LIMIT 1")
             if not rows:
                 return None
             run_id = rows[0]["id"]
-            db.execute("UPDATE runs SET status = 'running', lease_owner = ?, lease_expires = ?, "
+            check_transition(run_id, rows[0]["status"], RunStatus.running)
+            db.execute("UPDATE runs SET status = ?, lease_owner = ?, lease_expires = ?, "
                        "attempts = attempts + 1, progress = 0, started_at = ?, updated_at = ? WHERE id = ?",
-                       (owner, now + lease_seconds, now, now, run_id))
-            return self._select(db, "WHERE id = ?", (run_id,))[0]
+                       (_R, owner, now + lease_seconds, now, now, run_id))
+            return self._one(db, run_id)
 
     def heartbeat(self, run_id: str, owner: str, progress: float, lease_seconds: float) -> Optional[bool]:
         """Renew the lease and record progress.
@@ -200,37 +241,52 @@ class RunStore:
         progress = min(max(float(progress), 0.0), 1.0)
         with self._write() as db:
             cur = db.execute("UPDATE runs SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
-                             "WHERE id = ? AND status = 'running' AND lease_owner = ?",
-                             (now + lease_seconds, progress, now, run_id, owner))
+                             "WHERE id = ? AND status = ? AND lease_owner = ?",
+                             (now + lease_seconds, progress, now, run_id, _R, owner))
             if cur.rowcount == 0:
                 return None
             return bool(db.execute("SELECT cancel_requested FROM runs WHERE id = ?", (run_id,)).fetchone()[0])
 
+    def _owned(self, db, run_id: str, owner: str) -> Optional[dict]:
+        """The row if ``owner`` holds its lease (it is running), else None."""
+        row = self._one(db, run_id)
+        if row is None or row["status"] != RunStatus.running or row["lease_owner"] != owner:
+            return None
+        return row
+
     def finish(self, run_id: str, owner: str, status: str, error_type: Optional[str] = None,
                error_message: Optional[str] = None) -> bool:
         """Record the outcome of ``owner``'s attempt; False if it lost the lease."""
-        if status not in TERMINAL:
-            raise ValueError(f"finish: status must be one of {sorted(TERMINAL)}, got {status!r}")
+        if RunStatus(status) not in TERMINAL:
+            raise InvalidTransition(run_id, RunStatus.running, status, "finish: status must be one of "
+                                    f"{sorted(s.value for s in TERMINAL)}, got {str(status)!r}")
         now = time.time()
-        progress_sql = ", progress = 1" if status == "succeeded" else ""
+        progress_sql = ", progress = 1" if status == RunStatus.succeeded else ""
         with self._write() as db:
-            cur = db.execute(
+            row = self._owned(db, run_id, owner)
+            if row is None:
+                return False
+            check_transition(run_id, row["status"], status)
+            db.execute(
                 f"UPDATE runs SET status = ?, finished_at = ?, updated_at = ?, error_type = ?, "
-                f"error_message = ?, lease_owner = NULL, lease_expires = NULL{progress_sql} "
-                "WHERE id = ? AND status = 'running' AND lease_owner = ?",
-                (status, now, now, error_type, error_message, run_id, owner))
-            return cur.rowcount == 1
+                f"error_message = ?, lease_owner = NULL, lease_expires = NULL{progress_sql} WHERE id = ?",
+                (RunStatus(status).value, now, now, error_type, error_message, run_id))
+            return True
 
     def release(self, run_id: str, owner: str) -> bool:
         """Give a running run back to the queue without counting the attempt
         (graceful shutdown: the run will start again after the restart)."""
         now = time.time()
         with self._write() as db:
-            cur = db.execute(
-                "UPDATE runs SET status = 'queued', lease_owner = NULL, lease_expires = NULL, progress = 0, "
-                "attempts = MAX(attempts - 1, 0), started_at = NULL, updated_at = ? "
-                "WHERE id = ? AND status = 'running' AND lease_owner = ?", (now, run_id, owner))
-            return cur.rowcount == 1
+            row = self._owned(db, run_id, owner)
+            if row is None:
+                return False
+            check_transition(run_id, row["status"], RunStatus.queued)
+            db.execute(
+                "UPDATE runs SET status = ?, lease_owner = NULL, lease_expires = NULL, progress = 0, "
+                "attempts = MAX(attempts - 1, 0), started_at = NULL, updated_at = ? WHERE id = ?",
+                (_Q, now, run_id))
+            return True
 
     def requeue_stalled(self, max_attempts: int, now: Optional[float] = None) -> list[tuple[str, str]]:
         """Requeue running runs whose lease expired before ``now`` (default: the
@@ -244,21 +300,22 @@ class RunStore:
         cutoff = now_wall if now is None else now
         changed = []
         with self._write() as db:
-            for row in self._select(db, "WHERE status = 'running' AND (lease_expires IS NULL OR lease_expires < ?)",
-                                    (cutoff,)):
+            for row in self._select(db, "WHERE status = ? AND (lease_expires IS NULL OR lease_expires < ?)",
+                                    (_R, cutoff)):
                 if row["cancel_requested"]:
-                    new, etype, msg = "cancelled", "Cancelled", "cancelled; its worker was lost before it stopped"
+                    new, etype, msg = RunStatus.cancelled, "Cancelled", "cancelled; its worker was lost before it stopped"
                 elif row["attempts"] >= max_attempts:
-                    new, etype = "failed", "Interrupted"
+                    new, etype = RunStatus.failed, "Interrupted"
                     msg = (f"the run was interrupted {row['attempts']} times (service restart or lost worker) "
                            f"and max_attempts is {max_attempts}; resubmit it to try again")
                 else:
-                    new, etype, msg = "queued", None, None
-                finished = None if new == "queued" else now_wall
+                    new, etype, msg = RunStatus.queued, None, None
+                check_transition(row["id"], row["status"], new)
+                finished = None if new == RunStatus.queued else now_wall
                 db.execute(
                     "UPDATE runs SET status = ?, lease_owner = NULL, lease_expires = NULL, progress = "
-                    "CASE WHEN ? = 'queued' THEN 0 ELSE progress END, finished_at = ?, updated_at = ?, "
+                    "CASE WHEN ? = ? THEN 0 ELSE progress END, finished_at = ?, updated_at = ?, "
                     "error_type = ?, error_message = ? WHERE id = ?",
-                    (new, new, finished, now_wall, etype, msg, row["id"]))
-                changed.append((row["id"], new))
+                    (new.value, new.value, _Q, finished, now_wall, etype, msg, row["id"]))
+                changed.append((row["id"], new.value))
         return changed

@@ -19,18 +19,17 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "service"))
 
 from service.app import create_app  # noqa: E402
 from service.store import RunStore  # noqa: E402
-from service.worker import encode_part, part_file, split_result, write_bytes_atomic  # noqa: E402
+from service.rundir import RunDir  # noqa: E402
 from solver.config import ExperimentConfig  # noqa: E402
 from solver.ensemble import EnsembleCurves  # noqa: E402
 from solver.experiment import run_experiment  # noqa: E402
 from solver.measure import CURVE_NAMES  # noqa: E402
-from svc_helpers import ServerProcess, service_settings, tiny, wait_for  # noqa: E402
+from svc_helpers import ServerProcess, local_client, service_settings, tiny, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.benchmark
 
@@ -46,7 +45,7 @@ def test_service_overhead_on_a_small_run(tmp_path):
     api_seconds = time.perf_counter() - t0
 
     settings = service_settings(tmp_path / "data", max_particles=1000, tick_seconds=0.02)
-    with TestClient(create_app(settings)) as client:
+    with local_client(create_app(settings)) as client:
         walls = []
         for _ in range(3):
             t0 = time.perf_counter()
@@ -85,9 +84,7 @@ def test_curves_latency_of_a_100_realization_run(tmp_path):
     row = store.submit("identification", doc["config"], name="synthetic-100")
     store.lease("bench", 60.0)
     run_dir = data_dir / "runs" / row["id"]
-    run_dir.mkdir(parents=True)
-    for part, value in split_result(doc).items():
-        write_bytes_atomic(run_dir / part_file(part), encode_part(part, value))
+    RunDir(data_dir / "runs", row["id"]).prepare().write_result(doc)
     assert store.finish(row["id"], "bench", "succeeded")
     size = (run_dir / "curves.json").stat().st_size
 

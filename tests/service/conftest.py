@@ -2,10 +2,9 @@
 from __future__ import annotations
 
 import pytest
-from fastapi.testclient import TestClient
 
 from service.app import create_app
-from svc_helpers import ServerProcess, service_settings
+from svc_helpers import ServerProcess, local_client, service_settings
 
 
 @pytest.fixture
@@ -15,7 +14,7 @@ def make_client(tmp_path):
 
     def make(**changes):
         settings = service_settings(tmp_path / "data", **changes)
-        client = TestClient(create_app(settings))
+        client = local_client(create_app(settings))
         client.__enter__()
         clients.append(client)
         return client

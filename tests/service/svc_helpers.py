@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import httpx
+from fastapi.testclient import TestClient
 
 from service.settings import Settings
 
@@ -45,6 +46,14 @@ def service_settings(data_dir, **changes) -> Settings:
                   cancel_grace_seconds=2.0)
     fields.update(changes)
     return Settings(**fields)
+
+
+def local_client(app, **kwargs) -> TestClient:
+    """A TestClient that looks like this machine's browser or curl: a loopback
+    client address and Host (the service refuses tokenless writes from other
+    machines and, on a loopback bind, Hosts that are not loopback names)."""
+    kwargs = {"base_url": "http://127.0.0.1:8000", "client": ("127.0.0.1", 50000), **kwargs}
+    return TestClient(app, **kwargs)
 
 
 def wait_for(client, run_id: str, statuses=("succeeded", "failed", "cancelled"), timeout: float = 60.0,

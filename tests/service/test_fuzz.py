@@ -2,14 +2,18 @@
 request, valid or not, gets a 5xx, and answers match the documented schema.
 
 The app runs with its dispatcher off and small caps, so whatever the fuzzer
-manages to queue is never executed (and a full queue answers 429).
+manages to queue is never executed (and a full queue answers 429).  A second
+property puts lone surrogates in every kind of place of a run request.
 """
 from __future__ import annotations
 
+import json
 import tempfile
 
 import schemathesis
-from hypothesis import HealthCheck, settings
+from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from schemathesis.checks import not_a_server_error
 from schemathesis.specs.openapi.checks import (content_type_conformance, response_schema_conformance,
                                                status_code_conformance)
@@ -18,7 +22,12 @@ from service.app import create_app
 from svc_helpers import service_settings
 
 _DATA = tempfile.TemporaryDirectory(prefix="biaxdem-fuzz-")
-app = create_app(service_settings(_DATA.name, dispatch=False, max_queued_runs=20))
+# schemathesis calls from client "testclient" to Host "testserver": trusted here,
+# and with a token, so that its writes reach validation
+TOKEN = "fuzz-token-0123456789"
+app = create_app(service_settings(_DATA.name, dispatch=False, max_queued_runs=20, trusted_hosts=["testserver"],
+                                  token=TOKEN, auth_max_failures=10**6))
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
 schema = schemathesis.openapi.from_asgi("/openapi.json", app)
 
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
@@ -28,4 +37,30 @@ CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance,
 @settings(max_examples=25, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large])
 def test_api_never_answers_5xx(case):
-    case.call_and_validate(checks=CHECKS)
+    case.call_and_validate(checks=CHECKS, headers=AUTH)
+
+
+_SURROGATES = st.text(st.characters(min_codepoint=0xD800, max_codepoint=0xDFFF), min_size=1, max_size=3)
+_PLACES = [("name",), ("config", "kind"), ("config", "material", "k"), ("config", "pure_shear", "test"),
+           ("config", "fit", "shear_method"), ("config",), ("config", "numerics")]
+
+
+@given(bad=_SURROGATES, place=st.sampled_from(_PLACES), as_key=st.booleans(), text=st.text(max_size=5))
+@settings(max_examples=60, deadline=None, derandomize=True)
+def test_invalid_text_anywhere_is_422(bad, place, as_key, text):
+    """Issue 11, security 5: a lone surrogate in any value or key of a request is a 422."""
+    body = {"name": "fuzz", "config": {"kind": "identification", "material": {}, "pure_shear": {}, "fit": {},
+                                       "numerics": {}}}
+    parent = body
+    for part in place[:-1]:
+        parent = parent[part]
+    if as_key or not isinstance(parent.get(place[-1], ""), str):
+        target = parent[place[-1]] if isinstance(parent.get(place[-1]), dict) else parent
+        target[text + bad] = 1
+    else:
+        parent[place[-1]] = text + bad
+    with TestClient(app) as client:
+        r = client.post("/api/runs", content=json.dumps(body).encode(), headers={**AUTH,
+                                                                                "content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    json.loads(r.content)

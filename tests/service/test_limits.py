@@ -101,17 +101,17 @@ def test_small_streamed_body_is_accepted(idle):
 
 
 def test_writes_need_the_token_off_loopback(make_client):
-    client = make_client(dispatch=False, host="0.0.0.0", token="s3cret")
+    client = make_client(dispatch=False, host="0.0.0.0", token="s3cret-s3cret-s3cret")
     body = {"config": tiny()}
     assert client.post("/api/runs", json=body).status_code == 401
     r = client.post("/api/runs", json=body, headers={"Authorization": "Bearer wrong"})
     assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
-    ok = client.post("/api/runs", json=body, headers={"Authorization": "Bearer s3cret"})
+    ok = client.post("/api/runs", json=body, headers={"Authorization": "Bearer s3cret-s3cret-s3cret"})
     assert ok.status_code == 202
     run_id = ok.json()["id"]
     assert client.get(f"/api/runs/{run_id}").status_code == 200  # reads stay open
     assert client.post(f"/api/runs/{run_id}/cancel").status_code == 401
-    assert client.post(f"/api/runs/{run_id}/cancel", headers={"Authorization": "Bearer s3cret"}).status_code == 200
+    assert client.post(f"/api/runs/{run_id}/cancel", headers={"Authorization": "Bearer s3cret-s3cret-s3cret"}).status_code == 200
     assert client.get("/api/limits").json()["writes_need_token"] is True
 
 
@@ -126,10 +126,10 @@ def test_no_token_off_loopback_refuses_to_start(tmp_path, monkeypatch, capsys):
 
 def test_settings_from_environment(tmp_path):
     env = {"BIAXDEM_DATA_DIR": str(tmp_path), "BIAXDEM_MAX_PARTICLES": "77", "BIAXDEM_DISPATCH": "false",
-           "BIAXDEM_TOKEN": "tok-9f3"}
+           "BIAXDEM_TOKEN": "tok-9f3-0123456789ab"}
     settings = Settings.from_env(env, max_queued_runs=3)
     assert (settings.max_particles, settings.dispatch, settings.max_queued_runs) == (77, False, 3)
-    assert settings.token_value == "tok-9f3" and "tok-9f3" not in repr(settings)
+    assert settings.token_value == "tok-9f3-0123456789ab" and "tok-9f3-0123456789ab" not in repr(settings)
 
 
 def test_zero_division_in_material_check_is_422_not_500(idle):

@@ -30,13 +30,11 @@ def stress_from_contacts(snap: dict) -> np.ndarray:
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     """A finished tiny identification with 3 + 4 snapshots (one app for the module)."""
-    from fastapi.testclient import TestClient
-
     from service.app import create_app
-    from svc_helpers import service_settings
+    from svc_helpers import local_client, service_settings
 
     settings = service_settings(tmp_path_factory.mktemp("snapshots") / "data")
-    with TestClient(create_app(settings)) as client:
+    with local_client(create_app(settings)) as client:
         run = client.post("/api/runs", json={"config": with_snapshots()}).json()
         done = wait_for(client, run["id"])
         assert done["status"] == "succeeded", done["error"]

@@ -1,0 +1,192 @@
+"""Who may ask what, decided per request: one ASGI middleware in front of the app.
+
+In order, for every HTTP request:
+
+1. **Trusted host** (DNS rebinding): the Host header must be one that
+   ``Settings.host_trusted`` accepts (on a loopback bind: loopback names and
+   addresses only), else 400.
+2. **Cross-site writes** (CSRF): a state-changing request (any method but
+   GET, HEAD, OPTIONS) whose ``Sec-Fetch-Site`` is ``cross-site`` or
+   ``same-site``, or whose ``Origin`` is not this service's own origin, is
+   refused with 403.  Requests without either header (curl, scripts) pass.
+3. **Authentication**: with a token configured, writes (and, with
+   ``token_for_reads``, reads under ``/api``) need ``Authorization: Bearer
+   <token>`` (401).  Without a token, writes are accepted from loopback
+   clients only (403), whatever address the ASGI server listens on.
+   ``auth_max_failures`` failed authentications from one client address in
+   ``auth_window_seconds`` make its further requests 429 until the window
+   has passed.
+4. **Security headers** on every answer: ``X-Content-Type-Options: nosniff``,
+   a ``Content-Security-Policy`` with ``frame-ancestors 'none'``,
+   ``X-Frame-Options: DENY``, ``Referrer-Policy: no-referrer``,
+   ``Cross-Origin-Opener-Policy`` and ``-Resource-Policy: same-origin``.
+"""
+from __future__ import annotations
+
+import json
+import secrets
+import threading
+import time
+from collections import defaultdict, deque
+from typing import Optional
+from urllib.parse import urlsplit
+
+from .settings import Settings, is_loopback
+
+__all__ = ["SecurityGuard", "SECURITY_HEADERS", "FailedAuthThrottle"]
+
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+SECURITY_HEADERS = (
+    (b"x-content-type-options", b"nosniff"),
+    (b"content-security-policy", b"frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'"),
+    (b"x-frame-options", b"DENY"),
+    (b"referrer-policy", b"no-referrer"),
+    (b"cross-origin-opener-policy", b"same-origin"),
+    (b"cross-origin-resource-policy", b"same-origin"),
+)
+#: paths that stay open with token_for_reads: health checks and the page's files (they hold no data)
+_OPEN_READS = ("/livez", "/readyz")
+
+
+class FailedAuthThrottle:
+    """Failed authentications per client address over a sliding window."""
+
+    def __init__(self, max_failures: int, window_seconds: float):
+        self.max_failures = max_failures
+        self.window = window_seconds
+        self._failures: dict[str, deque] = defaultdict(deque)
+        self._lock = threading.Lock()
+
+    def _prune(self, client: str, now: float) -> deque:
+        times = self._failures[client]
+        while times and now - times[0] > self.window:
+            times.popleft()
+        return times
+
+    def retry_after(self, client: str) -> Optional[int]:
+        """Seconds until ``client`` may try again, or None when it may now."""
+        now = time.monotonic()
+        with self._lock:
+            times = self._prune(client, now)
+            if len(times) < self.max_failures:
+                if not times:
+                    self._failures.pop(client, None)
+                return None
+            return max(1, int(self.window - (now - times[0])) + 1)
+
+    def failed(self, client: str) -> None:
+        with self._lock:
+            self._prune(client, time.monotonic()).append(time.monotonic())
+
+
+def _header(scope, name: bytes) -> Optional[str]:
+    for key, value in scope.get("headers", ()):
+        if key == name:
+            return value.decode("latin-1")
+    return None
+
+
+def _host_name(host_header: str) -> str:
+    """The name of a Host header without its port (``[::1]:8000`` -> ``::1``)."""
+    host = host_header.strip()
+    if host.startswith("["):
+        return host[1:host.find("]")] if "]" in host else host
+    return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+class SecurityGuard:
+    """The ASGI middleware of this module's docstring."""
+
+    def __init__(self, app, settings: Settings):
+        self.app = app
+        self.settings = settings
+        self.throttle = FailedAuthThrottle(settings.auth_max_failures, settings.auth_window_seconds)
+
+    async def _answer(self, send, status: int, detail, headers=()) -> None:
+        body = json.dumps({"detail": detail}).encode()
+        await send({"type": "http.response.start", "status": status,
+                    "headers": [(b"content-type", b"application/json"),
+                                (b"content-length", str(len(body)).encode()),
+                                *headers, *SECURITY_HEADERS]})
+        await send({"type": "http.response.body", "body": body})
+
+    def _cross_site(self, scope, host_header: str) -> Optional[str]:
+        """Why this write looks cross-site, or None."""
+        fetch_site = (_header(scope, b"sec-fetch-site") or "").strip().lower()
+        if fetch_site in ("cross-site", "same-site"):
+            return f"Sec-Fetch-Site is {fetch_site!r}"
+        origin = _header(scope, b"origin")
+        if origin is None:
+            return None
+        parts = urlsplit(origin.strip())
+        if origin.strip().lower() == "null" or not parts.netloc:
+            return f"Origin is {origin!r}"
+        scheme = scope.get("scheme", "http")
+        default_port = {"http": 80, "https": 443}.get(scheme)
+        own = (scheme, host_header.strip().lower())
+
+        def norm(scheme_, netloc):
+            netloc = netloc.lower()
+            if default_port is not None and netloc.endswith(f":{default_port}"):
+                netloc = netloc[: -len(f":{default_port}")]
+            return scheme_, netloc
+
+        if norm(parts.scheme.lower(), parts.netloc) != norm(*own):
+            return f"Origin {origin!r} is not this service's {scheme}://{host_header}"
+        return None
+
+    def _authenticated(self, scope, token: str) -> bool:
+        given = _header(scope, b"authorization") or ""
+        scheme, _, credentials = given.partition(" ")
+        if scheme.lower() != "bearer":
+            return False
+        return secrets.compare_digest(credentials.strip().encode("utf-8", "replace"), token.encode())
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        settings = self.settings
+        host_header = _header(scope, b"host") or ""
+        if not settings.host_trusted(_host_name(host_header)):
+            await self._answer(send, 400, f"Host {host_header!r} is not one this service answers to (DNS "
+                                          "rebinding guard); add it to BIAXDEM_TRUSTED_HOSTS if it is yours")
+            return
+        write = scope["method"] not in SAFE_METHODS
+        if write:
+            why = self._cross_site(scope, host_header)
+            if why is not None:
+                await self._answer(send, 403, f"cross-site write refused: {why}; send it from this service's "
+                                              "own page or without a browser")
+                return
+        client = (scope.get("client") or ("", 0))[0] or ""
+        token = settings.token_value
+        path = scope.get("path", "")
+        needs_token = token is not None and (write or (settings.token_for_reads and path.startswith("/api")
+                                                       and path not in _OPEN_READS))
+        if needs_token:
+            wait = self.throttle.retry_after(client)
+            if wait is not None:
+                await self._answer(send, 429, "too many failed authentications from this address; retry later",
+                                   [(b"retry-after", str(wait).encode())])
+                return
+            if not self._authenticated(scope, token):
+                self.throttle.failed(client)
+                what = "writes" if write else "requests"
+                await self._answer(send, 401, f"{what} need the header 'Authorization: Bearer <token>' with "
+                                              "this service's token", [(b"www-authenticate", b"Bearer")])
+                return
+        elif write and token is None and not is_loopback(client):
+            await self._answer(send, 403, "this service has no token (BIAXDEM_TOKEN), so it accepts writes from "
+                                          "this machine only; set a token to write from elsewhere")
+            return
+
+        async def send_with_headers(message):
+            if message["type"] == "http.response.start":
+                present = {key.lower() for key, _ in message.get("headers", ())}
+                message = {**message, "headers": [*message.get("headers", ()),
+                                                  *(h for h in SECURITY_HEADERS if h[0] not in present)]}
+            await send(message)
+
+        await self.app(scope, receive, send_with_headers)

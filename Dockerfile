@@ -15,7 +15,7 @@ ENV DEBIAN_FRONTEND=noninteractive \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 
 RUN apt-get update \
-    && apt-get install -y --no-install-recommends build-essential \
+    && apt-get install -y --no-install-recommends tini build-essential \
     && rm -rf /var/lib/apt/lists/*
 
 # The kernel is compiled for the build machine's CPU (-march=native, as in
@@ -49,5 +49,9 @@ EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s \
     CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/livez', timeout=4)"
 
+# tini is PID 1: it forwards signals to the server and reaps every orphan
+# (the dispatcher also reaps the ensemble workers it orphans, for servers that
+# run as PID 1 or as a subreaper without an init)
+ENTRYPOINT ["/usr/bin/tini", "--"]
 # BIAXDEM_TOKEN comes from `docker run -e` (never baked into the image)
 CMD ["biaxdem", "serve", "--host", "0.0.0.0", "--port", "8000"]

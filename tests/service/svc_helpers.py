@@ -140,3 +140,15 @@ class ServerProcess:
                 self.kill()
 
 
+
+
+def run_child_without_disk(*args, **kwargs):
+    """``service.worker.run_child`` in a process that cannot write a byte to a
+    file (RLIMIT_FSIZE 1: writes fail with EFBIG, as on a full disk; Python
+    ignores SIGXFSZ)."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_FSIZE, (1, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+    from service.worker import run_child
+
+    run_child(*args, **kwargs)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__
 from .config import Material, Numerics, PrepareConfig
+from .paths import VALIDATION_NAMES
 from .jsonio import write_json_atomic
 from .progress import ProgressBar
 
@@ -104,10 +105,18 @@ def _cmd_bench(args) -> int:
 
 def _cmd_reproduce(args) -> int:
     from .outputs import reproduce
+    from .paths import parse_validation_names
 
-    reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
-              shear_realizations=args.shear_realizations, workers=args.workers,
-              dask_address=args.dask, quick=args.quick, progress=True)
+    validate = parse_validation_names(args.validate) if args.validate else ()
+    results = reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
+                        shear_realizations=args.shear_realizations, workers=args.workers,
+                        dask_address=args.dask, quick=args.quick, progress=True, validate=validate)
+    for name, path in (results.get("validation") or {}).items():
+        err, band = path.get("error") or {}, path.get("within_band") or {}
+        print(f"{name}: rms error sigma_v {err.get('sigma_v', float('nan')):.3g}, sigma_dev "
+              f"{err.get('sigma_dev', float('nan')):.3g} of the stress scale; inside the band "
+              f"{band.get('sigma_v', float('nan')):.0%} / {band.get('sigma_dev', float('nan')):.0%}")
+    print(f"wrote {results['files']['results']} and {results['files']['report']}")
     return 0
 
 
@@ -171,6 +180,8 @@ def _parser() -> argparse.ArgumentParser:
     px.add_argument("--workers", type=int, default=None)
     px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
+    px.add_argument("--validate", default=None, metavar="NAMES",
+                    help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
     px.set_defaults(func=_cmd_reproduce)
 
     # options of `serve` are those of `python -m service` (see `biaxdem serve --help`)

@@ -34,6 +34,7 @@ __all__ = [
     "leg_steps",
     "contact_time",
     "default_time_step",
+    "default_box_mass",
     "validate",
 ]
 
@@ -90,6 +91,18 @@ def default_time_step(material: Material, divisor: float = 50.0) -> float:
     return contact_time(material) / divisor
 
 
+def default_box_mass(total_particle_mass: float) -> float:
+    """Default box mass m_L [kg]: 1e-3 of the total particle mass.
+
+    The paper gives none.  With gamma_L = 10 N s/m the box then moves in the
+    overdamped regime (gamma_L^2 > 4 m_L K_box with K_box ~ 2B ~ 1e4 N/m), so
+    it settles at p0 without oscillating and without ramming the jammed
+    packing; a heavy box (of the order of the particle mass) overshoots into
+    overlaps of tens of percent.
+    """
+    return 1e-3 * total_particle_mass
+
+
 class Numerics(_Frozen):
     """Integration and neighbour-search settings."""
 
@@ -131,7 +144,7 @@ class PrepareConfig(_Frozen):
     gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping gamma_L [N s/m] (eqs. 7-8)")
     box_mass: Optional[float] = Field(
         None, gt=0, le=1e9,
-        description="box mass m_L [kg]; default: the total particle mass (the paper gives none)",
+        description="box mass m_L [kg]; default 1e-3 of the total particle mass (the paper gives none)",
     )
     gas_packing_fraction: float = Field(0.3, gt=0.01, le=0.5, description="packing fraction of the initial random gas")
     initial_speed: float = Field(0.0, ge=0, le=100.0, description="rms speed of the initial gas velocities [m/s]")
@@ -270,7 +283,11 @@ class TestConfig(_Frozen):
         0, ge=0, le=MAX_SNAPSHOTS,
         description="number of packing snapshots (positions, radii, contacts and forces), evenly spaced over the records",
     )
-    box_mass: float = Field(2.0, gt=0, le=1e9, description="box mass m_L for stress-controlled axes [kg]")
+    box_mass: Optional[float] = Field(
+        None, gt=0, le=1e9,
+        description="box mass m_L for stress-controlled axes [kg]; default 1e-3 of the total particle mass, "
+                    "as in the preparation (a box of the order of the particle mass oscillates by several %)",
+    )
     gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping for stress-controlled axes [N s/m]")
 
     def steps(self, dt: float) -> list[int]:
@@ -323,8 +340,13 @@ class FitOptions(BaseModel):
     )
     shear_initial_window: float = Field(
         0.005, gt=0,
-        description="upper bound of gamma - gamma[0] [-] for the initial slope 2G; 0.005 keeps a few tens "
-                    "of points of a default DEM record (200 points, half-cosine to 0.1) in the window",
+        description="upper bound of gamma - gamma[0] [-] for the initial slope 2G: the largest window tried "
+                    "by 'initial_slope' (halved until halving changes 2G by less than G_window_rtol), the "
+                    "fixed window of 'model' and 'paper'",
+    )
+    G_window_rtol: float = Field(
+        0.02, gt=0, le=1,
+        description="'initial_slope': largest relative change of 2G on halving the initial window accepted",
     )
     plateau_window: float = Field(
         0.3, gt=0, le=1,
@@ -336,11 +358,13 @@ class FitOptions(BaseModel):
                     "linear trend) accepted as saturated; beyond it the fit fails asking for more strain. "
                     "A decrease (softening after a peak of s) counts as saturated",
     )
-    shear_method: Literal["model", "paper"] = Field(
-        "model",
-        description="'model': G and s_max from the integrated form of the model's shear law "
-                    "(exact for model curves, uses S inside the windows); 'paper': straight line over "
-                    "the initial window and plain plateau mean of s",
+    shear_method: Literal["initial_slope", "model", "paper"] = Field(
+        "initial_slope",
+        description="'initial_slope' (the paper's definition): 2G the initial slope of sigma_dev against gamma "
+                    "in the largest window whose halving changes it by less than G_window_rtol, s_max the "
+                    "plateau mean of s; 'model': G and s_max from the integrated form of the model's shear "
+                    "law (exact for model curves, uses S inside the windows); 'paper': straight line over "
+                    "the fixed initial window and plain plateau mean of s",
     )
     anisotropy_window: tuple[float, float] = Field(
         (0.0, 1.0),

@@ -9,15 +9,21 @@ model's own curves is stated on the function that does it):
 
 * B: slope 2B of sigma_v against eps_v in isotropic compression (linear).
 * G: initial slope 2G S of sigma_dev against gamma in pure shear, S = 1 at the
-  isotropic start.  By default (``shear_method="model"``) the slope is taken
+  isotropic start.  By default (``shear_method="initial_slope"``, the paper's
+  definition) a straight line over the largest initial window whose halving
+  changes 2G by less than 2 %, with 2G of 2x and 4x that window reported (a
+  straight line over gamma <= 0.005 underestimates 2G by ~20% at
+  2G/(s_max sigma_v) = 100).  ``shear_method="model"`` takes the slope
   against int S d gamma instead of gamma, which removes the bias of the
-  curvature inside any finite window (a straight line over gamma <= 0.005
-  underestimates 2G by ~20% at 2G/(s_max sigma_v) = 100).
-* s_max: saturated sigma_dev/sigma_v in pure shear; by default corrected for
-  the growth of sigma_dev that a still-rising sigma_v (A != 0) drives, without
-  which the plateau ratio is s_max/(1 + A_max s_max/(2G)).
+  curvature inside any finite window.
+* s_max: saturated sigma_dev/sigma_v in pure shear, the plateau mean; with
+  ``shear_method="model"`` corrected for the growth of sigma_dev that a
+  still-rising sigma_v (A != 0) drives, without which the plateau ratio is
+  s_max/(1 + A_max s_max/(2G)).
 * A_max, beta_a: nonlinear least-squares fit of eq. 21 to A/(2B) measured with
-  the stiffness tensor (eq. 24); A0 from the prepared state.
+  the stiffness tensor (eq. 24); A0 from the prepared state (the tensor
+  value), and beside it (``FitResult.A0_slope``) the paper's reading, the
+  initial slope of sigma_v against gamma in pure shear.
 
 Uncertainties: when both ensembles have at least two realizations, every
 standard error is the standard deviation of the estimates over a bootstrap
@@ -191,6 +197,15 @@ class FitResult(BaseModel):
     a_max: float = Field(..., description="fitted A_max/(2B) of eq. 21 [-]")
     a0: float = Field(..., description="A0/(2B) used in eq. 21 [-]")
     B_anisotropy: float = Field(..., description="B used to convert A/(2B) to A [N/m] (see FitOptions.B_source)")
+    G_window: float = Field(..., description="initial window of gamma - gamma[0] used for 2G [-]")
+    G_window_converged: Optional[bool] = Field(
+        None, description="'initial_slope': halving G_window changed 2G by less than G_window_rtol")
+    G_windows: list[tuple[float, float]] = Field(
+        default_factory=list, description="(window [-], 2G [N/m]) for the window used and for 2x and 4x it")
+    A0_slope: float = Field(..., description="initial slope of sigma_v against gamma in pure shear [N/m]: A0 "
+                                             "read the paper's way (d sigma_v = A d gamma); A0 itself is the "
+                                             "prepared state's tensor value")
+    A0_slope_stderr: float = Field(..., description="standard error of A0_slope from its line fit [N/m]")
 
     def to_dict(self) -> dict:
         """Plain, JSON-safe dictionary (NaN and infinities become None).
@@ -210,6 +225,11 @@ class FitResult(BaseModel):
             "a_max": _json_float(self.a_max),
             "a0": _json_float(self.a0),
             "B_anisotropy": _json_float(self.B_anisotropy),
+            "G_window": _json_float(self.G_window),
+            "G_window_converged": self.G_window_converged,
+            "G_windows": [[_json_float(w), _json_float(two_G)] for w, two_G in self.G_windows],
+            "A0_slope": _json_float(self.A0_slope),
+            "A0_slope_stderr": _json_float(self.A0_slope_stderr),
         }
         return {"parameters": parameters, "options": self.options.model_dump(mode="json"),
                 "diagnostics": diagnostics}
@@ -309,7 +329,9 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
     return FitResult(**estimates, options=options, uncertainty=uncertainty,
                      n_realizations_isotropic=R_iso, n_realizations_shear=R_shear,
                      bootstrap_failures=failures, a_max=point.a_max, a0=point.a0,
-                     B_anisotropy=point.B_anisotropy)
+                     B_anisotropy=point.B_anisotropy, G_window=point.shear.window,
+                     G_window_converged=point.shear.window_converged, G_windows=list(point.shear.G_windows),
+                     A0_slope=point.shear.A0_slope.value, A0_slope_stderr=point.shear.A0_slope.stderr)
 
 
 def predict(model: Union[FitResult, ModelParameters], gamma, eps_v, sigma_v0: float, sigma_dev0: float,

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
@@ -23,7 +24,7 @@ from .config import FitOptions
 from .errors import BiaxdemError
 from .model import anisotropy_closed_form
 
-__all__ = ["FitError", "Estimate", "AnisotropyFit", "PointEstimate", "fit_B", "fit_shear", "fit_anisotropy",
+__all__ = ["FitError", "Estimate", "ShearFit", "AnisotropyFit", "PointEstimate", "fit_B", "fit_shear", "fit_anisotropy",
            "estimate"]
 
 # in the "model" shear method G depends on s_max only through S in the initial
@@ -52,6 +53,29 @@ class Estimate:
 
 
 @dataclass(frozen=True)
+class ShearFit:
+    """G and s_max from pure shear, and what the initial window shows.
+
+    ``window`` is the initial window used [-] (gamma - gamma[0]);
+    ``G_windows`` the pairs (window, 2G) for that window and for 2x and 4x
+    it (the curvature's effect in plain sight; 2G of a window that reaches
+    the plateau or the end of the loading is left out); ``window_converged``
+    whether halving the window changed 2G by less than
+    ``FitOptions.G_window_rtol`` ('initial_slope' only; else None);
+    ``A0_slope`` the initial slope of sigma_v against gamma over the same
+    window [N/m]: A at the start, the paper's way to read A0
+    (d sigma_v = A d gamma at eps_v = 0).
+    """
+
+    G: Estimate
+    s_max: Estimate
+    window: float
+    G_windows: tuple
+    window_converged: object
+    A0_slope: Estimate
+
+
+@dataclass(frozen=True)
 class AnisotropyFit:
     """Eq. 21 fitted to A/(2B): a = A/(2B) ratios [-] with standard errors,
     the fit's r2 and the indices of its window on the loading part."""
@@ -77,6 +101,7 @@ class PointEstimate:
     a0: float
     B_anisotropy: float
     window: np.ndarray
+    shear: ShearFit
 
 
 @dataclass(frozen=True)
@@ -185,8 +210,18 @@ def fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, opt
     for curves of the model itself they are exact up to the Simpson quadrature
     (fourth order in the point spacing).
 
-    ``"paper"`` method: a straight line over the initial window (slope 2G) and
-    the plain plateau mean of s (s_max), as in the paper.
+    ``"initial_slope"`` method (default, the paper's definition of G,
+    METHOD.md section 7): 2G is the slope of a straight line through
+    sigma_dev against gamma over the largest initial window whose halving
+    changes that slope by less than ``G_window_rtol`` (``_initial_window``),
+    s_max the plain plateau mean of s.  The slopes of 2x and 4x that window
+    are reported beside it (``ShearFit.G_windows``): the curvature S < 1
+    lowers a straight line's slope as the window grows.
+
+    ``"paper"`` method: a straight line over the fixed initial window (slope
+    2G) and the plain plateau mean of s (s_max).
+
+    Returns a ``ShearFit``.
     """
     n = _loading_leg("PureShearData.gamma", gamma)
     g = gamma[:n] - gamma[0]
@@ -217,15 +252,32 @@ def fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, opt
                        "raise the shear strain (longer test), or narrow plateau_window")
     plateau_quality = float(np.sqrt(np.mean((s[plateau] / s_plateau - 1.0) ** 2)))
 
-    if options.shear_method == "paper":
-        line = _fit_line(g[initial], sd[initial])
+    def initial_line(window: float) -> Optional[_Line]:
+        idx = np.flatnonzero(g <= window * (1.0 + 1e-12))
+        if idx.size < options.min_window_points or idx[-1] >= plateau[0]:
+            return None
+        return _fit_line(g[idx], sd[idx])
+
+    def finish(G: Estimate, s_max: Estimate, window: float, converged) -> ShearFit:
+        pairs = tuple((w, line.slope) for w in (window, 2.0 * window, 4.0 * window)
+                      if (line := initial_line(w)) is not None)
+        idx = np.flatnonzero(g <= window * (1.0 + 1e-12))
+        a0 = _fit_line(g[idx], sv[idx])
+        return ShearFit(G=G, s_max=s_max, window=window, G_windows=pairs, window_converged=converged,
+                        A0_slope=Estimate(a0.slope, a0.slope_stderr, a0.r2))
+
+    if options.shear_method in ("paper", "initial_slope"):
+        n_plateau = plateau.size
+        s_err = float(np.std(s[plateau], ddof=1)) / math.sqrt(n_plateau)
+        s_est = Estimate(s_plateau, s_err, plateau_quality, "plateau_rel_rms")
+        window, converged = options.shear_initial_window, None
+        if options.shear_method == "initial_slope":
+            window, converged = _initial_window(initial_line, options)
+        line = initial_line(window)
         if not line.slope > 0.0:
             raise FitError(f"pure shear: non-positive initial slope 2G = {line.slope:.6g} N/m; "
                            "widen shear_initial_window or check the sign convention")
-        n_plateau = plateau.size
-        s_err = float(np.std(s[plateau], ddof=1)) / math.sqrt(n_plateau)
-        return (Estimate(0.5 * line.slope, 0.5 * line.slope_stderr, line.r2),
-                Estimate(s_plateau, s_err, plateau_quality, "plateau_rel_rms"))
+        return finish(Estimate(0.5 * line.slope, 0.5 * line.slope_stderr, line.r2), s_est, window, converged)
 
     int_s = _cumulative_integral(s, g)
 
@@ -262,7 +314,33 @@ def fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, opt
     h = 1e-6 * G
     ds_dG = (plateau_s_max(G + h)[0] - plateau_s_max(G - h)[0]) / (2.0 * h)
     s_err = math.hypot(s_max * s_rel_err, ds_dG * G_err)
-    return Estimate(G, G_err, line_G.r2), Estimate(s_max, s_err, plateau_quality, "plateau_rel_rms")
+    return finish(Estimate(G, G_err, line_G.r2), Estimate(s_max, s_err, plateau_quality, "plateau_rel_rms"),
+                  options.shear_initial_window, None)
+
+
+def _initial_window(initial_line, options: FitOptions) -> tuple[float, bool]:
+    """The largest window w = shear_initial_window / 2^k for which halving it
+    changes the slope 2G by less than G_window_rtol (relative to the halved
+    window's slope).  Windows are halved while they keep min_window_points;
+    if none passes, the one whose halving changed 2G the least (reported as
+    not converged)."""
+    slopes = []
+    window = options.shear_initial_window
+    while (line := initial_line(window)) is not None:
+        slopes.append((window, line.slope))
+        window *= 0.5
+    if not slopes:
+        raise FitError(f"pure shear initial slope: fewer than {options.min_window_points} points "
+                       f"(min_window_points) with gamma - gamma[0] <= {options.shear_initial_window} "
+                       "(shear_initial_window): widen shear_initial_window or record more points")
+    best, best_change = 0, math.inf
+    for k in range(len(slopes) - 1):
+        change = abs(slopes[k][1] - slopes[k + 1][1]) / abs(slopes[k + 1][1])
+        if change < options.G_window_rtol:
+            return slopes[k][0], True
+        if change < best_change:
+            best, best_change = k, change
+    return slopes[best][0], False
 
 
 def fit_anisotropy(gamma: np.ndarray, a_curve: np.ndarray, options: FitOptions):
@@ -340,7 +418,8 @@ def estimate(iso_eps_v, iso_sigma_v, shear_gamma, shear_sv, shear_sd, shear_a, s
              options: FitOptions) -> PointEstimate:
     """Point estimates from mean curves; standard errors from the fit covariances."""
     B = fit_B(iso_eps_v, iso_sigma_v, options)
-    G, s_max = fit_shear(shear_gamma, shear_sv, shear_sd, options)
+    shear = fit_shear(shear_gamma, shear_sv, shear_sd, options)
+    G, s_max = shear.G, shear.s_max
     aniso = fit_anisotropy(shear_gamma, shear_a, options)
     if options.B_source == "tensor":
         if shear_Bc is None:
@@ -360,4 +439,4 @@ def estimate(iso_eps_v, iso_sigma_v, shear_gamma, shear_sv, shear_sd, shear_a, s
         "A0": Estimate(2.0 * B_a * aniso.a0, 2.0 * math.hypot(B_a * aniso.a0_err, aniso.a0 * B_a_err), aniso.r2),
     }
     return PointEstimate(estimates=estimates, a_max=aniso.a_max, a0=aniso.a0, B_anisotropy=B_a,
-                         window=aniso.window)
+                         window=aniso.window, shear=shear)

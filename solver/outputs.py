@@ -7,9 +7,12 @@ and ``reproduce``, which runs the paper's experiment and writes it:
 * ``results.json``: top-level ``parameters`` ({name: {"value", "stderr"}} for
   B, G, s_max, A_max, beta_a, A0 in SI units, see ``parameter_units``), the
   fit with its options and diagnostics, curves (single, mean, std per test),
-  model, prediction errors, failures, config and provenance;
+  model, prediction errors, failures, config and provenance, and
+  ``validation``: per validation path its legs, curves, model (under the
+  path's own control), ``error`` and ``within_band`` (``solver.validation``);
 * ``curves_isotropic.csv``, ``curves_pure_shear.csv``: the strain grid, mean,
   std and single realization of each main curve, and the model beside them;
+* ``validation_<path>.csv``: the same for each validation path;
 * ``realizations.npz``: every realization's curves (for refitting);
 * ``report.html``: the self-contained report (``solver.report``).
 
@@ -21,11 +24,12 @@ import csv
 import io
 import math
 from pathlib import Path
-from typing import Callable, Optional, Union
+from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from .config import PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig, TestConfig
+from .config import (PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig, TestConfig,
+                     ValidationPath)
 from .experiment import ExperimentResult, run_experiment
 from .fit import FitError
 from .jsonio import dumps, write_bytes_atomic, write_text_atomic
@@ -45,8 +49,13 @@ MAIN_CURVES = (
     "F_xx", "F_yy", "coordination", "coordination_nonrattler", "packing_fraction", "kinetic_energy",
 )
 
-#: The paper's experiment sizes (METHOD.md section 7).
-FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100}
+#: Curves of the validation-path CSV files (``validation_<name>.csv``).
+VALIDATION_CURVES = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy", "sigma_v", "sigma_dev",
+                     "A_over_2B", "A_c", "coordination", "packing_fraction")
+
+#: The paper's experiment sizes (METHOD.md section 7); validation paths get
+#: 10 realizations each.
+FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100, "validation_realizations": 10}
 
 #: The ``quick`` experiment: well under two minutes on two cores (measured
 #: 20-30 s end to end on the project's 2-core machine, 2 worker processes).  500 disks, 2 + 8 realizations, each
@@ -59,39 +68,45 @@ QUICK = {
     "shear_realizations": 8,
     "iso_duration": 0.5,
     "shear_duration": 2.5,
+    "validation_realizations": 2,
+    "validation_time_scale": 0.5,
 }
 
 
 def experiment_config(particles: Optional[int] = None, iso_realizations: Optional[int] = None,
                       shear_realizations: Optional[int] = None, quick: bool = False,
-                      seed: int = 0) -> ExperimentConfig:
+                      seed: int = 0, validate: Sequence[str] = (),
+                      validation_realizations: Optional[int] = None) -> ExperimentConfig:
     """The paper's experiment (``kind="identification"``).
 
     Arguments left as None take the paper's values (1000 disks, 10 isotropic
     and 100 pure shear realizations, the default quasi-static tests and fit
-    options), or with ``quick`` those of ``QUICK``.
+    options, 10 realizations per validation path), or with ``quick`` those of
+    ``QUICK`` (validation paths at twice their default rate, as the tests).
+    ``validate`` names built-in validation paths (``solver.paths``).
     """
-    if not quick:
-        return ExperimentConfig(
-            kind="identification", seed=seed,
-            n_particles=FULL["particles"] if particles is None else particles,
-            iso_realizations=FULL["iso_realizations"] if iso_realizations is None else iso_realizations,
-            shear_realizations=FULL["shear_realizations"] if shear_realizations is None else shear_realizations)
-    return ExperimentConfig(
+    sizes = QUICK if quick else FULL
+    fields = dict(
         kind="identification", seed=seed,
-        n_particles=QUICK["particles"] if particles is None else particles,
-        iso_realizations=QUICK["iso_realizations"] if iso_realizations is None else iso_realizations,
-        shear_realizations=QUICK["shear_realizations"] if shear_realizations is None else shear_realizations,
-        isotropic=TestConfig(test="isotropic", duration=QUICK["iso_duration"]),
-        pure_shear=TestConfig(test="pure_shear", duration=QUICK["shear_duration"]),
+        n_particles=sizes["particles"] if particles is None else particles,
+        iso_realizations=sizes["iso_realizations"] if iso_realizations is None else iso_realizations,
+        shear_realizations=sizes["shear_realizations"] if shear_realizations is None else shear_realizations,
+        validation=[ValidationPath(name=name) for name in validate],
+        validation_realizations=(sizes["validation_realizations"] if validation_realizations is None
+                                 else validation_realizations),
     )
+    if quick:
+        fields.update(isotropic=TestConfig(test="isotropic", duration=QUICK["iso_duration"]),
+                      pure_shear=TestConfig(test="pure_shear", duration=QUICK["shear_duration"]),
+                      validation_time_scale=QUICK["validation_time_scale"])
+    return ExperimentConfig(**fields)
 
 
 def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Optional[int] = None,
               shear_realizations: Optional[int] = None, workers: Optional[int] = None,
               dask_address: Optional[str] = None, quick: bool = False,
               progress: Union[bool, Callable[[float], None], None] = True,
-              config: Optional[ExperimentConfig] = None) -> dict:
+              config: Optional[ExperimentConfig] = None, validate: Sequence[str] = ()) -> dict:
     """Run the paper's experiment and write its outputs to ``out_dir``.
 
     Parameters
@@ -111,8 +126,10 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
     progress : bool or callable(fraction)
         True: a tqdm bar on stderr; a callable receives the overall fraction.
     config : ExperimentConfig, optional
-        the whole experiment (overrides the size arguments and ``quick``);
-        its ``kind`` must be "identification".
+        the whole experiment (overrides the size arguments, ``quick`` and
+        ``validate``); its ``kind`` must be "identification".
+    validate : sequence of str
+        built-in validation paths to run (``solver.paths.VALIDATION_NAMES``).
 
     Returns
     -------
@@ -128,7 +145,8 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
         every realization of a test failed.
     """
     if config is None:
-        config = experiment_config(particles, iso_realizations, shear_realizations, quick=quick)
+        config = experiment_config(particles, iso_realizations, shear_realizations, quick=quick,
+                                   validate=validate)
     elif config.kind != "identification":
         raise ValueError(f"reproduce needs an identification experiment, got kind={config.kind!r}")
     out = Path(out_dir)
@@ -172,8 +190,12 @@ def write_outputs(result: ExperimentResult, out_dir) -> dict:
     for name in TEST_NAMES:
         if name in result.curves:
             path = out / f"curves_{name}.csv"
-            _write_csv(path, result, name)
+            _write_csv(path, result.curves[name], (result.model or {}).get(name), MAIN_CURVES)
             files[f"curves_{name}"] = str(path)
+    for name, path_result in result.validation.items():
+        path = out / f"validation_{name}.csv"
+        _write_csv(path, path_result.curves, path_result.model, VALIDATION_CURVES)
+        files[f"validation_{name}"] = str(path)
     path = out / "realizations.npz"
     _write_realizations(path, result)
     files["realizations"] = str(path)
@@ -208,19 +230,19 @@ def _parameters(fit: Optional[dict]) -> Optional[dict]:
             for name in PARAMETER_NAMES}
 
 
-def _write_csv(path: Path, result: ExperimentResult, test: str) -> None:
+def _write_csv(path: Path, ens, model: Optional[dict], curve_names: Sequence[str]) -> None:
     """One header row, then one row per recorded point: strain, time, then
-    ``<curve>_mean``, ``<curve>_std``, ``<curve>_single`` of each main curve,
+    ``<curve>_mean``, ``<curve>_std``, ``<curve>_single`` of each curve,
     then ``model_<name>`` when there is a model (SI units, compression positive;
-    the single realization is ``curves[test]["single_index"]`` of results.json)."""
-    ens = result.curves[test]
+    the single realization is ``single_index`` of the ensemble in results.json)."""
     mean, std, single = ens.mean, ens.std, ens.single
     columns = {ens.strain_name: ens.strain, "time": mean["time"]}
-    for name in MAIN_CURVES:
+    for name in curve_names:
+        if name == ens.strain_name:
+            continue
         columns[f"{name}_mean"] = mean[name]
         columns[f"{name}_std"] = std[name]
         columns[f"{name}_single"] = single[name]
-    model = (result.model or {}).get(test)
     if model is not None:
         for key, values in model.items():
             if key != ens.strain_name:
@@ -240,7 +262,8 @@ def _fmt(x) -> str:
 
 def _write_realizations(path: Path, result: ExperimentResult) -> None:
     arrays = {}
-    for name, ens in result.curves.items():
+    ensembles = {**result.curves, **{name: path.curves for name, path in result.validation.items()}}
+    for name, ens in ensembles.items():
         arrays[f"{name}/indices"] = np.asarray(ens.indices, dtype=np.int64)
         arrays[f"{name}/seeds"] = np.asarray(ens.seeds, dtype=np.uint64)
         for curve, values in ens.realizations.items():

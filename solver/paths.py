@@ -30,7 +30,7 @@ sum of sqrt(d eps_v^2 + d gamma^2), which increases along any path.
 """
 from __future__ import annotations
 
-__all__ = ["BUILTIN_PATHS", "VALIDATION_NAMES", "path_legs", "path_abscissa"]
+__all__ = ["BUILTIN_PATHS", "VALIDATION_NAMES", "path_legs", "path_abscissa", "parse_validation_names"]
 
 #: name -> (default amplitude a, default secondary amplitude b or None,
 #: default duration [s], abscissa, one-line description)
@@ -102,3 +102,19 @@ def path_abscissa(name: str, legs) -> str:
         else:
             kinds.add("path_strain")
     return kinds.pop() if len(kinds) == 1 else "path_strain"
+
+
+def parse_validation_names(text: str) -> tuple[str, ...]:
+    """``"all"`` or comma-separated built-in path names (the CLI's
+    ``--validate``) as a tuple; an unknown name raises ConfigError naming the
+    allowed ones."""
+    from .errors import ConfigError
+
+    names = [part.strip() for part in text.split(",") if part.strip()]
+    if names == ["all"]:
+        return VALIDATION_NAMES
+    unknown = [name for name in names if name not in BUILTIN_PATHS]
+    if unknown or not names:
+        raise ConfigError(f"--validate: unknown path(s) {unknown or [text]}; allowed: all, or a comma-separated "
+                          f"list of {', '.join(VALIDATION_NAMES)}")
+    return tuple(dict.fromkeys(names))

@@ -11,7 +11,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import __version__
-from .config import Material, PrepareConfig, TestConfig
+from .config import Material, PrepareConfig, TestConfig, default_box_mass
 from .errors import Cancelled, SimulationError
 from .kernels import BoxControl, Kernel, contact_sums
 from .simulation import Simulation
@@ -145,18 +145,6 @@ def prepare(config: PrepareConfig = PrepareConfig(),
         "diagnostics": diag,
     }
     return Packing(state, m, config.numerics, provenance)
-
-
-def default_box_mass(total_particle_mass: float) -> float:
-    """Default box mass m_L [kg]: 1e-3 of the total particle mass.
-
-    The paper gives none.  With gamma_L = 10 N s/m the box then moves in the
-    overdamped regime (gamma_L^2 > 4 m_L K_box with K_box ~ 2B ~ 1e4 N/m), so
-    it settles at p0 without oscillating and without ramming the jammed
-    packing; a heavy box (of the order of the particle mass) overshoots into
-    overlaps of tens of percent.
-    """
-    return 1e-3 * total_particle_mass
 
 
 def run_test(packing: Packing, test: TestConfig = TestConfig(),

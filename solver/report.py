@@ -14,7 +14,10 @@ Figures (compression positive, METHOD.md section 5):
    (isotropic) and sigma_dev0 + 2G gamma (pure shear);
 4. A/(2B) against gamma with the eq. 21 fit;
 5. the identified model integrated along the simulated strain paths, over the
-   simulated stresses (the paper's final figure).
+   simulated stresses (the paper's final figure);
+6. the diagnosis of the pure-shear sigma_v prediction, and one figure per
+   validation path with the error table of all curve sets
+   (``solver.report_validation``).
 
 Each simulated curve is drawn as one realization, the mean and the band
 mean +/- one standard deviation.
@@ -28,6 +31,8 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+
+from .report_validation import diagnosis_figure, diagnosis_text, error_table, validation_figures
 
 __all__ = ["render_report", "write_report"]
 
@@ -96,7 +101,8 @@ def _zoom_figure(go, make_subplots, curves: dict, fit: Optional[dict], fit_optio
         span = x[-1] - x0
         window = span * 0.2
         if test == "pure_shear":
-            window = min(span, max(3.0 * float(fit_options.get("shear_initial_window", 0.005)), 0.1 * span))
+            used = ((fit or {}).get("diagnostics") or {}).get("G_window") or fit_options.get("shear_initial_window", 0.005)
+            window = min(span, max(5.0 * float(used), 0.02 * span))
         keep = (x - x0) <= window
         mean, std, single = (v[keep] for v in _curve(c, curve))
         for trace in _band_traces(go, x[keep], mean, std, single, curve, show_legend=True):
@@ -107,19 +113,40 @@ def _zoom_figure(go, make_subplots, curves: dict, fit: Optional[dict], fit_optio
             fig.add_trace(go.Scatter(x=xs, y=mean[0] + slope * (xs - x0), mode="lines",
                                      line={"color": _COLORS["model"], "dash": "dash"},
                                      name=f"initial slope 2{modulus} = {slope:.4g} N/m"), row=1, col=col)
+            if modulus == "G":
+                # the secants of the chosen window and of 2x and 4x it: the curvature in plain sight
+                for k, (w, two_G) in enumerate(fit.get("diagnostics", {}).get("G_windows") or []):
+                    if w is None or two_G is None:
+                        continue
+                    xs = np.array([x0, x0 + w])
+                    fig.add_trace(go.Scatter(x=xs, y=mean[0] + two_G * (xs - x0), mode="lines+markers",
+                                             line={"color": "#777", "width": 1, "dash": ("solid", "dot", "dash")[k % 3]},
+                                             name=f"2G over γ ≤ {w:.3g}: {two_G:.4g} N/m"), row=1, col=col)
         fig.update_xaxes(title_text=_LABELS[c["strain_name"]], row=1, col=col)
         fig.update_yaxes(title_text="stress [N/m]", row=1, col=col)
     fig.update_layout(title="Small strains and the initial slopes", height=430)
     return fig
 
 
-def _anisotropy_figure(go, shear: dict, model: Optional[dict]):
+def _anisotropy_figure(go, shear: dict, model: Optional[dict], fit: Optional[dict]):
     x = _arr(shear["strain"])
     fig = go.Figure(_band_traces(go, x, *_curve(shear, "A_over_2B"), "A_over_2B"))
     if model is not None and model.get("pure_shear") and "A_over_2B_fit" in model["pure_shear"]:
         fig.add_trace(go.Scatter(x=x, y=_arr(model["pure_shear"]["A_over_2B_fit"]), mode="lines",
                                  line={"color": _COLORS["model"], "dash": "dash", "width": 2},
                                  name="eq. 21 fit"))
+    diag = (fit or {}).get("diagnostics") or {}
+    beta = ((fit or {}).get("parameters") or {}).get("beta_a", {}).get("value")
+    if diag.get("a_max") is not None and beta is not None:
+        a_max, a0 = diag["a_max"], diag.get("a0") or 0.0
+        g = x - x[0]
+        # the paper's construction: the initial slope beta_a (A_max - A0)/(2B) and the saturation level
+        reach = g <= (1.0 / beta if beta > 0 else 0.0)   # where the line meets the saturation level
+        fig.add_trace(go.Scatter(x=x[reach], y=a0 + beta * (a_max - a0) * g[reach], mode="lines",
+                                 line={"color": "#555", "dash": "dot"},
+                                 name=f"initial slope β_a A_max/(2B) = {beta * (a_max - a0):.4g}"))
+        fig.add_trace(go.Scatter(x=[x[0], x[-1]], y=[a_max, a_max], mode="lines", line={"color": "#555", "dash": "dash"},
+                                 name=f"saturation A_max/(2B) = {a_max:.4g}"))
     fig.update_layout(title="Anisotropy A/(2B) = (C1111 − C2222)/(C1111 + C2222 + 2 C1122) in pure shear",
                       xaxis_title="γ", yaxis_title="A/(2B) [-]", height=430)
     return fig
@@ -170,25 +197,20 @@ def _parameter_table(results: dict) -> str:
     note = (f"Standard errors: {html.escape(str(diag.get('uncertainty')))} "
             f"({diag.get('n_realizations_isotropic')} isotropic, {diag.get('n_realizations_shear')} pure shear "
             f"realizations; {diag.get('bootstrap_failures', 0)} bootstrap resamples could not be fitted).")
+    if diag.get("G_windows"):
+        windows = ", ".join(f"{_fmt(two_G, 4)} N/m (γ ≤ {_fmt(w, 3)})" for w, two_G in diag["G_windows"])
+        converged = {True: "halving it changes 2G by less than the tolerance",
+                     False: "no window met the halving tolerance: the least-changing one is used",
+                     None: "fixed window"}[diag.get("G_window_converged")]
+        note += (f" 2G, the initial slope of σ_dev against γ, over the window used and 2x, 4x it: {windows} "
+                 f"({converged}).")
+    if diag.get("A0_slope") is not None:
+        note += (f" A0 two ways: the prepared state's tensor value {_fmt(fit['parameters']['A0']['value'], 4)} N/m "
+                 f"(used), and the initial slope of σ_v against γ in pure shear {_fmt(diag['A0_slope'], 4)} ± "
+                 f"{_fmt(diag.get('A0_slope_stderr'), 2)} N/m (the paper's reading).")
     return ("<table><thead><tr><th>parameter</th><th>value</th><th>std. error</th><th>unit</th>"
             "<th>fit quality</th><th>meaning</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>"
             f"<p class='note'>{note}</p>")
-
-
-def _error_table(results: dict) -> str:
-    errors = results.get("prediction_error")
-    if not errors:
-        return ""
-    rows = []
-    for test, err in errors.items():
-        if "message" in err:
-            rows.append(f"<tr><td>{html.escape(test)}</td><td colspan='3'>{html.escape(err['message'])}</td></tr>")
-        else:
-            rows.append(f"<tr><td>{html.escape(test)}</td><td>{_fmt(err.get('sigma_v'), 3)}</td>"
-                        f"<td>{_fmt(err.get('sigma_dev'), 3)}</td><td>{_fmt(err.get('stress_scale'), 4)}</td></tr>")
-    return ("<h2>Model prediction error</h2><p>RMS of model − simulated mean over the path, relative to the "
-            "stress scale (mean simulated σ_v).</p><table><thead><tr><th>test</th><th>σ_v</th><th>σ_dev</th>"
-            "<th>stress scale [N/m]</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>")
 
 
 def _failure_table(results: dict) -> str:
@@ -245,16 +267,20 @@ def render_report(results: dict) -> str:
     if curves.get("isotropic") or curves.get("pure_shear"):
         figures.append(("Initial slopes", _zoom_figure(go, make_subplots, curves, fit, fit_options)))
     if curves.get("pure_shear"):
-        figures.append(("Anisotropy", _anisotropy_figure(go, curves["pure_shear"], model)))
+        figures.append(("Anisotropy", _anisotropy_figure(go, curves["pure_shear"], model, fit)))
     if model:
         figures.append(("Model vs simulation", _model_figure(go, make_subplots, curves, model)))
+        diagnosis = diagnosis_figure(go, results)
+        if diagnosis is not None:
+            figures.append(("Diagnosis: σ_v in pure shear", diagnosis, diagnosis_text(results)))
+    figures.extend(validation_figures(go, make_subplots, results, _band_traces))
 
     blocks = []
-    for k, (heading, fig) in enumerate(figures):
+    for k, (heading, fig, *note) in enumerate(figures):
         fig.update_layout(template="plotly_white", margin={"t": 70, "l": 60, "r": 20, "b": 50})
         div = fig.to_html(full_html=False, include_plotlyjs=False, div_id=f"figure-{k}",
                           config={"displaylogo": False, "responsive": True})
-        blocks.append(f"<h2>{html.escape(heading)}</h2>{div}")
+        blocks.append(f"<h2>{html.escape(heading)}</h2>{div}" + (f"<div class='note'>{note[0]}</div>" if note else ""))
 
     config = results.get("config") or {}
     provenance = results.get("provenance") or {}
@@ -273,7 +299,7 @@ def render_report(results: dict) -> str:
         "<p>2D periodic biaxial box, frictionless disks; compression positive; stresses and moduli in N/m. "
         "Curves: one realization (dotted), the ensemble mean (solid) and mean ± one standard deviation "
         "(band).</p>",
-        "<h2>Identified parameters</h2>", _parameter_table(results), _error_table(results),
+        "<h2>Identified parameters</h2>", _parameter_table(results), error_table(results),
         *blocks,
         "<h2>Realizations</h2>", _failure_table(results),
         "<h2>Run</h2>", f"<pre>{html.escape(json.dumps(summary, indent=1))}</pre>",

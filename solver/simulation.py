@@ -25,7 +25,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .config import StrainLeg, TestConfig, leg_steps
+from .config import StrainLeg, TestConfig, default_box_mass, leg_steps
 from .errors import Cancelled, PackingFileError
 from .kernels import BoxControl, Kernel
 from .measure import CURVE_NAMES, measure_with_snapshot
@@ -113,7 +113,10 @@ class Simulation:
                 control.strain(axis, self.L0[axis], self.leg_eps0[axis], deps, start * self.dt,
                                duration, leg.profile)
             elif target is not None:
-                control.stress(axis, target, self.test.box_mass, self.test.gamma_L)
+                box_mass = self.test.box_mass
+                if box_mass is None:
+                    box_mass = default_box_mass(float(self.state.mass.sum()))
+                control.stress(axis, target, box_mass, self.test.gamma_L)
             else:
                 control.fixed(axis)
         return control

@@ -130,7 +130,7 @@ def test_report_is_self_contained(reproduced):
 
     plotlyjs = get_plotlyjs()
     assert plotlyjs[:500] in page and plotlyjs[-500:] in page  # inlined whole
-    assert page.count("Plotly.newPlot") == 5  # iso, shear, zoom, anisotropy, model
+    assert page.count("Plotly.newPlot") == 6  # iso, shear, zoom, anisotropy, model, sigma_v diagnosis
     assert not re.search(r"<script[^>]*\bsrc\s*=", page, re.I)
     assert not re.search(r"<link[^>]*\bhref\s*=\s*[\"']?https?:", page, re.I)
     for text in ("Identified parameters", "s_max", "beta_a", "initial slope 2B", "initial slope 2G",

@@ -70,7 +70,7 @@ def relative_errors(result, p):
 def test_recovers_model_parameters_from_noise_free_model_curves(grid, A0, a0_mode):
     p = true_params(A0=A0)
     iso, shear = datasets(p, grid=grid)
-    result = identify(iso, shear, FitOptions(a0_mode=a0_mode))
+    result = identify(iso, shear, FitOptions(a0_mode=a0_mode, shear_method="model"))
     errors = relative_errors(result, p)
     assert max(errors.values()) < 1e-6, errors
     assert result.uncertainty == "covariance"
@@ -94,7 +94,7 @@ def test_model_method_is_independent_of_the_initial_window_and_paper_method_is_f
     G_paper, G_model = [], []
     for window in (0.004, 0.002, 0.001):
         G_paper.append(identify(iso, shear, FitOptions(shear_method="paper", shear_initial_window=window)).G.value)
-        G_model.append(identify(iso, shear, FitOptions(shear_initial_window=window)).G.value)
+        G_model.append(identify(iso, shear, FitOptions(shear_method="model", shear_initial_window=window)).G.value)
     np.testing.assert_allclose(G_model, p.G, rtol=1e-6)
     bias = p.G - np.asarray(G_paper)
     assert np.all(bias > 0.0)  # curvature of sigma_dev (S decreasing) always flattens the secant
@@ -106,9 +106,32 @@ def test_plateau_ratio_of_the_paper_is_lowered_by_the_anisotropy_and_the_model_m
     p = true_params(A_max=400.0, A0=0.0)
     iso, shear = datasets(p, gamma_max=0.3, m_shear=601)
     paper = identify(iso, shear, FitOptions(shear_method="paper"))
-    model = identify(iso, shear)
+    model = identify(iso, shear, FitOptions(shear_method="model"))
     assert paper.s_max.value == pytest.approx(p.s_max / (1.0 + p.A_max * p.s_max / (2.0 * p.G)), rel=1e-5)
     assert model.s_max.value == pytest.approx(p.s_max, rel=1e-6)
+
+
+def test_initial_slope_window_is_halved_until_2G_settles_and_reports_wider_windows():
+    """The default (paper) G: a straight line over the largest window whose
+    halving changes 2G by < 2 %.  On model curves its secant bias is then
+    about twice that change at most, the 2x and 4x windows show the
+    curvature (smaller 2G), and A0_slope reads A at the start of the shear
+    within the secant bias of A's growth, (A_max - A0) beta_a w / 2."""
+    p = true_params(A0=30.0)
+    iso, shear = datasets(p, m_shear=3001, grid="uniform")
+    result = identify(iso, shear)
+    assert result.options.shear_method == "initial_slope" and result.G_window_converged
+    windows = result.G_windows
+    assert [w for w, _ in windows] == pytest.approx([result.G_window * f for f in (1, 2, 4)])
+    assert windows[0][1] > windows[1][1] > windows[2][1]        # S < 1 flattens wider secants
+    assert windows[0][1] == pytest.approx(2 * result.G.value)
+    half = identify(iso, shear, FitOptions(shear_method="paper", shear_initial_window=result.G_window / 2))
+    assert abs(2 * half.G.value - windows[0][1]) < 0.02 * 2 * half.G.value
+    assert abs(result.G.value - p.G) < 2 * 0.02 * p.G
+    assert result.G.value < p.G
+    bias_bound = (p.A_max - p.A0) * p.beta_a * result.G_window / 2
+    assert abs(result.A0_slope - p.A0) <= bias_bound
+    assert result.A0.value == pytest.approx(p.A0, rel=1e-6)     # the tensor value of the prepared state
 
 
 def test_tensor_bulk_modulus_converts_the_anisotropy_ratio():
@@ -147,7 +170,7 @@ def coverage_study(R_iso, R_shear, seeds, n_bootstrap=30):
     z = []
     for seed in seeds:
         iso, shear = noisy_ensemble(p, np.random.default_rng(seed), R_iso, R_shear)
-        result = identify(iso, shear, FitOptions(n_bootstrap=n_bootstrap, seed=seed))
+        result = identify(iso, shear, FitOptions(n_bootstrap=n_bootstrap, seed=seed, shear_method="model"))
         z.append([(getattr(result, name).value - truth[i]) / getattr(result, name).stderr
                   for i, name in enumerate(NAMES)])
     return result, np.array(z)
@@ -292,7 +315,7 @@ def test_result_serialises_and_round_trips_to_model_parameters():
 def test_prediction_reproduces_the_simulated_path_and_detects_a_wrong_model():
     p = true_params(A0=10.0)
     iso, shear = datasets(p)
-    result = identify(iso, shear)
+    result = identify(iso, shear, FitOptions(shear_method="model"))
     gamma = shear.gamma
     sim_v, sim_dev = shear.sigma_v.mean(axis=0), shear.sigma_dev.mean(axis=0)
     pred = predict(result, gamma, np.zeros_like(gamma), sim_v[0], sim_dev[0], substeps=16)

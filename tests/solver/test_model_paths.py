@@ -1,6 +1,5 @@
 """The model on validation paths: mixed control and reversals, against closed
 forms and against the strain-driven integration (METHOD.md section 6)."""
-import math
 
 import numpy as np
 import pytest

@@ -1,0 +1,145 @@
+"""Validation paths on the DEM: the built-in paths run as ensembles on the
+identification's packings, in miniature, and their outputs; the physics each
+path must show (reversal changes the sign of sigma_dev, the drained biaxial
+test holds sigma_xx at p0)."""
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from solver.config import ExperimentConfig, FitOptions, StrainLeg, TestConfig, ValidationPath
+from solver.errors import ConfigError
+from solver.outputs import reproduce
+from solver.paths import VALIDATION_NAMES, parse_validation_names
+from solver.protocols import run_test
+from solver.validation import control_arrays
+
+
+def miniature(**overrides) -> ExperimentConfig:
+    """The test_experiment miniature plus all five validation paths at ten
+    times their default rate (tiny and fast; not quasi-static)."""
+    fields = dict(
+        n_particles=150, iso_realizations=2, shear_realizations=2, seed=0,
+        isotropic=TestConfig(test="isotropic", duration=0.3, n_records=60),
+        pure_shear=TestConfig(test="pure_shear", duration=1.0, n_records=100),
+        fit=FitOptions(shear_method="paper", shear_initial_window=0.01, plateau_tolerance=5.0,
+                       anisotropy_min_saturation=0.5, n_bootstrap=20),
+        validation=[ValidationPath(name=name, n_records=80) for name in VALIDATION_NAMES],
+        validation_realizations=2, validation_time_scale=0.1,
+    )
+    fields.update(overrides)
+    return ExperimentConfig(**fields)
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validation")
+    return out, reproduce(out, workers=2, progress=False, config=miniature())
+
+
+def test_every_path_has_curves_model_error_and_band_in_results_json(reproduced):
+    out, _ = reproduced
+    data = json.loads((out / "results.json").read_text())
+    assert list(data["validation"]) == list(VALIDATION_NAMES)
+    for name, path in data["validation"].items():
+        assert path["model_error"] is None, (name, path["model_error"])
+        curves, model = path["curves"], path["model"]
+        assert curves["n_ok"] == 2 and len(curves["strain"]) == len(model["sigma_v"]) == 81
+        assert set(path["error"]) >= {"sigma_v", "sigma_dev", "stress_scale"}
+        assert all(0.0 <= v <= 1.0 for v in path["within_band"].values())
+        # the model starts from the simulated mean state
+        assert model["sigma_v"][0] == pytest.approx(curves["mean"]["sigma_v"][0], rel=1e-12)
+    assert "eps_v" in data["validation"]["biaxial"]["error"]
+    assert data["validation"]["biaxial"]["curves"]["strain_name"] == "eps_yy"
+    assert data["validation"]["iso_after_shear"]["curves"]["strain_name"] == "path_strain"
+    for name in ("isotropic", "pure_shear"):
+        assert set(data["prediction_error"][name]["within_band"]) == {"sigma_v", "sigma_dev"}
+
+
+def test_validation_csv_and_report_sections(reproduced):
+    out, returned = reproduced
+    for name in VALIDATION_NAMES:
+        with open(out / f"validation_{name}.csv") as fh:
+            rows = list(csv.reader(fh))
+        header = rows[0]
+        assert header[:2] == [returned["validation"][name]["curves"]["strain_name"], "time"]
+        assert "sigma_dev_mean" in header and "sigma_dev_std" in header and "model_sigma_dev" in header
+        assert len(rows) == 82
+    report = (out / "report.html").read_text()
+    for name in VALIDATION_NAMES:
+        assert f"Validation path {name}" in report and f"{name} (validation)" in report
+    assert "Diagnosis: σ_v in pure shear" in report
+    # the anisotropy figure's construction lines (trace names in plotly's escaped JSON)
+    assert "saturation A_max\\u002f(2B)" in report and "initial slope \\u03b2_a A_max\\u002f(2B)" in report
+
+
+def test_reversal_changes_the_sign_of_sigma_dev_in_dem_and_model(reproduced):
+    _, returned = reproduced
+    path = returned["validation"]["shear_reversal"]
+    gamma = np.array(path["curves"]["strain"])
+    sd = np.array(path["curves"]["mean"]["sigma_dev"])
+    model_sd = np.array(path["model"]["sigma_dev"])
+    turn = int(np.argmax(gamma))
+    # records are evenly spaced in time: the turning point lies between two of them
+    assert gamma[turn] == pytest.approx(0.05, rel=0.01) and gamma[-1] == pytest.approx(-0.05, rel=1e-9)
+    assert sd[turn] > 0.02 * 100 and sd[-1] < -0.02 * 100
+    assert model_sd[turn] > 0 and model_sd[-1] < 0
+
+
+def test_cyclic_path_visits_both_amplitudes_three_times(reproduced):
+    _, returned = reproduced
+    gamma = np.array(returned["validation"]["cyclic_shear"]["curves"]["strain"])
+    assert gamma.max() == pytest.approx(0.02, rel=0.01) and gamma.min() == pytest.approx(-0.02, rel=0.01)
+    turns = np.flatnonzero(np.diff(np.sign(np.diff(gamma))) != 0)
+    assert len(turns) == 7  # +a, then -a, +a three times, and back to 0
+
+
+def test_drained_biaxial_holds_sigma_xx_at_p0(small_packing):
+    """The default box of a stress-controlled axis (1e-3 of the particle
+    mass, gamma_L = 10 N s/m, as in the preparation) holds sigma_xx within
+    3 % of p0 at every record of the default biaxial path (200 disks:
+    measured 0.7 %; 1000 disks: 0.9 %), while y is compressed by 5 % and
+    loads (200 disks slip: sigma_yy jumps, so its mean over the second half
+    is checked, not its last value)."""
+    leg = ValidationPath(name="biaxial").resolved_legs(p0=100.0)
+    assert leg == [StrainLeg(d_eps_yy=0.05, sigma_xx=100.0, duration=2.5)]
+    curves = run_test(small_packing.copy(), TestConfig(legs=leg, n_records=100))
+    assert np.max(np.abs(curves["sigma_xx"] - 100.0)) < 3.0
+    assert curves["eps_yy"][-1] == pytest.approx(0.05, rel=1e-9)
+    assert np.mean(curves["sigma_yy"][50:]) > 105.0
+
+
+def test_control_arrays_free_the_stress_controlled_axis():
+    legs = [StrainLeg(d_eps_xx=0.01, d_eps_yy=-0.01, duration=1.0),
+            StrainLeg(d_eps_yy=0.02, sigma_xx=120.0, duration=1.0)]
+    dt = 0.01
+    time = np.linspace(0.0, 2.0, 21)
+    eps = np.linspace(0, 0.02, 21)
+    exx, eyy, txx, tyy = control_arrays(legs, time, dt, eps, -eps)
+    first = time <= 1.0 + 1e-12  # a point at the end of leg 0 belongs to it
+    assert np.all(np.isfinite(exx[first])) and np.all(np.isnan(exx[~first]))
+    assert np.all(txx[~first] == 120.0) and np.all(np.isnan(txx[first]))
+    assert np.all(np.isfinite(eyy)) and np.all(np.isnan(tyy))
+
+
+def test_path_names_and_custom_paths_are_validated():
+    assert parse_validation_names("all") == VALIDATION_NAMES
+    assert parse_validation_names("biaxial, shear_reversal,biaxial") == ("biaxial", "shear_reversal")
+    with pytest.raises(ConfigError, match="allowed: all, or a comma-separated list of shear_reversal"):
+        parse_validation_names("biaxal")
+    with pytest.raises(ValueError, match="not built in"):
+        ValidationPath(name="my_path")
+    with pytest.raises(ValueError, match="is a built-in path"):
+        ValidationPath(name="biaxial", legs=[StrainLeg(d_eps_yy=0.01, duration=1.0)])
+    custom = ValidationPath(name="my_path", legs=[StrainLeg(d_eps_xx=0.01, d_eps_yy=-0.01, duration=1.0),
+                                                  StrainLeg(d_eps_xx=-0.01, d_eps_yy=0.01, duration=1.0)])
+    assert custom.abscissa == "gamma"
+    with pytest.raises(ValueError, match="unique"):
+        miniature(validation=[ValidationPath(name="biaxial"), ValidationPath(name="biaxial")])
+    with pytest.raises(ValueError, match="kind='identification'"):
+        miniature(kind="pure_shear")
+    config = miniature(validation=[custom])
+    assert config.tests[-1] == "my_path" and config.test_config("my_path").legs == custom.legs

@@ -106,7 +106,7 @@ def default_box_mass(total_particle_mass: float) -> float:
 class Numerics(_Frozen):
     """Integration and neighbour-search settings."""
 
-    dt: Optional[float] = Field(None, gt=0, description="time step [s]; default t_c/dt_divisor (eq. 6). Must be <= t_c/10")
+    dt: Optional[float] = Field(None, ge=1e-12, description="time step [s]; default t_c/dt_divisor (eq. 6). Must be <= t_c/10")
     dt_divisor: float = Field(50.0, ge=10.0, le=1e6, description="t_c/dt when dt is not given (eq. 6: 50)")
     skin: float = Field(0.2, gt=0, le=2.0, description="Verlet-list skin as a fraction of the mean diameter (LAMMPS-style, 0.2)")
     max_overlap: float = Field(0.3, gt=0, le=1.0, description="blow-up threshold: largest overlap / mean radius of the pair, 2 delta/(r_i + r_j)")

@@ -13,23 +13,11 @@ from pathlib import Path
 
 from . import __version__
 from .config import Material, Numerics, PrepareConfig
+from .paths import VALIDATION_NAMES
+from .jsonio import write_json_atomic
 from .progress import ProgressBar
 
 __all__ = ["main"]
-
-
-def _to_jsonable(obj):
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {k: _to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 def _cmd_prepare(args) -> int:
@@ -82,8 +70,8 @@ def _cmd_run(args) -> int:
         files = write_vtk(snapshots, args.vtk, time_key="gamma" if args.test == "pure_shear" else "eps_v")
         print(f"wrote {len(files['particles'])} VTK snapshots and {files['pvd'][0]} to {args.vtk}")
     out = {
-        "curves": _to_jsonable(curves),
-        "snapshots": _to_jsonable(snapshots),
+        "curves": curves,
+        "snapshots": snapshots,
         "parameters": {
             "test": test.model_dump(mode="json"),
             "material": packing.material.model_dump(mode="json"),
@@ -92,13 +80,11 @@ def _cmd_run(args) -> int:
         "provenance": {
             "biaxdem_version": __version__,
             "packing_file": str(args.packing),
-            "packing": _to_jsonable(packing.provenance),
+            "packing": packing.provenance,
             "wall_seconds": wall,
         },
     }
-    tmp = Path(str(args.out) + ".tmp")
-    tmp.write_text(json.dumps(out))
-    tmp.replace(args.out)
+    write_json_atomic(args.out, out)
     c = curves
     print(f"wrote {args.out}: {len(c['time'])} records; final eps_v={c['eps_v'][-1]:.5g} "
           f"gamma={c['gamma'][-1]:.5g} sigma_v={c['sigma_v'][-1]:.5g} N/m "
@@ -126,16 +112,24 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .experiment import reproduce
+    from .outputs import reproduce
+    from .paths import parse_validation_names
 
-    from .config import validate
+    from .config import validate as validate_model
 
+    validate = parse_validation_names(args.validate) if args.validate else ()
     friction = _fields(args, Material)
-    material = validate(Material, **friction) if friction else None
-    reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
-              shear_realizations=args.shear_realizations, workers=args.workers,
-              dask_address=args.dask, quick=args.quick, progress=True, material=material,
-              prepare_mu=args.prepare_mu)
+    material = validate_model(Material, **friction) if friction else None
+    results = reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
+                        shear_realizations=args.shear_realizations, workers=args.workers,
+                        dask_address=args.dask, quick=args.quick, progress=True, validate=validate,
+                        material=material, prepare_mu=args.prepare_mu)
+    for name, path in (results.get("validation") or {}).items():
+        err, band = path.get("error") or {}, path.get("within_band") or {}
+        print(f"{name}: rms error sigma_v {err.get('sigma_v', float('nan')):.3g}, sigma_dev "
+              f"{err.get('sigma_dev', float('nan')):.3g} of the stress scale; inside the band "
+              f"{band.get('sigma_v', float('nan')):.0%} / {band.get('sigma_dev', float('nan')):.0%}")
+    print(f"wrote {results['files']['results']} and {results['files']['report']}")
     return 0
 
 
@@ -203,6 +197,8 @@ def _parser() -> argparse.ArgumentParser:
     px.add_argument("--workers", type=int, default=None)
     px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
+    px.add_argument("--validate", default=None, metavar="NAMES",
+                    help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
     _model_options(px, Material, FRICTION_OPTIONS)
     px.add_argument("--prepare-mu", dest="prepare_mu", type=float, default=None,
                     help="friction coefficient of the preparation only (default: --mu; 0 prepares "

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import httpx
+from fastapi.testclient import TestClient
 
 from service.settings import Settings
 
@@ -45,6 +46,14 @@ def service_settings(data_dir, **changes) -> Settings:
                   cancel_grace_seconds=2.0)
     fields.update(changes)
     return Settings(**fields)
+
+
+def local_client(app, **kwargs) -> TestClient:
+    """A TestClient that looks like this machine's browser or curl: a loopback
+    client address and Host (the service refuses tokenless writes from other
+    machines and, on a loopback bind, Hosts that are not loopback names)."""
+    kwargs = {"base_url": "http://127.0.0.1:8000", "client": ("127.0.0.1", 50000), **kwargs}
+    return TestClient(app, **kwargs)
 
 
 def wait_for(client, run_id: str, statuses=("succeeded", "failed", "cancelled"), timeout: float = 60.0,
@@ -131,3 +140,15 @@ class ServerProcess:
                 self.kill()
 
 
+
+
+def run_child_without_disk(*args, **kwargs):
+    """``service.worker.run_child`` in a process that cannot write a byte to a
+    file (RLIMIT_FSIZE 1: writes fail with EFBIG, as on a full disk; Python
+    ignores SIGXFSZ)."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_FSIZE, (1, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+    from service.worker import run_child
+
+    run_child(*args, **kwargs)

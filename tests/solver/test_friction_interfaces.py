@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from solver.config import Material, PrepareConfig, TestConfig
-from solver.ensemble import ExperimentConfig, make_tasks
+from solver.config import ExperimentConfig
+from solver.ensemble import make_tasks
 from solver.measure import CURVE_NAMES
 from solver.protocols import prepare, run_test
 from solver.simulation import Simulation

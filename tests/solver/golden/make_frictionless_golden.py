@@ -5,10 +5,13 @@ with the pre-friction kernel built in place::
 
     python tests/solver/golden/make_frictionless_golden.py
 
+or from a plain copy of that tree (``git archive main | tar -x -C DIR``, built
+in DIR) with ``PYTHONPATH=DIR`` and ``GOLDEN_SOURCE`` naming the commit.
 Never regenerate it from a tree with friction: that would make the test
 compare the code with itself.
 """
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +43,6 @@ def curves():
 if __name__ == "__main__":
     data = curves()
     meta = {"prepare": PREPARE, "tests": {k: v.model_dump(mode="json") for k, v in TESTS.items()},
-            "curve_names": list(CURVE_NAMES)}
+            "curve_names": list(CURVE_NAMES), "source": os.environ.get("GOLDEN_SOURCE", "")}
     np.savez(HERE / "frictionless_curves.npz", meta=np.array(json.dumps(meta)), **data)
     print("wrote", HERE / "frictionless_curves.npz", len(data), "arrays")

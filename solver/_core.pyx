@@ -26,7 +26,7 @@ Conventions (METHOD.md sections 1-5)
   over by (min id, max id) at every rebuild (``build_list``).  See
   ``tangential_force`` for the Cundall-Strack law.
 """
-from libc.math cimport sqrt, cos, sin, exp, floor, isfinite, M_PI
+from libc.math cimport sqrt, cos, sin, exp, floor, isfinite, fabs, M_PI
 
 # The kernel contract, defined here once.  ``cpdef enum`` makes every name a
 # module-level int as well, which ``solver.state``, ``solver.kernels``,
@@ -143,6 +143,7 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                     int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
                     int[::1] pair_start, double[::1] box, double skin, double r_max,
                     long long[::1] count, double[::1] omega, double[::1] alpha,
+                    double[::1] inv_inertia,
                     double[::1] pair_xi, signed char[::1] pair_slip, int friction,
                     int[::1] stash_start, long long[::1] stash_other, double[::1] stash_xi,
                     signed char[::1] stash_slip) noexcept nogil:
@@ -227,6 +228,7 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     _permute1(invm, scratch, order)
     _permute1(omega, scratch, order)
     _permute1(alpha, scratch, order)
+    _permute1(inv_inertia, scratch, order)
     for i in range(n):
         iscratch[order[i]] = ids[i]
     for i in range(n):
@@ -450,27 +452,29 @@ cdef int contact_forces(const double* pos, const double* vel, double* force,
     return status
 
 
-cdef inline double tangential_force(double xi, double vt, double fn, double k_t,
-                                    double gamma_t, double mu, double dt, int update,
+cdef inline double tangential_force(double xi, double vt, double fn, double k_t, double inv_k_t,
+                                    double gamma_t, double mu, double dt,
                                     double* xi_new, int* sliding) noexcept nogil:
     """Cundall-Strack tangential force of a contact in 2D, on particle i along t.
 
     The spring is a scalar along the tangent t = (-n_y, n_x):
-    xi' = xi + v_t dt (if ``update``: v_t at the half step, the midpoint rule
-    of velocity Verlet), trial force f_t = -k_t xi' - gamma_t v_t, Coulomb
-    limit mu max(f_n, 0) (an attractive contact, possible only through the
-    dashpot, carries no friction).  Beyond the limit the contact slides:
-    f_t = +-mu f_n and the spring is reset so that spring plus dashpot carry
-    exactly that force, xi' = -(f_t + gamma_t v_t)/k_t (Luding's and LAMMPS'
-    linear_history convention; with gamma_t = 0 the spring alone carries the
-    Coulomb force).  Writes xi' and the sliding flag; returns f_t [N].
+    xi' = xi + v_t dt (v_t at the half step: the midpoint rule of velocity
+    Verlet; dt = 0 evaluates the force without advancing the spring), trial
+    force f_t = -k_t xi' - gamma_t v_t, Coulomb limit mu max(f_n, 0) (an
+    attractive contact, possible only through the dashpot, carries no
+    friction).  Beyond the limit the contact slides: f_t = +-mu f_n and the
+    spring is reset so that spring plus dashpot carry exactly that force,
+    xi' = -(f_t + gamma_t v_t)/k_t (Luding's and LAMMPS' linear_history
+    convention; with gamma_t = 0 the spring alone carries the Coulomb
+    force).  Writes xi' and the sliding flag; returns f_t [N].  (A
+    branch-free blend of the two cases measured slower than this branch.)
     """
-    cdef double s = xi + vt * dt if update else xi
+    cdef double s = xi + vt * dt
     cdef double ft = -k_t * s - gamma_t * vt
     cdef double lim = mu * fn if fn > 0.0 else 0.0
-    if ft > lim or ft < -lim:
+    if fabs(ft) > lim:
         ft = lim if ft > 0.0 else -lim
-        s = -(ft + gamma_t * vt) / k_t
+        s = -(ft + gamma_t * vt) * inv_k_t
         sliding[0] = 1
     else:
         sliding[0] = 0
@@ -485,7 +489,7 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
                                  signed char* pair_slip, Py_ssize_t n,
                                  double Lx, double Ly, double Dx, double Dy,
                                  double k, double gamma_p, int clip,
-                                 double k_t, double gamma_t, double mu, double dt, int update,
+                                 double k_t, double gamma_t, double mu, double dt,
                                  int affine_t, double max_overlap, double* sxx, double* syy,
                                  Py_ssize_t* worst) noexcept nogil:
     """Normal (eq. 5) plus tangential (``tangential_force``) contact forces
@@ -509,8 +513,10 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
     cdef Py_ssize_t p, i, j, pend
     cdef double xi_, yi, vxi, vyi, wi, ri, rj, fxi, fyi, ti
     cdef double dx, dy, d2, d, inv, rs, nx, ny, delta, fn, ft, fx, fy, dvx, dvy, ai, aj, vt, s
+    cdef double rvx, rvy
     cdef double sum_xx = 0.0, sum_yy = 0.0
     cdef double overlap_limit = 0.5 * max_overlap
+    cdef double inv_k_t = 1.0 / k_t
     cdef int status = STATUS_OK, sliding
     for i in range(2 * n):
         force[i] = 0.0
@@ -535,26 +541,29 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
             rs = ri + rj
             d2 = dx * dx + dy * dy
             if d2 >= rs * rs:
-                if pair_xi[p] != 0.0:
+                if pair_xi[p] != 0.0:  # the contact opened: its spring goes
                     pair_xi[p] = 0.0
-                pair_slip[p] = 0
+                    pair_slip[p] = 0
                 continue
             d = sqrt(d2)
             inv = 1.0 / d
             nx = dx * inv
             ny = dy * inv
             delta = rs - d
-            dvx = vxi - vel[2 * j] + Dx * dx
-            dvy = vyi - vel[2 * j + 1] + Dy * dy
+            rvx = vxi - vel[2 * j]
+            rvy = vyi - vel[2 * j + 1]
+            dvx = rvx + Dx * dx
+            dvy = rvy + Dy * dy
             fn = k * delta - gamma_p * (dvx * nx + dvy * ny)
             if clip and fn < 0.0:
                 fn = 0.0
             ai = ri - 0.5 * delta
             aj = rj - 0.5 * delta
-            vt = -ny * dvx + nx * dvy - (ai * wi + aj * omega[j])
-            if not affine_t:
-                vt -= -ny * Dx * dx + nx * Dy * dy
-            ft = tangential_force(pair_xi[p], vt, fn, k_t, gamma_t, mu, dt, update, &s, &sliding)
+            if affine_t:
+                vt = -ny * dvx + nx * dvy - (ai * wi + aj * omega[j])
+            else:
+                vt = -ny * rvx + nx * rvy - (ai * wi + aj * omega[j])
+            ft = tangential_force(pair_xi[p], vt, fn, k_t, inv_k_t, gamma_t, mu, dt, &s, &sliding)
             pair_xi[p] = s
             pair_slip[p] = <signed char>sliding
             fx = fn * nx - ft * ny
@@ -595,7 +604,7 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
                                          double gamma_b, int clip, double max_overlap,
                                          double half, int kick, Py_ssize_t* worst,
                                          int friction, double[::1] omega, double[::1] alpha,
-                                         double[::1] torque, double[::1] pair_xi,
+                                         double[::1] inv_inertia, double[::1] torque, double[::1] pair_xi,
                                          signed char[::1] pair_slip, double k_t, double gamma_t,
                                          double mu, double gamma_r, int update,
                                          int affine_t) noexcept nogil:
@@ -608,22 +617,32 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
     With ``friction`` the frictional routine runs instead (springs advanced
     by v_t dt if ``update``; a force evaluation that is not a time step,
     e.g. the first one of a run, leaves them) and the rotation gets
-    alpha = (tau - gamma_r r^2 omega) / I, I = m r^2 / 2, i.e.
-    alpha = 2 (tau / r^2 - gamma_r omega) / m, with the half kick of omega."""
+    alpha = (tau - gamma_r r^2 omega) / I with I = m r^2 / 2
+    (``inv_inertia`` = 1/I, permuted with the particles), and the half kick
+    of omega."""
     cdef Py_ssize_t i, n = pos.shape[0]
-    cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al, r
+    cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al
     cdef double Dx = box[B_LXDOT] / box[B_LX]
     cdef double Dy = box[B_LYDOT] / box[B_LY]
     cdef int status
     if friction:
-        status = contact_forces_friction(&pos[0, 0], &vel[0, 0], &omega[0], &force[0, 0], &torque[0],
-                                         &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],
-                                         &pair_xi[0], &pair_slip[0], n, box[B_LX], box[B_LY], Dx, Dy,
-                                         k, gamma_p, clip, k_t, gamma_t, mu, 2.0 * half, update,
-                                         affine_t, max_overlap, &sxx, &syy, worst)
+        # two call sites with a constant affine_t: the inlined loop has no branch on it
+        if affine_t:
+            status = contact_forces_friction(&pos[0, 0], &vel[0, 0], &omega[0], &force[0, 0], &torque[0],
+                                             &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],
+                                             &pair_xi[0], &pair_slip[0], n, box[B_LX], box[B_LY], Dx, Dy,
+                                             k, gamma_p, clip, k_t, gamma_t, mu,
+                                             2.0 * half if update else 0.0, 1, max_overlap,
+                                             &sxx, &syy, worst)
+        else:
+            status = contact_forces_friction(&pos[0, 0], &vel[0, 0], &omega[0], &force[0, 0], &torque[0],
+                                             &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],
+                                             &pair_xi[0], &pair_slip[0], n, box[B_LX], box[B_LY], Dx, Dy,
+                                             k, gamma_p, clip, k_t, gamma_t, mu,
+                                             2.0 * half if update else 0.0, 0, max_overlap,
+                                             &sxx, &syy, worst)
         for i in range(n):
-            r = radius[i]
-            al = 2.0 * invm[i] * (torque[i] / (r * r) - gamma_r * omega[i])
+            al = (torque[i] - gamma_r * radius[i] * radius[i] * omega[i]) * inv_inertia[i]
             alpha[i] = al
             if kick:
                 omega[i] += half * al
@@ -656,7 +675,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             double dt, double k, double gamma_p, double gamma_b, int clip,
             double skin, double r_max, double max_overlap,
             long long nsteps, int force_rebuild,
-            double[::1] omega, double[::1] alpha, double[::1] torque,
+            double[::1] omega, double[::1] alpha, double[::1] inv_inertia, double[::1] torque,
             double[::1] pair_xi, signed char[::1] pair_slip,
             int[::1] stash_start, long long[::1] stash_other,
             double[::1] stash_xi, signed char[::1] stash_slip,
@@ -706,14 +725,14 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
                                 cell_start, order, pair_i, pair_j, pair_shift,
                                 pair_start, box, skin, r_max, count, omega, alpha,
-                                pair_xi, pair_slip, friction, stash_start, stash_other,
+                                inv_inertia, pair_xi, pair_slip, friction, stash_start, stash_other,
                                 stash_xi, stash_slip)
         if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
             # velocity Verlet needs the forces of the initial positions
             status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
                                               pair_shift, box, force, k, gamma_p, gamma_b, clip,
                                               max_overlap, half, 0, &worst, friction, omega, alpha,
-                                              torque, pair_xi, pair_slip, k_t, gamma_t, mu,
+                                              inv_inertia, torque, pair_xi, pair_slip, k_t, gamma_t, mu,
                                               gamma_r, 0, tangential_affine)
             count[I_FORCES_READY] = 1
             if status != STATUS_OK:
@@ -725,12 +744,15 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             t = (count[I_STEP] + 1) * dt
             if count[I_PENDING] == 0:
                 # 1. half kick
-                for i in range(n):
-                    vel[i, 0] += half * acc[i, 0]
-                    vel[i, 1] += half * acc[i, 1]
                 if friction:
                     for i in range(n):
+                        vel[i, 0] += half * acc[i, 0]
+                        vel[i, 1] += half * acc[i, 1]
                         omega[i] += half * alpha[i]
+                else:
+                    for i in range(n):
+                        vel[i, 0] += half * acc[i, 0]
+                        vel[i, 1] += half * acc[i, 1]
                 # 2. box
                 L[0] = box[B_LX]
                 L[1] = box[B_LY]
@@ -779,7 +801,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch,
                                     iscratch, cell_start, order, pair_i, pair_j,
                                     pair_shift, pair_start, box, skin, r_max, count, omega,
-                                    alpha, pair_xi, pair_slip, friction, stash_start,
+                                    alpha, inv_inertia, pair_xi, pair_slip, friction, stash_start,
                                     stash_other, stash_xi, stash_slip)
                 if status == STATUS_LIST_OVERFLOW:
                     count[I_PENDING] = 1
@@ -791,7 +813,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
                                               pair_shift, box, force, k, gamma_p, gamma_b, clip,
                                               max_overlap, half, 1, &worst, friction, omega, alpha,
-                                              torque, pair_xi, pair_slip, k_t, gamma_t, mu,
+                                              inv_inertia, torque, pair_xi, pair_slip, k_t, gamma_t, mu,
                                               gamma_r, 1, tangential_affine)
             for a in range(2):
                 if ctrl[a, C_MODE] == MODE_STRESS:
@@ -840,7 +862,7 @@ cdef Py_ssize_t _contact_sums_friction(const double[:, ::1] pos, const double[:,
         fn = normal_force(dx, dy, d2, dvx, dvy, rs, k, gamma_p, clip, &nx, &ny, &delta)
         vt = -ny * dvx + nx * dvy - ((radius[i] - 0.5 * delta) * omega[i]
                                      + (radius[j] - 0.5 * delta) * omega[j])
-        ft = tangential_force(pair_xi[p], vt, fn, k_t, gamma_t, mu, 0.0, 0, &xi_kept, &sliding)
+        ft = tangential_force(pair_xi[p], vt, fn, k_t, 1.0 / k_t, gamma_t, mu, 0.0, &xi_kept, &sliding)
         if pair_slip[p] and not sliding:
             ft = mu * fn if ft > 0.0 else -mu * fn
             sliding = 1
@@ -984,7 +1006,7 @@ def build_pairs(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 signed char[:, ::1] pair_shift, int[::1] pair_start, double[::1] box,
                 long long[::1] count, double[:, ::1] scratch, long long[::1] iscratch,
                 int[::1] cell_start, int[::1] order, double skin, double r_max,
-                double[::1] omega, double[::1] alpha, double[::1] pair_xi,
+                double[::1] omega, double[::1] alpha, double[::1] inv_inertia, double[::1] pair_xi,
                 signed char[::1] pair_slip, int friction, int[::1] stash_start,
                 long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip):
     """Rebuild the neighbour list (sorting particles by cell, carrying the
@@ -993,6 +1015,6 @@ def build_pairs(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     with nogil:
         status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
                             cell_start, order, pair_i, pair_j, pair_shift, pair_start,
-                            box, skin, r_max, count, omega, alpha, pair_xi, pair_slip,
+                            box, skin, r_max, count, omega, alpha, inv_inertia, pair_xi, pair_slip,
                             friction, stash_start, stash_other, stash_xi, stash_slip)
     return status

@@ -94,6 +94,7 @@ class Kernel:
         self.gamma_t = material.gamma_tangential
         self.gamma_r = material.gamma_rotational
         self.torque = np.zeros(n)
+        self.inv_inertia = np.zeros(n)  # 1/I = 2/(m r^2), refreshed from the state at each call
         self.stash_start = np.zeros(n + 1, np.int32)
         self._alloc_stash(state.pair_i.shape[0])
         #: rebuild the neighbour list at every step (tests the history bookkeeping)
@@ -132,6 +133,7 @@ class Kernel:
         done_before = s.step
         target = done_before + int(nsteps)
         force_rebuild = 1 if self._needs_build else 0
+        np.divide(2.0 * s.invm, s.radius * s.radius, out=self.inv_inertia)
         while s.step < target or force_rebuild or not s.count[I_FORCES_READY]:
             status = _core.advance(
                 s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids,
@@ -140,7 +142,7 @@ class Kernel:
                 self.dt, m.k, m.gamma_p, m.gamma_b, int(m.clip_attractive),
                 self.skin, self.r_max, self.numerics.max_overlap,
                 target - s.step, force_rebuild,
-                s.omega, s.alpha, self.torque, s.pair_xi, s.pair_slip,
+                s.omega, s.alpha, self.inv_inertia, self.torque, s.pair_xi, s.pair_slip,
                 self.stash_start, self.stash_other, self.stash_xi, self.stash_slip,
                 self.k_t, self.gamma_t, m.mu, self.gamma_r, int(self.rebuild_every_step),
                 int(self.tangential_affine))
@@ -170,7 +172,7 @@ class Kernel:
             status = _core.build_pairs(
                 s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids, s.pair_i, s.pair_j,
                 s.pair_shift, s.pair_start, s.box, s.count, self.scratch, self.iscratch, self.cell_start,
-                self.order, self.skin, self.r_max, s.omega, s.alpha, s.pair_xi, s.pair_slip,
+                self.order, self.skin, self.r_max, s.omega, s.alpha, self.inv_inertia, s.pair_xi, s.pair_slip,
                 int(self.friction), self.stash_start, self.stash_other, self.stash_xi, self.stash_slip)
             if status == STATUS_LIST_OVERFLOW:
                 self._grow()

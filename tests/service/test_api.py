@@ -167,3 +167,26 @@ def test_page_and_assets_are_served(client):
     assert client.get("/static/secret.txt").status_code == 404
     assert client.get("/docs").status_code == 200
     assert client.get("/openapi.json").json()["info"]["title"] == "biaxdem"
+
+
+def test_frictional_run_through_the_service(client):
+    """Material.mu flows from the solver model to the REST schema: a run with
+    friction, prepared frictionless (prepare_mu = 0), whose curves and
+    snapshots carry the frictional measures."""
+    defaults = client.get("/api/defaults").json()
+    assert defaults["material"]["mu"] == 0.0 and "k_t" in defaults["material"] and defaults["prepare_mu"] is None
+    config = tiny(kind="pure_shear", material={**defaults["material"], "mu": 0.5}, prepare_mu=0.0,
+                  pure_shear={"test": "pure_shear", "strain": 0.03, "duration": 0.1, "n_records": 10,
+                              "snapshots": 2})
+    run = client.post("/api/runs", json={"config": config})
+    assert run.status_code == 202, run.text
+    done = wait_for(client, run.json()["id"])
+    assert done["status"] == "succeeded", done["error"]
+    assert done["config"]["material"]["mu"] == 0.5
+    shear = client.get(f"/api/runs/{done['id']}/curves").json()["curves"]["pure_shear"]
+    assert max(shear["mean"]["sliding_fraction"]) > 0 and max(shear["mean"]["mobilized_friction"]) > 0
+    snap = client.get(f"/api/runs/{done['id']}/snapshots/1").json()
+    assert len(snap["force_t"]) == len(snap["force"]) == len(snap["sliding"]) and any(snap["sliding"])
+    assert len(snap["omega"]) == len(snap["radius"])
+    bad = client.post("/api/runs", json={"config": tiny(material={**defaults["material"], "mu": -1.0})})
+    assert bad.status_code == 422

@@ -22,14 +22,19 @@ _REPO_STATIC = Path(__file__).resolve().parents[1] / "static"
 
 
 def _static_dir():
-    """``service.static`` when installed, else the repository's ``static/``."""
+    """The repository's ``static/`` beside the running ``service`` package (a
+    source checkout: its own page, even when an editable install of another
+    checkout maps ``service.static`` elsewhere), else the installed
+    ``service.static``."""
+    if (_REPO_STATIC / "index.html").is_file():
+        return _REPO_STATIC
     try:
         root = resources.files("service.static")
         if root.joinpath("index.html").is_file():
             return root
     except (ModuleNotFoundError, TypeError):
         pass
-    return _REPO_STATIC
+    return _REPO_STATIC  # neither: let the read fail with the path it tried
 
 
 @lru_cache(maxsize=None)

@@ -2,7 +2,9 @@
 // (/api/runs/{id}/snapshots, fetched one at a time and cached), the test
 // selector and strain slider, and drawing one snapshot with plotly: disks to
 // scale with their periodic images, rattlers in orange, force chains in five
-// width classes, and the rose of contact normals with the fabric anisotropy.
+// width classes of the total contact force |f_n n + f_t t| (the normal force
+// in runs stored before friction), sliding contacts (at the Coulomb limit)
+// marked in green, and the rose of contact normals with the fabric anisotropy.
 //
 // One snapshot at a time.  Disks are polygons of one scatter trace each for
 // the backbone and the rattlers (outlines separated by null, filled "toself"),
@@ -26,6 +28,7 @@ const DISK_SIDES = 20;
 const FORCE_EDGES = [0.5, 1.0, 1.5, 2.5];
 const FORCE_WIDTHS = [0.6, 1.3, 2.2, 3.4, 5.0];
 const FORCE_COLORS = ["#c9a9a6", "#b5736b", "#9e3d33", "#7f1d14", "#4d0a05"];
+const SLIDING_COLOR = "#1a9e3f";
 const ROSE_BINS = 36;
 const SNAPSHOT_CACHE = 24;
 
@@ -45,12 +48,23 @@ function clipSegment(x0, y0, x1, y1, Lx, Ly) {
   return [x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy];
 }
 
+function totalForce(snap) {
+  // |f_n n + f_t t| per contact; the normal force where the run has no force_t
+  if (snap.force_total) return snap.force_total;
+  if (snap.force_t) return snap.force.map((fn, c) => Math.hypot(fn, snap.force_t[c]));
+  return snap.force;
+}
+
 function contactPieces(snap) {
-  // per force class: x, y arrays of clipped pieces separated by null
-  const { pos, branch, force, contact_i: ci, Lx, Ly } = snap;
+  // per force class: x, y arrays of clipped pieces separated by null; the
+  // sliding contacts' pieces once more in `sliding`
+  const { pos, branch, contact_i: ci, Lx, Ly } = snap;
+  const force = totalForce(snap);
+  const slides = snap.sliding || [];
   const m = force.length;
   const mean = m ? force.reduce((a, b) => a + b, 0) / m : 1;
   const classes = FORCE_WIDTHS.map(() => ({ x: [], y: [], n: 0 }));
+  const sliding = { x: [], y: [], n: 0 };
   let pieces = 0, crossing = 0;
   for (let c = 0; c < m; c++) {
     const [xi, yi] = pos[ci[c]];
@@ -66,14 +80,19 @@ function contactPieces(snap) {
         if (!piece) continue;
         cls.x.push(piece[0], piece[2], null);
         cls.y.push(piece[1], piece[3], null);
+        if (slides[c]) {
+          sliding.x.push(piece[0], piece[2], null);
+          sliding.y.push(piece[1], piece[3], null);
+        }
         here++;
       }
     }
     cls.n++;
+    if (slides[c]) sliding.n++;
     pieces += here;
     if (here > 1) crossing++;
   }
-  return { classes, pieces, crossing, mean };
+  return { classes, sliding, pieces, crossing, mean };
 }
 
 function diskOutlines(snap) {
@@ -152,6 +171,10 @@ function drawPackingFigure(snap, info) {
     traces.push({ x: cls.x, y: cls.y, mode: "lines", name: labels[k], hoverinfo: "skip", meta: `force-${k}`,
       line: { color: FORCE_COLORS[k], width: FORCE_WIDTHS[k] } });
   });
+  if (contacts.sliding.n) {
+    traces.push({ x: contacts.sliding.x, y: contacts.sliding.y, mode: "lines", name: "sliding (|f_t| = μ f_n)",
+      hoverinfo: "skip", meta: "sliding", line: { color: SLIDING_COLOR, width: 1.6, dash: "dot" } });
+  }
   const layout = {
     title: { text: `${TEST_LABEL[info.test]} at ${strainText(info)} (record ${info.record}, t = ${fmt(info.time)} ${snapshotUnit("time")})`,
       font: { size: 14 } },
@@ -168,6 +191,7 @@ function drawPackingFigure(snap, info) {
   Object.assign(el.dataset, {
     disks: String(snap.radius.length), diskImages: String(disks.images), rattlers: String(nRattlers),
     contacts: String(snap.force.length), segments: String(contacts.pieces), crossing: String(contacts.crossing),
+    sliding: String(contacts.sliding.n),
   });
   return Plotly.react(el, traces, layout, PLOT_CONFIG).then(() => ({ contacts, nRattlers }));
 }
@@ -242,8 +266,10 @@ async function showSnapshot() {
   $("#packing-note").textContent = [
     `${n} disks (${drawn.nRattlers} rattlers, in orange: fewer than 3 contacts, removed iteratively), `
       + `${snap.force.length} contacts, ${drawn.contacts.crossing} of them across the periodic boundary `
-      + "(drawn at both sides of the box); line width by f/⟨f⟩, "
-      + `⟨f⟩ = ${fmt(drawn.contacts.mean)} ${snapshotUnit("force")}. `
+      + "(drawn at both sides of the box); line width by the total contact force f/⟨f⟩, "
+      + `⟨f⟩ = ${fmt(drawn.contacts.mean)} ${snapshotUnit("force")}`
+      + (snap.force_t && snap.force_t.some((f) => f !== 0)
+        ? `; ${drawn.contacts.sliding.n} sliding contacts (at the Coulomb limit) dotted in green. ` : ". ")
       + `Stress sigma_v = ${fmt(info.sigma_v)} ${snapshotUnit("sigma_v")}, `
       + `sigma_dev = ${fmt(info.sigma_dev)} ${snapshotUnit("sigma_dev")}.`,
     `Fabric of the contact normals, F = (1/m) Σ_c n⊗n (unweighted, trace 1; the curves' F is weighted by `

@@ -58,7 +58,8 @@ cpdef enum:
     C_TARGET = 7        # target stress for stress control [N/m]
     C_MASS = 8          # box mass m_L [kg]
     C_DAMP = 9          # box damping gamma_L [N s/m]
-    C_NSIZE = 10
+    C_RATE_MAX = 10     # largest |Ldot|/L of a stress-controlled axis [1/s]; 0: no cap
+    C_NSIZE = 11
 
 # values of ctrl[a, C_MODE] and ctrl[a, C_PROFILE]
 cpdef enum:
@@ -376,9 +377,19 @@ cdef inline double box_half_kick(const double[::1] box, const double[:, ::1] ctr
                                  double L_other, double half) noexcept nogil:
     """Ldot of a stress-controlled axis a after a half kick (eqs. 7-8):
     m_L Ldot' = m_L Ldot + dt/2 ((sigma_aa - target) L_other - gamma_L Ldot),
-    with the contact stress of the last force evaluation."""
-    return box[B_LXDOT + a] + half * ((box[B_SXX + a] - ctrl[a, C_TARGET]) * L_other
-                                      - ctrl[a, C_DAMP] * box[B_LXDOT + a]) / ctrl[a, C_MASS]
+    with the contact stress of the last force evaluation; then capped at
+    |Ldot'| <= C_RATE_MAX * L_a when that slot is > 0 (a gas compressed by a
+    high target pressure would otherwise collapse onto itself faster than its
+    contacts can push back)."""
+    cdef double Ldot = box[B_LXDOT + a] + half * ((box[B_SXX + a] - ctrl[a, C_TARGET]) * L_other
+                                                  - ctrl[a, C_DAMP] * box[B_LXDOT + a]) / ctrl[a, C_MASS]
+    cdef double cap = ctrl[a, C_RATE_MAX] * box[B_LX + a]
+    if cap > 0.0:
+        if Ldot > cap:
+            return cap
+        if Ldot < -cap:
+            return -cap
+    return Ldot
 
 
 cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,

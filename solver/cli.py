@@ -147,6 +147,7 @@ def _parser() -> argparse.ArgumentParser:
     for flag, name, kind in (("--particles", "n_particles", int), ("--seed", "seed", int), ("--p0", "p0", float)):
         field = PrepareConfig.model_fields[name]
         pp.add_argument(flag, dest=name, type=kind, default=None, help=f"{field.description} (default {field.default})")
+    _model_options(pp, PrepareConfig, ("max_strain_rate", "gamma_L", "box_mass"))
     _model_options(pp, Material, MATERIAL_OPTIONS)
     _model_options(pp, Numerics, ("dt",))
     pp.add_argument("--out", type=Path, required=True, help="output packing (.npz)")

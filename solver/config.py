@@ -109,7 +109,11 @@ class Numerics(_Frozen):
     dt: Optional[float] = Field(None, ge=1e-12, description="time step [s]; default t_c/dt_divisor (eq. 6). Must be <= t_c/10")
     dt_divisor: float = Field(50.0, ge=10.0, le=1e6, description="t_c/dt when dt is not given (eq. 6: 50)")
     skin: float = Field(0.2, gt=0, le=2.0, description="Verlet-list skin as a fraction of the mean diameter (LAMMPS-style, 0.2)")
-    max_overlap: float = Field(0.3, gt=0, le=1.0, description="blow-up threshold: largest overlap / mean radius of the pair, 2 delta/(r_i + r_j)")
+    max_overlap: float = Field(
+        0.5, gt=0, le=1.0,
+        description="blow-up threshold: largest overlap / mean radius of the pair, 2 delta/(r_i + r_j); the "
+                    "equilibrium at p0/k = 0.1 (p0 = 1000 N/m with Table 1) holds overlaps up to 0.36",
+    )
     chunk_steps: int = Field(5000, ge=1, le=10**8, description="steps per compiled call (GIL released for a whole chunk)")
 
     def time_step(self, material: Material) -> float:
@@ -130,7 +134,11 @@ class PrepareConfig(_Frozen):
     """Preparation of an isotropic packing at pressure p0 (METHOD.md 3.1).
 
     A random, overlap-free gas at ``gas_packing_fraction`` is compressed by the
-    stress-controlled box of eqs. 7-8 until (all three hold, checked every
+    stress-controlled box of eqs. 7-8, its rate |Ldot|/L capped at
+    ``max_strain_rate`` (works from p0 = 1 to 1000 N/m, p0/k = 1e-4 to 0.1:
+    measured for 1000 disks 1.4e6 steps, 34 s at p0 = 1 N/m, where the gas
+    closes at p0/gamma_L = 0.1/s; 3-5e4 steps, about 1 s from 100 to
+    1000 N/m), until (all three hold, checked every
     ``check_every`` steps after at least one box relaxation time):
     |sigma_xx - p0| and |sigma_yy - p0| <= pressure_rtol p0, and the kinetic
     energy <= kinetic_rtol times the elastic energy.  Since each axis is
@@ -145,6 +153,12 @@ class PrepareConfig(_Frozen):
     box_mass: Optional[float] = Field(
         None, gt=0, le=1e9,
         description="box mass m_L [kg]; default 1e-3 of the total particle mass (the paper gives none)",
+    )
+    max_strain_rate: float = Field(
+        5.0, ge=0, le=1e6,
+        description="largest compression rate |Ldot|/L of the box [1/s]; 0: uncapped.  Without a cap the gas "
+                    "collapses at its terminal rate p0/gamma_L (100/s at p0 = 1000 N/m) faster than the "
+                    "contacts push back; 5/s prepared every tried seed from p0 = 1 to 1000 N/m",
     )
     gas_packing_fraction: float = Field(0.3, gt=0.01, le=0.5, description="packing fraction of the initial random gas")
     initial_speed: float = Field(0.0, ge=0, le=100.0, description="rms speed of the initial gas velocities [m/s]")

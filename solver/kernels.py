@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
-from ._core import (C_DAMP, C_DEPS, C_EPS0, C_LREF, C_MASS, C_MODE, C_NSIZE, C_PROFILE, C_T, C_T0,
+from ._core import (C_DAMP, C_DEPS, C_EPS0, C_LREF, C_MASS, C_MODE, C_NSIZE, C_PROFILE, C_RATE_MAX, C_T, C_T0,
                     C_TARGET, MODE_FIXED, MODE_STRAIN, MODE_STRESS, PROFILE_HALF_COSINE, PROFILE_LINEAR,
                     S_MAX_OVERLAP, S_NSIZE, STATUS_LIST_OVERFLOW, STATUS_OVERLAP)
 from .config import Material, Numerics
@@ -41,12 +41,14 @@ class BoxControl:
         row[C_MASS] = 1.0
         return self
 
-    def stress(self, axis: int, target: float, box_mass: float, gamma_L: float) -> "BoxControl":
-        """Axis obeys m_L L'' = -gamma_L L' + (sigma_aa - target) L_other (eqs. 7-8)."""
+    def stress(self, axis: int, target: float, box_mass: float, gamma_L: float,
+               max_rate: float = 0.0) -> "BoxControl":
+        """Axis obeys m_L L'' = -gamma_L L' + (sigma_aa - target) L_other (eqs. 7-8),
+        with |L'|/L capped at ``max_rate`` [1/s] when it is > 0."""
         row = self.rows[axis]
         row[:] = 0.0
         row[C_MODE] = MODE_STRESS
-        row[[C_TARGET, C_MASS, C_DAMP]] = [target, box_mass, gamma_L]
+        row[[C_TARGET, C_MASS, C_DAMP, C_RATE_MAX]] = [target, box_mass, gamma_L, max_rate]
         row[C_T] = 1.0
         return self
 

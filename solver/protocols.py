@@ -99,7 +99,9 @@ def prepare(config: PrepareConfig = PrepareConfig(),
     state = State.new(pos, radius, mass, L, L, velocities=vel)
     kernel = Kernel(state, m, config.numerics)
     box_mass = config.box_mass if config.box_mass is not None else default_box_mass(mass.sum())
-    control = BoxControl().stress(0, config.p0, box_mass, config.gamma_L).stress(1, config.p0, box_mass, config.gamma_L)
+    control = BoxControl()
+    for axis in (0, 1):
+        control.stress(axis, config.p0, box_mass, config.gamma_L, config.max_strain_rate)
     max_steps = int(math.ceil(config.max_time / kernel.dt))
     p0 = config.p0
     wall = _time.perf_counter()

@@ -93,9 +93,18 @@ def test_model_is_integrated_along_the_simulated_mean_path(reproduced):
     eps = np.array(iso["strain"])
     np.testing.assert_allclose(data["model"]["isotropic"]["sigma_v"],
                                iso["mean"]["sigma_v"][0] + 2.0 * params.B * (eps - eps[0]), rtol=1e-9)
-    # a reasonable prediction: the mean pressure within 20% along both paths
+    # a reasonable prediction where the model holds: the isotropic pressure and
+    # the pure-shear deviator within 20 %
     assert data["prediction_error"]["isotropic"]["sigma_v"] < 0.2
-    assert data["prediction_error"]["pure_shear"]["sigma_v"] < 0.2
+    assert data["prediction_error"]["pure_shear"]["sigma_dev"] < 0.2
+    # the pure-shear pressure is the model's known miss (issue 9's diagnosis):
+    # its sigma_v rises by int A d gamma while the frictionless packing's does
+    # not; the recorded model A is the one that drives it
+    A = np.array(data["model"]["pure_shear"]["A"])
+    rise = np.array(data["model"]["pure_shear"]["sigma_v"]) - data["model"]["pure_shear"]["sigma_v"][0]
+    integral = np.concatenate(([0.0], np.cumsum(0.5 * (A[1:] + A[:-1]) * np.diff(gamma))))
+    np.testing.assert_allclose(rise, integral, atol=1e-3 * abs(integral[-1]))
+    assert rise[-1] > 0.0
 
 
 def test_csv_files_hold_the_curves(reproduced):

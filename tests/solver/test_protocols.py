@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from solver.config import PrepareConfig, StrainLeg, TestConfig, Numerics
+from solver.errors import SimulationError
 from solver.measure import CURVE_NAMES
 from solver.protocols import prepare, run_test
 from solver.simulation import Simulation
@@ -129,3 +130,28 @@ def test_shear_of_lammps_packing_matches_lammps():
         assert c["sigma_v"][k] == pytest.approx(ref["v_P"], abs=1e-3 * 100), step
         assert c["Lx"][k] == pytest.approx(ref["Lx"], rel=1e-7)
         assert c["coordination"][k] == pytest.approx(ref["c_zavg"], abs=0.011)
+
+
+@pytest.mark.parametrize("p0", [1.0, 1000.0])
+def test_preparation_succeeds_at_the_ends_of_the_pressure_range(p0):
+    """p0/k from 1e-4 to 0.1 with the default material (issue 12): the capped
+    box rate keeps the gas from being rammed into blow-up overlaps at
+    1000 N/m (uncapped it fails within a few hundred steps), and the
+    prepared state is at p0, isotropic and at rest."""
+    from solver.measure import measure
+
+    packing = prepare(PrepareConfig(n_particles=150, seed=1, p0=p0))
+    d = packing.provenance["diagnostics"]
+    assert d["pressure_error"] <= 1e-3 and d["kinetic_ratio"] <= 1e-6
+    values = measure(packing.state, packing.material, (packing.state.Lx, packing.state.Ly), 0.0)
+    assert values["sigma_v"] == pytest.approx(p0, rel=1e-3)
+    assert values["max_overlap"] < packing.numerics.max_overlap
+    # denser with pressure: near random close packing at 1 N/m, overlapping at 1000
+    assert (0.82 < d["packing_fraction"] < 0.86) if p0 == 1.0 else (d["packing_fraction"] > 0.98)
+
+
+def test_uncapped_compression_of_the_gas_at_high_pressure_blows_up():
+    """The regression the rate cap fixes: without it the box collapses onto
+    the gas faster than the contacts push back."""
+    with pytest.raises(SimulationError, match="overlap"):
+        prepare(PrepareConfig(n_particles=150, seed=1, p0=1000.0, max_strain_rate=0.0))

@@ -47,3 +47,35 @@ def test_isotropic_default_is_linear(packings):
         resid = c["sigma_v"] - np.polyval(fit, c["eps_v"])
         assert np.max(np.abs(resid)) < 0.05 * (c["sigma_v"][-1] - c["sigma_v"][0])
         assert np.max(np.abs(c["sigma_dev"])) < 0.05 * c["sigma_v"].mean()
+
+
+def test_drained_biaxial_holds_p0_on_full_size_packings(packings):
+    """The default biaxial validation path on 1000-disk packings: the box of
+    the stress-controlled x axis holds sigma_xx within 1.5 % of p0 at every
+    record (measured 0.9 %), and the mean sigma_yy rises above the critical
+    ratio's lower bound (1 + s)/(1 - s) p0 with s = 0.05."""
+    from solver.config import ValidationPath
+
+    legs = ValidationPath(name="biaxial").resolved_legs(p0=100.0)
+    runs = [run_test(p, TestConfig(legs=legs, n_records=100)) for p in packings[:2]]
+    for c in runs:
+        assert np.max(np.abs(c["sigma_xx"] - 100.0)) < 1.5
+    tail = np.mean([c["sigma_yy"][60:].mean() for c in runs])
+    assert tail > 100.0 * (1 + 0.05) / (1 - 0.05)
+
+
+def test_path_inertial_numbers_are_quasi_static():
+    """Every built-in validation path's legs run at most at the identification
+    tests' peak rate: peak inertial number <= 2e-4 at p0 = 100 N/m."""
+    from solver.config import ValidationPath
+    from solver.paths import VALIDATION_NAMES
+
+    m = Material()
+    for name in VALIDATION_NAMES:
+        for leg in ValidationPath(name=name).resolved_legs(p0=100.0):
+            rates = [abs(d) for d in (leg.d_eps_xx, leg.d_eps_yy) if d is not None]
+            if leg.d_eps_xx is not None and leg.d_eps_yy is not None:
+                rates = [abs(leg.d_eps_xx - leg.d_eps_yy) / 2, abs(leg.d_eps_xx + leg.d_eps_yy) / 2]
+            peak = math.pi / 2 * max(rates) / leg.duration
+            inertial = peak * m.d_mean * math.sqrt(m.rho / 100.0)
+            assert inertial <= 2e-4, (name, inertial)

@@ -9,6 +9,10 @@
   against it when served, so a damaged or truncated file is reported
   (``DamagedResult``) instead of being answered as if it were valid;
 * ``error.json``: the type and message of a failed or cancelled attempt;
+* ``realizations/``: the finished realizations of the attempts so far
+  (``solver.resume.RealizationStore``), kept across a crash or a restart so
+  that the next attempt computes only the rest; removed once the result is
+  written;
 * temporaries of ``solver.jsonio``'s atomic writes (``.<name>.<pid>.tmp``).
 
 Every file goes through ``solver.jsonio.write_bytes_atomic`` (temporary file,
@@ -64,6 +68,7 @@ class RunDir:
     MANIFEST = "manifest.json"
     ERROR = "error.json"
     SNAPSHOTS = "snapshots.ndjson"
+    REALIZATIONS = "realizations"
 
     def __init__(self, runs_dir, run_id: str):
         self.run_id = run_id
@@ -79,10 +84,20 @@ class RunDir:
     def part_path(self, part: str) -> Path:
         return self.path / self.part_file(part)
 
+    @property
+    def realizations_path(self) -> Path:
+        """The realization store of the run's attempts (kept by ``prepare``)."""
+        return self.path / self.REALIZATIONS
+
+    def drop_realizations(self) -> None:
+        """Remove the realization store (the written result supersedes it)."""
+        shutil.rmtree(self.realizations_path, ignore_errors=True)
+
     # -- the worker's side ------------------------------------------------------------
     def prepare(self) -> "RunDir":
         """Create the directory and remove the files of an earlier attempt
-        (results, manifest, error, temporaries)."""
+        (results, manifest, error, temporaries), keeping its finished
+        realizations (``realizations_path``)."""
         self.path.mkdir(parents=True, exist_ok=True)
         outcome = {self.ERROR, self.MANIFEST} | {self.part_file(part) for part in PARTS}
         for path in self.path.iterdir():

@@ -5,7 +5,10 @@ state shared with the server but the synchronisation objects).  It never
 touches the store; it reports progress through a shared double, polls a
 cancel event, and leaves exactly one outcome in its ``RunDir`` (the layout
 is ``service.rundir``'s): the result parts and their manifest, or
-``error.json`` with the exception type and message.  The error is also sent
+``error.json`` with the exception type and message.  Finished realizations
+are kept in the run directory's realization store as they finish, so that an
+attempt after a crash or a restart computes only the others (the result is
+the same: realizations are deterministic for their seed).  The error is also sent
 through ``error_conn``, so that a failure to write (a full disk) still
 reaches the dispatcher as the run's error.
 
@@ -72,13 +75,14 @@ def run_child(run_id: str, config_json: str, runs_dir: str, progress_value, canc
         run_dir.path.mkdir(parents=True, exist_ok=True)
         config = ExperimentConfig.model_validate_json(config_json)
         result = run_experiment(config, workers=workers, dask_address=dask_address,
-                                progress=progress, cancel=cancel)
+                                progress=progress, cancel=cancel, realization_store=run_dir.realizations_path)
         doc = result.to_json()
         try:
             run_dir.write_result(doc)
         except OSError as exc:
             raise ResultWriteError(exc.errno, f"could not write the run's result in {run_dir.path}: "
                                               f"{exc.strerror or exc}") from exc
+        run_dir.drop_realizations()
     except BaseException as exc:  # noqa: BLE001 - every failure is recorded as data
         etype, message = type(exc).__name__, str(exc) or type(exc).__name__
         if isinstance(exc, ResultWriteError):

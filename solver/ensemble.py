@@ -33,6 +33,13 @@ snapshot costs about 90 bytes per particle plus 95 per contact, about 0.3 MB
 for 1000 disks at p0 = 100 N/m (2.2 contacts per disk); the default 5 + 11 = 16
 snapshots are about 5 MB per 1000-disk run (gzip on the wire: about 45%).  If
 realization 0 fails a test, that test has no snapshots.
+
+Resume
+------
+``run_ensemble(..., store=)`` keeps each finished realization in a
+``solver.resume.RealizationStore`` and loads those already there instead of
+running them again; realizations being deterministic for their task, the
+ensemble is the same whether it ran at once or was interrupted and resumed.
 """
 from __future__ import annotations
 
@@ -151,6 +158,8 @@ class RealizationResult:
     failures: list[Failure] = field(default_factory=list)
     packing: Optional[dict] = None
     wall_seconds: float = 0.0
+    #: loaded from a ``solver.resume.RealizationStore`` instead of computed
+    resumed: bool = False
 
 
 def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> RealizationResult:
@@ -206,7 +215,7 @@ def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> Rea
 def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
                  progress: Optional[Callable[[float], None]] = None,
                  cancel: Optional[Callable[[], bool]] = None,
-                 poll_interval: float = 0.1) -> list[RealizationResult]:
+                 poll_interval: float = 0.1, store=None) -> list[RealizationResult]:
     """Run realizations on ``executor`` and return their results in task order.
 
     Parameters
@@ -221,14 +230,22 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         polled every ``poll_interval`` seconds (and inside realizations); True
         stops the running realizations, drops the pending ones and raises
         ``Cancelled``.
+    store : solver.resume.RealizationStore, directory path or None
+        finished realizations: those already in it are loaded instead of
+        submitted (``resumed`` is True on their results), and each one that
+        finishes here is saved in it as soon as it is collected, so that an
+        interrupted ensemble resumes with only the rest (``solver.resume``).
 
     Returns
     -------
     list of RealizationResult
         one per task; a future that raised (worker died, ...) becomes a
-        result whose failures carry the exception.
+        result whose failures carry the exception (never stored).
     """
+    from .resume import as_store
+
     executor = executor if executor is not None else SerialExecutor()
+    store = as_store(store)
     costs = [task.cost for task in tasks]
     total = sum(costs) or 1.0
     partial = [0.0] * len(tasks)
@@ -251,8 +268,15 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
             report()
 
     executor.bind(cancel, listen)
-    futures = [executor.submit(run_realization, task) for task in tasks]
     results: list[Optional[RealizationResult]] = [None] * len(tasks)
+    futures: list = [None] * len(tasks)
+    for k, task in enumerate(tasks):
+        results[k] = store.load(task) if store is not None else None
+        if results[k] is not None:
+            pending.discard(k)
+            partial[k] = costs[k]
+    for k in sorted(pending):
+        futures[k] = executor.submit(run_realization, tasks[k])
     try:
         while pending:
             if cancel is not None and cancel():
@@ -262,6 +286,11 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
                 if futures[k].done():
                     pending.discard(k)
                     results[k] = _collect(tasks[k], futures[k])
+                    if store is not None and not any(f.stage == "worker" for f in results[k].failures):
+                        try:
+                            store.save(tasks[k], results[k])
+                        except OSError:  # the store only saves work: without it the run goes on
+                            pass
                     partial[k] = costs[k]
                     progressed = True
                     report()
@@ -272,7 +301,8 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
     except BaseException:
         executor.stop()
         for future in futures:
-            future.cancel()
+            if future is not None:
+                future.cancel()
         raise
     report(force=True)
     return results

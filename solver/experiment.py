@@ -82,7 +82,8 @@ class ExperimentResult:
 
 def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask_address: Optional[str] = None,
                    progress: Optional[Callable[[float], None]] = None,
-                   cancel: Optional[Callable[[], bool]] = None) -> ExperimentResult:
+                   cancel: Optional[Callable[[], bool]] = None,
+                   realization_store=None) -> ExperimentResult:
     """Run an ensemble experiment (and, for ``kind="identification"``, the
     identification and the model prediction of METHOD.md section 7).
 
@@ -98,7 +99,13 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
     progress : callable(fraction) or None
         overall fraction in [0, 1]: the ensemble up to 0.95, then the fit.
     cancel : callable() -> bool or None
-        polled while running; True raises ``Cancelled``.
+        polled while running (the ensemble and the fit's bootstrap); True
+        raises ``Cancelled``.
+    realization_store : solver.resume.RealizationStore, directory path or None
+        where finished realizations are kept: those already there are reused,
+        so an interrupted experiment run again with the same store computes
+        only the rest, with the same results; ``provenance["resumed_realizations"]``
+        counts the reused ones.
 
     Returns
     -------
@@ -129,7 +136,8 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
         workers = min(os.cpu_count() or 1, len(tasks))
     with make_executor(workers, dask_address) as executor:
         described = executor.describe()
-        results = run_ensemble(tasks, executor, progress=ensemble_progress, cancel=cancel)
+        results = run_ensemble(tasks, executor, progress=ensemble_progress, cancel=cancel,
+                               store=realization_store)
 
     failures = [f for r in results for f in r.failures]
     curves, validation_curves, validation_errors = {}, {}, {}
@@ -155,7 +163,7 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
     if identification:
         if cancel is not None and cancel():
             raise Cancelled("cancelled before the identification")
-        identify_experiment(result)
+        identify_experiment(result, cancel=cancel)
         if result.fit is not None:
             validate_experiment(result, validation_curves)
     result.provenance = {
@@ -163,17 +171,22 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
         "seeds": {"root": config.seed, "realizations": [task.seed for task in tasks]},
         "wall_seconds": time.perf_counter() - wall,
         "executor": described,
+        "resumed_realizations": sum(r.resumed for r in results),
         "realizations": [{"index": r.index, "seed": r.seed, "wall_seconds": r.wall_seconds,
-                          "packing": r.packing, "tests": sorted(r.curves)} for r in results],
+                          "packing": r.packing, "tests": sorted(r.curves), "resumed": r.resumed}
+                         for r in results],
     }
     if progress is not None:
         progress(1.0)
     return result
 
 
-def identify_experiment(result: ExperimentResult) -> None:
+def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], bool]] = None) -> None:
     """Fit the model to the ensembles, then integrate it along the simulated
-    mean strain paths from the simulated initial mean stresses."""
+    mean strain paths from the simulated initial mean stresses.
+
+    ``cancel`` is polled by the fit's bootstrap (``solver.fit.identify``);
+    True raises ``Cancelled``."""
     from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
     from .model import anisotropy_closed_form
     from .validation import within_band
@@ -185,7 +198,9 @@ def identify_experiment(result: ExperimentResult) -> None:
                                sigma_dev=shear.realizations["sigma_dev"],
                                A_over_2B=shear.realizations["A_over_2B"], B_c=shear.realizations["B_c"])
     try:
-        fit = identify(iso_data, shear_data, result.config.fit)
+        fit = identify(iso_data, shear_data, result.config.fit, cancel=cancel)
+    except Cancelled:
+        raise
     except BiaxdemError as exc:
         result.fit_error = {"error_type": type(exc).__name__, "message": str(exc)}
         return

@@ -39,12 +39,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, Optional, Union
+from typing import Callable, Literal, Optional, Union
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from .config import PARAMETER_NAMES, FitOptions
+from .errors import Cancelled
 from .fit_steps import FitError, estimate
 from .model import ModelParameters, integrate
 
@@ -246,7 +247,8 @@ def _json_float(x: float) -> Optional[float]:
 
 # ----------------------------------------------------------------------------- identification
 
-def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = FitOptions()) -> FitResult:
+def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = FitOptions(),
+             cancel: Optional[Callable[[], bool]] = None) -> FitResult:
     """Identify B, G, s_max, A_max, beta_a and A0 (METHOD.md section 7).
 
     Parameters
@@ -258,6 +260,9 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
         optionally B_c of R realizations).
     options : FitOptions
         Windows, methods and bootstrap settings.
+    cancel : callable() -> bool, optional
+        Polled before the point estimate and before each bootstrap resample;
+        True raises ``solver.errors.Cancelled``.
 
     Returns
     -------
@@ -275,7 +280,13 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
         The curves cannot be fitted: too few points in a window, non-finite
         data, a non-positive slope, no saturation in pure shear, eq. 21 not
         converging, or more than half of the bootstrap resamples failing.
+    Cancelled
+        ``cancel()`` returned True.
     """
+    def check_cancel(done: int) -> None:
+        if cancel is not None and cancel():
+            raise Cancelled(f"identification cancelled after {done} of {options.n_bootstrap} bootstrap resamples")
+
     if not isinstance(iso, IsotropicData):
         raise FitError(f"iso must be an IsotropicData, got {type(iso).__name__}")
     if not isinstance(shear, PureShearData):
@@ -289,6 +300,7 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
             None if shear.B_c is None else shear.B_c[shear_rows].mean(axis=0), options)
 
     R_iso, R_shear = iso.n_realizations, shear.n_realizations
+    check_cancel(0)
     point = estimate_rows(np.arange(R_iso), np.arange(R_shear))
     stderr = {name: point.estimates[name].stderr for name in PARAMETER_NAMES}
 
@@ -305,7 +317,8 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
         uncertainty = "bootstrap"
         rng = np.random.default_rng(options.seed)
         samples = []
-        for _ in range(options.n_bootstrap):
+        for done in range(options.n_bootstrap):
+            check_cancel(done)
             iso_rows = rng.integers(0, R_iso, R_iso)
             shear_rows = rng.integers(0, R_shear, R_shear)
             try:

@@ -1,8 +1,10 @@
 """Restart survival with a real server: SIGKILL during a run, start again on the
 same data directory, and the interrupted run completes with the same curves as
-an uninterrupted run of the same experiment."""
+an uninterrupted run of the same experiment, computing again only the
+realizations that had not finished (issue 11, reliability 1)."""
 from __future__ import annotations
 
+import json
 import os
 import re
 import time
@@ -10,10 +12,12 @@ import time
 import httpx
 import pytest
 
+from service.rundir import RunDir
 from svc_helpers import tiny, wait_for
 
-# a few seconds of computing: long enough to be killed in the middle
-RESTART_CONFIG = tiny(pure_shear={"test": "pure_shear", "strain": 0.15, "duration": 4.0, "n_records": 40})
+# a few seconds of computing: long enough to be killed in the middle, with
+# realization 1 (about 1 s) longer than the run's watchdog period (0.5 s)
+RESTART_CONFIG = tiny(pure_shear={"test": "pure_shear", "strain": 0.15, "duration": 12.0, "n_records": 40})
 
 
 def _alive(pid: int) -> bool:
@@ -37,6 +41,11 @@ def test_sigkill_mid_run_then_restart(server_factory, tmp_path):
         reference = api.post("/api/runs", json={"name": "reference", "config": RESTART_CONFIG}).json()
         wait_for(api, interrupted["id"], ("running",), timeout=60, predicate=lambda r: r["progress"] >= 0.1)
         assert api.get(f"/api/runs/{reference['id']}").json()["status"] == "queued"
+        # killed just after realization 0 (of 2, run one after the other) is stored
+        run_dir = RunDir(data_dir / "runs", interrupted["id"])
+        deadline = time.monotonic() + 60
+        while not list(run_dir.realizations_path.glob("*.npz")) and time.monotonic() < deadline:
+            time.sleep(0.02)
     server.kill()
 
     # the run's process group dies with the server (no orphan keeps computing)
@@ -46,6 +55,10 @@ def test_sigkill_mid_run_then_restart(server_factory, tmp_path):
     while _alive(pids[0]) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not _alive(pids[0]), "the run's process outlived the killed server"
+    # realization 0 was stored (realization 1 too, if it finished within the
+    # watchdog's period; deterministic either way), the result was not written
+    stored = len(list(run_dir.realizations_path.glob("*.npz")))
+    assert stored >= 1 and not run_dir.complete
 
     restarted = server_factory(data_dir).start()
     with httpx.Client(base_url=restarted.url, timeout=10.0) as api:
@@ -60,6 +73,15 @@ def test_sigkill_mid_run_then_restart(server_factory, tmp_path):
         assert curves["pure_shear"]["n_ok"] == 2
         fit = api.get(f"/api/runs/{interrupted['id']}/fit").json()
         assert fit == {**api.get(f"/api/runs/{reference['id']}/fit").json(), "run_id": interrupted["id"]}
+        model = api.get(f"/api/runs/{interrupted['id']}/model").json()
+        assert model == {**api.get(f"/api/runs/{reference['id']}/model").json(), "run_id": interrupted["id"]}
+    # the second attempt reused the finished realization, the reference computed both
+    provenance = json.loads(run_dir.read_part("summary"))["provenance"]
+    assert provenance["resumed_realizations"] == stored
+    assert [r["resumed"] for r in provenance["realizations"]] == [True, stored == 2]
+    ref_dir = RunDir(data_dir / "runs", reference["id"])
+    assert json.loads(ref_dir.read_part("summary"))["provenance"]["resumed_realizations"] == 0
+    assert not run_dir.realizations_path.exists()  # the written result supersedes the store
     restarted.stop()
     assert restarted.process.returncode == 0
 

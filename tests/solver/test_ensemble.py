@@ -233,6 +233,30 @@ def test_cancel_stops_the_ensemble(workers):
     assert time.monotonic() - start < 10.0
 
 
+def test_cancel_during_the_fit_stops_the_bootstrap():
+    """Issue 11, reliability 2: the cancel reaches the bootstrap of the identification."""
+    from solver.fit import FitOptions
+
+    config = ExperimentConfig(
+        kind="identification", n_particles=60, iso_realizations=2, shear_realizations=2, seed=1,
+        isotropic=TestConfig(test="isotropic", strain=0.005, duration=0.1, n_records=20),
+        pure_shear=TestConfig(test="pure_shear", strain=0.15, duration=0.5, n_records=40),
+        fit=FitOptions(plateau_tolerance=100.0, anisotropy_min_saturation=0.0, min_window_points=3,
+                       shear_initial_window=0.01, n_bootstrap=100_000))  # minutes of resamples
+    fitting = []
+
+    def progress(fraction: float) -> None:
+        if fraction >= 0.95:  # the ensemble is done
+            fitting.append(time.monotonic())
+
+    def cancel() -> bool:  # pressed 0.3 s into the fit
+        return bool(fitting) and time.monotonic() - fitting[0] > 0.3
+
+    with pytest.raises(Cancelled, match="bootstrap resamples"):
+        run_experiment(config, workers=0, progress=progress, cancel=cancel)
+    assert time.monotonic() - fitting[0] < 2.0
+
+
 # ----------------------------------------------------------------------------- Dask
 
 def test_dask_cluster_gives_the_same_numbers_as_local_processes(process_result):

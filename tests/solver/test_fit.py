@@ -6,6 +6,7 @@ with seeded noise within the reported standard errors.
 """
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -330,3 +331,33 @@ def test_prediction_reproduces_the_simulated_path_and_detects_a_wrong_model():
         prediction_error(pred, sim_v[:-1], sim_dev)
     with pytest.raises(ValueError, match="stress_scale"):
         prediction_error(pred, sim_v, sim_dev, stress_scale=0.0)
+
+
+# ---------------------------------------------------------------- cancellation (issue 11, reliability 2)
+
+def test_cancel_during_the_bootstrap_stops_it_promptly():
+    from solver.errors import Cancelled
+
+    iso, shear = noisy_ensemble(true_params(), np.random.default_rng(0), 4, 4)
+    options = FitOptions(n_bootstrap=100_000, seed=0, shear_method="model")  # minutes of resamples
+    polls = []
+
+    def cancel():  # cancelled at the 6th poll: the point estimate and 4 resamples done
+        polls.append(1)
+        return len(polls) > 5
+
+    with pytest.raises(Cancelled, match="after 4 of 100000 bootstrap resamples"):
+        identify(iso, shear, options, cancel=cancel)
+    assert len(polls) == 6  # polled once per resample, nothing computed after the cancel
+
+    start, calls = time.monotonic(), []
+    with pytest.raises(Cancelled):
+        identify(iso, shear, options, cancel=lambda: calls.append(1) or time.monotonic() - start > 0.3)
+    assert time.monotonic() - start < 2.0
+    assert 1 < len(calls) < 100_000
+
+
+def test_uncancelled_fit_is_unchanged_by_the_cancel_hook():
+    iso, shear = noisy_ensemble(true_params(), np.random.default_rng(1), 3, 3)
+    options = FitOptions(n_bootstrap=10, seed=0, shear_method="model")
+    assert identify(iso, shear, options, cancel=lambda: False) == identify(iso, shear, options)

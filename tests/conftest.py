@@ -1,5 +1,8 @@
-"""Shared fixtures: small prepared packings, built once per session."""
+"""Shared fixtures: small prepared packings, built once per session; the CI
+policy that turns skips into failures (``ci_policy``)."""
 import pytest
+
+from ci_policy import pytest_make_collect_report, pytest_runtest_makereport  # noqa: F401 - hooks
 
 from solver.config import PrepareConfig
 from solver.protocols import prepare

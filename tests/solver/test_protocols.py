@@ -102,34 +102,46 @@ def test_isotropic_compression_raises_pressure(small_packing):
     assert 0.3 < slope / (2 * c["B_c"][0]) < 1.2
 
 
-def test_shear_of_lammps_packing_matches_lammps():
-    """Golden file from another code: the LAMMPS anchor's packed state,
-    sheared at true strain rate 0.2/s with LAMMPS's dt = 1.3e-5 s, gives the
-    same stress after 5000 steps (tolerance 1e-3 of p).  Later rows are not
-    compared: round-off differences grow chaotically (our own runs differing
-    only in the round-off of L(t) part by 0.03 N/m within 10000 steps)."""
+def test_shear_of_lammps_packing_matches_lammps(tmp_path):
+    """Golden file from another code: the LAMMPS anchor's packed state
+    (``shared/bench/lammps/packed.dump``, kept gzipped in ``golden/`` with the
+    LAMMPS thermo rows, so that it runs on any clone), sheared at true strain
+    rate 0.2/s with LAMMPS's dt = 1.3e-5 s.
+
+    Rows 0 and 5000: sigma_xx, sigma_yy, sigma_xy and sigma_v to 1e-3 of p
+    (0.1 N/m; measured differences at most 0.011 N/m), Lx to 1e-7, the
+    coordination to 0.011.  Row 10000: round-off differences grow chaotically
+    (our own runs differing only in the round-off of L(t) part by 0.03 N/m
+    within 10000 steps), so the stresses are compared to 5e-3 of p (0.5 N/m;
+    measured against LAMMPS: sigma_xx 0.10, sigma_yy 0.22, sigma_xy 0.11,
+    sigma_v 0.06 N/m) and the coordination to 0.02 (measured 0.006)."""
+    import gzip
     import json
+    import shutil
     from pathlib import Path
 
     from solver.bench import packing_from_lammps_dump
 
-    dump = Path(__file__).resolve().parents[3] / "shared" / "bench" / "lammps" / "packed.dump"
-    if not dump.is_file():
-        pytest.skip(f"LAMMPS packed state not found at {dump}")
-    golden = json.loads((Path(__file__).parent / "golden" / "lammps_shear_thermo.json").read_text())
-    rows = {int(r["Step"]) - 300000: r for r in golden["rows"]}
+    golden = Path(__file__).parent / "golden"
+    dump = tmp_path / "packed.dump"
+    with gzip.open(golden / "lammps_packed.dump.gz", "rb") as packed, open(dump, "wb") as out:
+        shutil.copyfileobj(packed, out)
+    rows = {int(r["Step"]) - 300000: r for r in json.loads((golden / "lammps_shear_thermo.json").read_text())["rows"]}
     p = packing_from_lammps_dump(dump)
     p.numerics = Numerics(dt=1.3e-5)
-    T = 5000 * 1.3e-5
+    T = 10000 * 1.3e-5
     c = run_test(p, TestConfig(legs=[StrainLeg(d_eps_xx=0.2 * T, d_eps_yy=-0.2 * T, duration=T,
-                                               profile="linear")], n_records=1))
-    for k, step in enumerate((0, 5000)):
+                                               profile="linear")], n_records=2))
+    for k, step in enumerate((0, 5000, 10000)):
         ref = rows[step]
-        assert c["sigma_xx"][k] == pytest.approx(ref["v_pxx"], abs=1e-3 * 100), step
-        assert c["sigma_yy"][k] == pytest.approx(ref["v_pyy"], abs=1e-3 * 100), step
-        assert c["sigma_v"][k] == pytest.approx(ref["v_P"], abs=1e-3 * 100), step
+        stress_tol, z_tol = (1e-3 * 100, 0.011) if step <= 5000 else (5e-3 * 100, 0.02)
+        assert c["sigma_xx"][k] == pytest.approx(ref["v_pxx"], abs=stress_tol), step
+        assert c["sigma_yy"][k] == pytest.approx(ref["v_pyy"], abs=stress_tol), step
+        assert c["sigma_xy"][k] == pytest.approx(ref["v_pxy"], abs=stress_tol), step
+        assert c["sigma_v"][k] == pytest.approx(ref["v_P"], abs=stress_tol), step
         assert c["Lx"][k] == pytest.approx(ref["Lx"], rel=1e-7)
-        assert c["coordination"][k] == pytest.approx(ref["c_zavg"], abs=0.011)
+        assert c["Ly"][k] == pytest.approx(ref["Ly"], rel=1e-7)
+        assert c["coordination"][k] == pytest.approx(ref["c_zavg"], abs=z_tol), step
 
 
 @pytest.mark.parametrize("p0", [1.0, 1000.0])

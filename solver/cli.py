@@ -1,4 +1,4 @@
-"""Command line: ``biaxdem prepare | run | bench | reproduce | serve``.
+"""Command line: ``biaxdem prepare | run | bench | reproduce | study | serve``.
 
 Options map onto the fields of ``solver.config`` models (the one source of
 truth); invalid values exit with status 2 and a message naming the field.
@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__
 from .config import Material, Numerics, PrepareConfig
+from .errors import ConfigError
 from .paths import VALIDATION_NAMES
 from .jsonio import write_json_atomic
 from .progress import ProgressBar
@@ -120,6 +121,45 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_study(args) -> int:
+    from .outputs import experiment_config
+    from .paths import parse_validation_names
+    from .progress import ProgressBar
+    from .study import StudyConfig, run_study, write_study
+
+    axes = []
+    for text in args.vary:
+        name, sep, values = text.partition("=")
+        if not sep or not values:
+            raise ConfigError(f"--vary {text!r}: give FIELD=V1,V2,... (e.g. p0=10,30,100)")
+        try:
+            axes.append({"field": name.strip(), "values": [float(v) for v in values.split(",") if v.strip()]})
+        except ValueError:
+            raise ConfigError(f"--vary {text!r}: the values must be numbers") from None
+    validate = parse_validation_names(args.validate) if args.validate else ()
+    base = experiment_config(args.particles, args.iso_realizations, args.shear_realizations, quick=args.quick,
+                             validate=validate)
+    try:
+        config = StudyConfig(base=base, vary=axes)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    bar = ProgressBar("biaxdem study")
+    try:
+        result = run_study(config, out_dir=args.out, workers=args.workers, dask_address=args.dask, progress=bar)
+    finally:
+        bar.close()
+    files = write_study(result, args.out)
+    for name, entry in result.fits.items():
+        for series in entry["series"]:
+            law = series["power_law"]
+            if law:
+                print(f"{name}: ~ {entry['against']}^{law['exponent']:.3g} +- {law['exponent_stderr']:.2g}"
+                      + (f" ({law['of']})" if "of" in law else ""))
+    print(f"{len(result.points)} points ({result.provenance['reused_points']} reused) in "
+          f"{result.provenance['wall_seconds']:.1f} s; wrote {files['json']}, {files['csv']}, {files['html']}")
+    return 0
+
+
 def _model_options(parser, model, names) -> None:
     """Options ``--name`` for float fields of a config model, help and default
     from the model itself (the one source of truth); unset options stay None
@@ -184,6 +224,20 @@ def _parser() -> argparse.ArgumentParser:
     px.add_argument("--validate", default=None, metavar="NAMES",
                     help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
     px.set_defaults(func=_cmd_reproduce)
+
+    ps = sub.add_parser("study", help="a parameter study: identifications over a grid of one or two fields")
+    ps.add_argument("--vary", action="append", required=True, metavar="FIELD=V1,V2,...",
+                    help="a varied numeric field of the experiment config by its dotted path (p0, n_particles, "
+                         "material.r_max, ...) and its values; once or twice")
+    ps.add_argument("--particles", type=int, default=None, help="disks per realization (default 1000; --quick 500)")
+    ps.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
+    ps.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
+    ps.add_argument("--validate", default=None, metavar="NAMES", help="validation paths at every point")
+    ps.add_argument("--workers", type=int, default=None)
+    ps.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    ps.add_argument("--quick", action="store_true", help="the quick experiment at every point")
+    ps.add_argument("--out", type=Path, required=True, help="study directory (computed points are cached here)")
+    ps.set_defaults(func=_cmd_study)
 
     # options of `serve` are those of `python -m service` (see `biaxdem serve --help`)
     sub.add_parser("serve", add_help=False, help="start the service (run queue, API and page): "

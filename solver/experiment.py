@@ -23,7 +23,8 @@ from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
 from .executors import make_executor
 from .jsonio import clean
 
-__all__ = ["ExperimentResult", "run_experiment", "identify_experiment", "validate_experiment"]
+__all__ = ["ExperimentResult", "run_experiment", "assemble_experiment", "identify_experiment",
+           "validate_experiment"]
 
 
 @dataclass
@@ -139,6 +140,23 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
         results = run_ensemble(tasks, executor, progress=ensemble_progress, cancel=cancel,
                                store=realization_store)
 
+    result = assemble_experiment(config, tasks, results, described, wall, cancel=cancel)
+    if progress is not None:
+        progress(1.0)
+    return result
+
+
+def assemble_experiment(config: ExperimentConfig, tasks, results, executor_description: dict,
+                        wall_start: Optional[float] = None,
+                        cancel: Optional[Callable[[], bool]] = None) -> ExperimentResult:
+    """The experiment of finished realizations: ensemble statistics of every
+    test and path, then (identification) the fit, the model predictions and
+    the validation, and the provenance.  ``run_experiment`` calls it after its
+    ensemble; a study (``solver.study``) after the pool of all its points.
+
+    Raises SimulationError when every realization of an identification test
+    failed; a validation path without any is reported in the result instead.
+    """
     failures = [f for r in results for f in r.failures]
     curves, validation_curves, validation_errors = {}, {}, {}
     for name in config.tests:
@@ -160,7 +178,7 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
                  for r in results if r.index == 0 for name in r.snapshots}
     result = ExperimentResult(config=config, curves=curves, failures=failures, snapshots=snapshots,
                               validation_errors=validation_errors)
-    if identification:
+    if config.kind == "identification":
         if cancel is not None and cancel():
             raise Cancelled("cancelled before the identification")
         identify_experiment(result, cancel=cancel)
@@ -169,15 +187,13 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
     result.provenance = {
         "biaxdem_version": __version__,
         "seeds": {"root": config.seed, "realizations": [task.seed for task in tasks]},
-        "wall_seconds": time.perf_counter() - wall,
-        "executor": described,
+        "wall_seconds": None if wall_start is None else time.perf_counter() - wall_start,
+        "executor": executor_description,
         "resumed_realizations": sum(r.resumed for r in results),
         "realizations": [{"index": r.index, "seed": r.seed, "wall_seconds": r.wall_seconds,
                           "packing": r.packing, "tests": sorted(r.curves), "resumed": r.resumed}
                          for r in results],
     }
-    if progress is not None:
-        progress(1.0)
     return result
 
 

@@ -14,6 +14,7 @@ from . import __version__
 from .config import Material, PrepareConfig, TestConfig, default_box_mass
 from .errors import Cancelled, SimulationError
 from .kernels import BoxControl, Kernel, contact_sums
+from .measure import measure_with_snapshot
 from .simulation import Simulation
 from ._core import S_ELASTIC, S_FX_LX, S_FY_LY
 from .state import B_LXDOT, B_LYDOT, Packing, State
@@ -134,8 +135,12 @@ def prepare(config: PrepareConfig = PrepareConfig(),
             raise Cancelled(f"preparation cancelled at step {state.step}")
     state.box[B_LXDOT] = 0.0
     state.box[B_LYDOT] = 0.0
+    # the prepared state's contact network (for studies: coordination against p0)
+    values, snap = measure_with_snapshot(state, m, (state.Lx, state.Ly), 0.0, snapshot=True)
     diag.update({
         "steps": state.step, "time": state.step * kernel.dt,
+        "coordination": values["coordination"], "coordination_nonrattler": values["coordination_nonrattler"],
+        "rattler_fraction": float(np.mean(snap["rattler"])),
         "packing_fraction": float(math.pi * np.sum(radius**2) / (state.Lx * state.Ly)),
         "box_mass": box_mass, "wall_seconds": _time.perf_counter() - wall,
     })

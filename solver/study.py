@@ -1,0 +1,343 @@
+"""Parameter studies: how the model's parameters depend on the state.
+
+One job: a base ``ExperimentConfig`` and one or two varied fields (any
+numeric field by its dotted path: ``p0``, ``n_particles``, ``material.r_max``,
+``material.mu`` ...), each with a list of values, make a grid of points; each
+point is an identification experiment.  All realizations of all points go
+into **one pool of work** (one executor, ``solver.executors``), so a study
+keeps every worker busy instead of running point after point.  A point whose
+exact config was computed before (same config, same seeds, same biaxdem
+version: the key is a hash of all three) is read back from the study's
+point cache instead of recomputed.
+
+Per point: the identified parameters with standard errors, the prepared
+state (packing fraction, coordination, non-rattler coordination, rattler
+fraction; means over the realizations' prepared packings), the model's error
+figures and the wall time (the realizations' own times summed, plus the
+identification).  Per quantity: its dependence on the first varied field, and
+for pressure-like fields (``POWER_LAW_FIELDS``: p0 and the contact stiffness,
+where the jamming literature predicts power laws in p/k) a power-law fit
+y = c x^a by weighted least squares in log-log, with the exponent's standard
+error.  The non-rattler coordination is fitted as its excess over the
+isostatic value of frictionless disks, z - 4 (z - z_iso ~ (p/k)^(1/2)).
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from . import __version__
+from .config import PARAMETER_NAMES, ExperimentConfig
+from .errors import ConfigError
+from .jsonio import clean, write_json_atomic, write_text_atomic
+
+__all__ = ["StudyAxis", "StudyConfig", "StudyResult", "run_study", "power_law_fit", "POWER_LAW_FIELDS",
+           "STATE_NAMES", "write_study"]
+
+#: Fields along which a power law is meaningful (pressure-like: p/k).
+POWER_LAW_FIELDS = ("p0", "material.k")
+#: Prepared-state variables recorded per point.
+STATE_NAMES = ("packing_fraction", "coordination", "coordination_nonrattler", "rattler_fraction")
+#: The isostatic coordination of frictionless disks (2 d).
+Z_ISOSTATIC = 4.0
+
+
+def _field_at(path: str):
+    """The pydantic field of ``ExperimentConfig`` at dotted ``path``, or a
+    ConfigError naming the path."""
+    model, info = ExperimentConfig, None
+    parts = path.split(".")
+    for k, part in enumerate(parts):
+        info = model.model_fields.get(part)
+        if info is None:
+            raise ConfigError(f"vary: {path!r} is not a field of the experiment config (no {part!r} in "
+                              f"{model.__name__}: {', '.join(model.model_fields)})")
+        if k < len(parts) - 1:
+            model = info.annotation
+            if not (isinstance(model, type) and issubclass(model, BaseModel)):
+                raise ConfigError(f"vary: {'.'.join(parts[:k + 1])!r} has no sub-fields")
+    if info.annotation not in (int, float):
+        raise ConfigError(f"vary: {path!r} is not a numeric field (it is {info.annotation})")
+    return info
+
+
+class StudyAxis(BaseModel):
+    """One varied field: its dotted path in ``ExperimentConfig`` and values."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    field: str = Field(..., min_length=1, max_length=100,
+                       description="dotted path of a numeric ExperimentConfig field, e.g. p0, n_particles, "
+                                   "material.r_max")
+    values: list[float] = Field(..., min_length=1, max_length=50, description="values of the field, in order")
+
+    @model_validator(mode="after")
+    def _numeric_field(self):
+        info = _field_at(self.field)
+        if info.annotation is int and any(float(v) != int(v) for v in self.values):
+            raise ValueError(f"vary {self.field}: integer field, got {self.values}")
+        if len(set(self.values)) != len(self.values):
+            raise ValueError(f"vary {self.field}: values must be distinct, got {self.values}")
+        return self
+
+
+class StudyConfig(BaseModel):
+    """A parameter study: a base experiment and one or two varied fields."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    base: ExperimentConfig = Field(default_factory=ExperimentConfig, description="the experiment at every point")
+    vary: list[StudyAxis] = Field(..., min_length=1, max_length=2, description="one or two varied fields")
+
+    @model_validator(mode="after")
+    def _grid(self):
+        if self.base.kind != "identification":
+            raise ValueError("a study identifies the model at every point: base.kind must be 'identification'")
+        if len({axis.field for axis in self.vary}) != len(self.vary):
+            raise ValueError("the varied fields must differ")
+        self.points()  # every point must be a valid experiment
+        return self
+
+    def points(self) -> list[tuple[dict, ExperimentConfig]]:
+        """The grid: (values by field, the point's ExperimentConfig), the
+        last varied field fastest."""
+        out = []
+        for combo in itertools.product(*(axis.values for axis in self.vary)):
+            data = self.base.model_dump(mode="json")
+            values = {}
+            for axis, value in zip(self.vary, combo):
+                info = _field_at(axis.field)
+                value = int(value) if info.annotation is int else float(value)
+                values[axis.field] = value
+                target = data
+                *head, last = axis.field.split(".")
+                for part in head:
+                    target = target[part]
+                target[last] = value
+            try:
+                out.append((values, ExperimentConfig.model_validate(data)))
+            except ValueError as exc:
+                raise ConfigError(f"study point {values}: {exc}") from None
+        return out
+
+
+def point_key(config: ExperimentConfig) -> str:
+    """Identity of a computed point: the config (seeds included) and version."""
+    text = json.dumps({"config": config.model_dump(mode="json"), "version": __version__}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def power_law_fit(x, y, yerr=None) -> Optional[dict]:
+    """y = c x^a by least squares of log y on log x, weighted by the relative
+    errors yerr/y when given; None unless every x, y > 0 and there are at
+    least two points.  Returns the exponent, its standard error (from the
+    weighted fit's covariance scaled by the residual variance when there are
+    more than two points) and the prefactor c."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if x.size < 2 or np.any(x <= 0) or np.any(y <= 0) or np.ptp(np.log(x)) == 0:
+        return None
+    lx, ly = np.log(x), np.log(y)
+    if yerr is not None:
+        rel = np.asarray(yerr, dtype=float)[ok] / y
+        w = np.where(np.isfinite(rel) & (rel > 0), 1.0 / np.maximum(rel, 1e-12) ** 2, 1.0)
+    else:
+        w = np.ones_like(lx)
+    W = w.sum()
+    mx, my = (w @ lx) / W, (w @ ly) / W
+    sxx = w @ (lx - mx) ** 2
+    a = (w @ ((lx - mx) * (ly - my))) / sxx
+    c = my - a * mx
+    resid = ly - (c + a * lx)
+    if x.size > 2:
+        chi2 = (w @ resid ** 2) / (x.size - 2)
+        a_err = math.sqrt(chi2 / sxx)
+    else:
+        a_err = math.nan
+    return {"exponent": float(a), "exponent_stderr": float(a_err), "prefactor": float(math.exp(c)),
+            "n_points": int(x.size)}
+
+
+@dataclass
+class StudyResult:
+    """The points of a study and the fits along its first varied field."""
+
+    config: StudyConfig
+    points: list[dict]
+    fits: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return clean({"config": self.config.model_dump(mode="json"), "points": self.points, "fits": self.fits,
+                      "provenance": self.provenance})
+
+
+def _point_summary(values: dict, key: str, result_json: dict, wall: float, reused: bool) -> dict:
+    fit = result_json.get("fit") or {}
+    params = {name: {"value": est["value"], "stderr": est["stderr"]}
+              for name, est in (fit.get("parameters") or {}).items()}
+    packings = [r.get("packing") or {} for r in (result_json.get("provenance") or {}).get("realizations", [])]
+    state = {}
+    for name in STATE_NAMES:
+        vals = [p[name] for p in packings if p.get(name) is not None]
+        state[name] = float(np.mean(vals)) if vals else None
+        state[name + "_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
+    errors = {name: {k: v for k, v in err.items() if k != "within_band"} | {"within_band": err.get("within_band")}
+              for name, err in (result_json.get("prediction_error") or {}).items() if "message" not in err}
+    for name, path in (result_json.get("validation") or {}).items():
+        if path.get("error") is not None:
+            errors[name] = dict(path["error"], within_band=path.get("within_band"))
+    return {"values": values, "key": key, "parameters": params, "state": state, "errors": errors,
+            "fit_error": result_json.get("fit_error"), "wall_seconds": wall, "reused": reused,
+            "failures": len(result_json.get("failures") or [])}
+
+
+def _fits(config: StudyConfig, points: list[dict]) -> dict:
+    """Per quantity, along the first varied field (per value of the second):
+    the points, and a power law where meaningful."""
+    first = config.vary[0].field
+    groups = {}
+    for point in points:
+        rest = tuple((k, v) for k, v in point["values"].items() if k != first)
+        groups.setdefault(rest, []).append(point)
+    power = first in POWER_LAW_FIELDS
+    out = {}
+    quantities = [(name, "parameters", name) for name in PARAMETER_NAMES]
+    quantities += [(name, "state", name) for name in STATE_NAMES]
+    for name, where, key in quantities:
+        series = []
+        for rest, members in groups.items():
+            x = [p["values"][first] for p in members]
+            if where == "parameters":
+                y = [(p["parameters"].get(key) or {}).get("value") for p in members]
+                e = [(p["parameters"].get(key) or {}).get("stderr") for p in members]
+            else:
+                y = [p["state"].get(key) for p in members]
+                e = [p["state"].get(key + "_std") for p in members]
+            y = [math.nan if v is None else v for v in y]
+            e = [math.nan if v is None else v for v in e]
+            entry = {"fixed": dict(rest), "x": x, "y": y, "yerr": e, "power_law": None}
+            if power:
+                if name == "coordination_nonrattler":
+                    entry["power_law"] = power_law_fit(x, np.asarray(y) - Z_ISOSTATIC)
+                    if entry["power_law"]:
+                        entry["power_law"]["of"] = "coordination_nonrattler - 4 (excess over isostatic)"
+                else:
+                    entry["power_law"] = power_law_fit(x, y, e)
+            series.append(entry)
+        out[name] = {"against": first, "log_axes": power, "series": series}
+    return out
+
+
+def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
+              dask_address: Optional[str] = None, progress: Optional[Callable[[float], None]] = None,
+              cancel: Optional[Callable[[], bool]] = None) -> StudyResult:
+    """Run every point of ``config`` (all realizations in one pool of work).
+
+    Parameters
+    ----------
+    config : StudyConfig
+    out_dir : path, optional
+        the study's directory: computed points are cached in
+        ``out_dir/points/<key>.json`` and reused by a later study (or a
+        restart) asking for the same point.
+    workers, dask_address, progress, cancel
+        as ``solver.experiment.run_experiment``.
+    """
+    from .ensemble import make_tasks, run_ensemble
+    from .executors import make_executor
+    from .experiment import assemble_experiment
+
+    wall = time.perf_counter()
+    cache = Path(out_dir) / "points" if out_dir is not None else None
+    if cache is not None:
+        cache.mkdir(parents=True, exist_ok=True)
+    grid = config.points()
+    keys = [point_key(point) for _, point in grid]
+    done = {}
+    for key in keys:
+        path = cache / f"{key}.json" if cache is not None else None
+        if path is not None and path.is_file():
+            done[key] = json.loads(path.read_text())
+    todo = [(k, values, point) for k, ((values, point), key) in enumerate(zip(grid, keys)) if key not in done]
+    point_tasks = [(k, make_tasks(point)) for k, _, point in todo]
+    all_tasks = [task for _, tasks in point_tasks for task in tasks]
+    n_workers = workers
+    if n_workers is None and not dask_address:
+        n_workers = min(os.cpu_count() or 1, max(1, len(all_tasks)))
+    computed = {}
+    if all_tasks:
+        share = 0.95
+
+        def ensemble_progress(fraction: float) -> None:
+            if progress is not None:
+                progress(share * fraction)
+
+        with make_executor(n_workers, dask_address) as executor:
+            described = executor.describe()
+            results = run_ensemble(all_tasks, executor, progress=ensemble_progress, cancel=cancel)
+        start = 0
+        for (k, tasks), (_, values, point) in zip(point_tasks, todo):
+            own = results[start:start + len(tasks)]
+            start += len(tasks)
+            t0 = time.perf_counter()
+            result = assemble_experiment(point, tasks, own, described, wall_start=None, cancel=cancel)
+            doc = result.to_json()
+            doc["provenance"]["wall_seconds"] = (sum(r.wall_seconds for r in own)
+                                                 + time.perf_counter() - t0)
+            doc.pop("snapshots", None)
+            computed[keys[k]] = doc
+            if cache is not None:
+                write_json_atomic(cache / f"{keys[k]}.json", doc)
+    else:
+        described = {"kind": "none: every point reused"}
+    points = []
+    for (values, _), key in zip(grid, keys):
+        doc = done.get(key) or computed[key]
+        points.append(_point_summary(values, key, doc, float(doc["provenance"].get("wall_seconds") or 0.0),
+                                     reused=key in done))
+    result = StudyResult(config=config, points=points, fits=_fits(config, points), provenance={
+        "biaxdem_version": __version__, "executor": described, "wall_seconds": time.perf_counter() - wall,
+        "points": len(points), "reused_points": len(done), "realizations_run": len(all_tasks)})
+    if progress is not None:
+        progress(1.0)
+    return result
+
+
+def write_study(result: StudyResult, out_dir) -> dict:
+    """``study.json``, ``study.csv`` (one row per point) and the
+    self-contained ``study.html`` in ``out_dir``; returns the paths."""
+    from .report_study import render_study
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    data = result.to_json()
+    files = {"json": str(write_json_atomic(out / "study.json", data, indent=1))}
+    header = [axis.field for axis in result.config.vary]
+    header += [f"{name}{suffix}" for name in PARAMETER_NAMES for suffix in ("", "_stderr")]
+    header += list(STATE_NAMES) + ["error_pure_shear_sigma_v", "error_pure_shear_sigma_dev", "wall_seconds",
+                                   "reused"]
+    lines = [",".join(header)]
+    for p in data["points"]:
+        row = [p["values"][axis.field] for axis in result.config.vary]
+        for name in PARAMETER_NAMES:
+            est = p["parameters"].get(name) or {}
+            row += [est.get("value"), est.get("stderr")]
+        row += [p["state"].get(name) for name in STATE_NAMES]
+        shear = p["errors"].get("pure_shear") or {}
+        row += [shear.get("sigma_v"), shear.get("sigma_dev"), p["wall_seconds"], p["reused"]]
+        lines.append(",".join("" if v is None else repr(v) if isinstance(v, float) else str(v) for v in row))
+    files["csv"] = str(write_text_atomic(out / "study.csv", "\n".join(lines) + "\n"))
+    files["html"] = str(write_text_atomic(out / "study.html", render_study(data)))
+    return files

@@ -1,6 +1,7 @@
 """The experiment's fields as a client sees them (``GET /api/schema``): unit,
 description, type and range of every leaf field of ``ExperimentConfig``, and the
-units of the curves, the identified parameters and the snapshot arrays.
+units of the curves, the identified parameters and the snapshot arrays, and
+the catalogue of built-in validation paths (``solver.paths.BUILTIN_PATHS``).
 
 Everything here is derived from the solver's pydantic models (units are the
 bracketed part of a field description, "[N/m]") and the solver's unit tables,
@@ -19,10 +20,11 @@ from pydantic import BaseModel, Field
 
 from solver.config import PARAMETER_UNITS, TestConfig
 from solver.measure import CURVE_UNITS
+from solver.paths import BUILTIN_PATHS
 
 from .schemas import ExperimentConfig, SnapshotInfo, SnapshotOut
 
-__all__ = ["FieldSchema", "SchemaOut", "experiment_schema"]
+__all__ = ["FieldSchema", "BuiltinPath", "SchemaOut", "experiment_schema"]
 
 _UNIT = re.compile(r"\[([^\[\]]+)\]")
 _BOUNDS = ((annotated_types.Ge, "ge", "minimum"), (annotated_types.Gt, "gt", "exclusive_minimum"),
@@ -44,6 +46,17 @@ class FieldSchema(BaseModel):
     null_means: Optional[float] = Field(None, description="the value the solver uses when the field is null")
 
 
+class BuiltinPath(BaseModel):
+    """A built-in validation path: what ``ValidationPath(name=...)`` runs when
+    its amplitude, secondary_amplitude and duration are null."""
+
+    description: str
+    abscissa: str = Field(..., description="the curve its results are plotted against")
+    amplitude: float = Field(..., description="strain amplitude a [-]")
+    secondary_amplitude: Optional[float] = Field(None, description="second amplitude b [-], if the path has one")
+    duration: float = Field(..., description="total duration at validation_time_scale 1 [s]")
+
+
 class SchemaOut(BaseModel):
     """Units, descriptions and ranges of the experiment's fields (keys: dotted paths
     into ExperimentConfig, e.g. "material.k"), and units of the results."""
@@ -52,6 +65,8 @@ class SchemaOut(BaseModel):
     curve_units: dict[str, str] = Field(..., description="solver.measure.CURVE_UNITS: unit of each recorded curve")
     parameter_units: dict[str, str] = Field(..., description="unit of each identified model parameter")
     snapshot_units: dict[str, str] = Field(..., description="unit of each snapshot quantity that has one")
+    validation_paths: dict[str, BuiltinPath] = Field(
+        ..., description="solver.paths.BUILTIN_PATHS: the built-in validation paths, by name, in their order")
 
 
 def _unit(description: Optional[str]) -> Optional[str]:
@@ -123,5 +138,8 @@ def experiment_schema() -> SchemaOut:
             unit = _unit(info.description)
             if unit is not None:
                 snapshot_units[name] = unit
+    paths = {name: BuiltinPath(description=description, abscissa=abscissa, amplitude=amplitude,
+                               secondary_amplitude=secondary, duration=duration)
+             for name, (amplitude, secondary, duration, abscissa, description) in BUILTIN_PATHS.items()}
     return SchemaOut(fields=fields, curve_units=dict(CURVE_UNITS), parameter_units=dict(PARAMETER_UNITS),
-                     snapshot_units=snapshot_units)
+                     snapshot_units=snapshot_units, validation_paths=paths)

@@ -3,9 +3,12 @@
 The solver's models say what is physically valid; the caps here (from
 ``Settings``) say what this deployment accepts.  Step counts are the
 solver's own (``ExperimentConfig.stage_steps``: durations rounded to whole
-steps, as the simulation schedules them).  Both answer in FastAPI's
-validation-error shape, ``{"detail": [{"loc", "msg", "type", ...}]}``, so the
-page maps every 422 to the offending input the same way.
+steps, as the simulation schedules them).  Validation paths count like the
+tests (their realizations are ``validation_realizations``, their fields are
+at ``validation.<i>``) and their work is part of the particle-step cap.
+Both answer in FastAPI's validation-error shape, ``{"detail": [{"loc",
+"msg", "type", ...}]}``, so the page maps every 422 to the offending input
+the same way.
 """
 from __future__ import annotations
 
@@ -22,11 +25,33 @@ __all__ = ["cap_errors", "refine_validation_errors"]
 
 _BODY = ("body", "config")
 #: the ExperimentConfig field that counts the realizations of each test
+#: (every validation path: validation_realizations)
 _REALIZATION_FIELDS = {"isotropic": "iso_realizations", "pure_shear": "shear_realizations"}
+_VALIDATION_REALIZATIONS = "validation_realizations"
 
 
 def _cap(loc: tuple, value: Any, limit: Any, msg: str) -> dict:
     return {"type": "cap_exceeded", "loc": list(_BODY + loc), "msg": msg, "input": value, "ctx": {"limit": limit}}
+
+
+def _where(config: ExperimentConfig, name: str) -> tuple:
+    """The body location of test or validation path ``name``: ("pure_shear",)
+    or ("validation", i)."""
+    if name in _REALIZATION_FIELDS:
+        return (name,)
+    return ("validation", next(i for i, path in enumerate(config.validation) if path.name == name))
+
+
+def _length_field(config: ExperimentConfig, name: str) -> tuple[str, Any]:
+    """The field that sets how long ``name`` runs and its value: its legs
+    (their count) or its duration (a built-in path's as resolved)."""
+    tc = config.test_config(name)
+    if name in _REALIZATION_FIELDS:
+        return ("legs", len(tc.legs)) if tc.legs is not None else ("duration", tc.duration)
+    path = config.validation[_where(config, name)[1]]
+    if path.legs is not None:
+        return "legs", len(path.legs)
+    return "duration", sum(leg.duration for leg in tc.resolved_legs())
 
 
 def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
@@ -36,9 +61,8 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
         errors.append(_cap(("n_particles",), config.n_particles, settings.max_particles,
                            f"n_particles = {config.n_particles} is above this service's cap of "
                            f"{settings.max_particles} particles"))
-    for test in config.tests:
-        field = _REALIZATION_FIELDS[test]
-        value = config.realizations(test)
+    for field in dict.fromkeys(_REALIZATION_FIELDS.get(test, _VALIDATION_REALIZATIONS) for test in config.tests):
+        value = getattr(config, field)
         if value > settings.max_realizations:
             errors.append(_cap((field,), value, settings.max_realizations,
                                f"{field} = {value} is above this service's cap of {settings.max_realizations}"))
@@ -61,34 +85,39 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
                            f"{settings.max_stage_steps} steps per stage; use a larger time step"))
     work = 0.0
     for test in config.tests:
-        tc = getattr(config, test)
+        tc = config.test_config(test)
+        where = _where(config, test)
+        label = ".".join(map(str, where))
         duration = sum(leg.duration for leg in tc.resolved_legs())
         steps = stage_steps[test]
         work += config.n_particles * config.realizations(test) * steps
         if steps > settings.max_stage_steps:
-            field = "legs" if tc.legs is not None else "duration"
-            value = len(tc.legs) if tc.legs is not None else tc.duration
-            errors.append(_cap((test, field), value, settings.max_stage_steps,
-                               f"{test}: {duration:.4g} s at dt = {dt:.3g} s is {steps:.3g} steps, above this "
-                               f"service's cap of {settings.max_stage_steps} steps per test; shorten the "
-                               "duration or use a larger time step"))
+            field, value = _length_field(config, test)
+            what, shorten = (label, "the duration") if test in _REALIZATION_FIELDS else (
+                f"{label} ({test})", "the path (its duration or legs; validation_time_scale for built-in paths)")
+            errors.append(_cap(where + (field,), value, settings.max_stage_steps,
+                               f"{what}: {duration:.4g} s at dt = {dt:.3g} s is {steps:.3g} steps, above this "
+                               f"service's cap of {settings.max_stage_steps} steps per test; shorten {shorten} "
+                               "or use a larger time step"))
         if tc.n_records > settings.max_records:
-            errors.append(_cap((test, "n_records"), tc.n_records, settings.max_records,
-                               f"{test}.n_records = {tc.n_records} is above this service's cap of "
+            errors.append(_cap(where + ("n_records",), tc.n_records, settings.max_records,
+                               f"{label}.n_records = {tc.n_records} is above this service's cap of "
                                f"{settings.max_records}"))
-    snapshot_tests = [test for test in config.tests if getattr(config, test).snapshots]
-    snapshots = sum(getattr(config, test).snapshots for test in snapshot_tests)
+    snapshot_tests = [test for test in config.tests if config.test_config(test).snapshots]
+    snapshots = sum(config.test_config(test).snapshots for test in snapshot_tests)
     if config.n_particles * snapshots > settings.max_snapshot_particles:
-        test = max(snapshot_tests, key=lambda name: getattr(config, name).snapshots)
-        errors.append(_cap((test, "snapshots"), getattr(config, test).snapshots, settings.max_snapshot_particles,
+        test = max(snapshot_tests, key=lambda name: config.test_config(name).snapshots)
+        errors.append(_cap(_where(config, test) + ("snapshots",), config.test_config(test).snapshots,
+                           settings.max_snapshot_particles,
                            f"{config.n_particles} particles x {snapshots} snapshots is above this service's cap "
                            f"of {settings.max_snapshot_particles} stored particle snapshots; record fewer "
                            "snapshots"))
     if not errors and work > settings.max_particle_steps:
         errors.append(_cap(("n_particles",), config.n_particles, settings.max_particle_steps,
                            f"the run needs {work:.3g} particle-steps (particles x realizations x steps, summed "
-                           f"over its tests), above this service's cap of {settings.max_particle_steps:.3g}; "
-                           "use fewer particles, realizations or a shorter test"))
+                           f"over its tests and validation paths), above this service's cap of "
+                           f"{settings.max_particle_steps:.3g}; use fewer particles, realizations or a shorter "
+                           "test"))
     return errors
 
 

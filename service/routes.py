@@ -14,7 +14,7 @@ from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors
 from .rundir import RunDir, delete_run
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
-                      RunStatus, SnapshotList, SnapshotOut, run_out, run_summary)
+                      RunStatus, SnapshotList, SnapshotOut, ValidationOut, run_out, run_summary)
 from .snapshots import public_entry
 from .states import Conflict
 from .store import QueueFull
@@ -146,6 +146,15 @@ def get_fit(run_id: str, request: Request, store: StoreDep) -> Response:
 def get_model(run_id: str, request: Request, store: StoreDep) -> Response:
     """The model prediction on each test's strain grid."""
     return _with_run_id(run_id, _result_bytes(request, store, run_id, "model"))
+
+
+@router.get("/runs/{run_id}/validation", response_model=ValidationOut, responses=_RESULT)
+def get_validation(run_id: str, request: Request, store: StoreDep) -> Response:
+    """The validation paths: simulated ensembles, the model under the same control, error figures."""
+    run_dir = _result_dir(request, store, run_id, "validation")
+    if not run_dir.stored("validation"):  # stored before the part existed
+        return JSONResponse(ValidationOut(run_id=run_id).model_dump(mode="json"))
+    return _with_run_id(run_id, run_dir.read_part("validation"))
 
 
 @router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses=_RESULT)

@@ -1,7 +1,9 @@
 """The directory of one run, ``runs/<id>/``: the one place that knows its layout.
 
 * the result parts, in write order: ``curves.json``, ``fit.json``,
-  ``model.json``, ``snapshots.ndjson`` (realization 0's packing snapshots,
+  ``model.json``, ``validation.json`` (the validation paths: simulated
+  ensembles, the model under the same control, error figures; absent from
+  runs stored before it existed), ``snapshots.ndjson`` (realization 0's packing snapshots,
   an index line then one line per snapshot, see ``service.snapshots``) and
   ``summary.json``;
 * ``manifest.json``, written last: the size and SHA-256 of every part as
@@ -34,7 +36,7 @@ from . import snapshots
 __all__ = ["RunDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
 
 #: Result parts, in write order; the manifest follows them.
-PARTS = ("curves", "fit", "model", "snapshots", "summary")
+PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary")
 
 
 class DamagedResult(Exception):
@@ -52,6 +54,7 @@ def split_result(doc: dict) -> dict[str, dict]:
         "curves": ("curves", "failures"),
         "fit": ("fit", "fit_error", "prediction_error"),
         "model": ("model",),
+        "validation": ("validation",),
         "snapshots": ("snapshots",),
         "summary": ("config", "failures", "prediction_error", "provenance"),
     }
@@ -173,6 +176,11 @@ class RunDir:
         if not isinstance(manifest, dict) or not isinstance(manifest.get("parts"), dict):
             raise DamagedResult(f"the result manifest of run {self.run_id} is damaged; resubmit the run")
         return manifest
+
+    def stored(self, part: str) -> bool:
+        """The manifest lists ``part`` (False for a part added to the layout
+        after the run was stored)."""
+        return part in self.manifest()["parts"]
 
     def _expected(self, part: str) -> dict:
         entry = self.manifest()["parts"].get(part)

@@ -15,8 +15,8 @@ from solver.config import ExperimentConfig, StrainName, TestName
 from .states import RunStatus
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunSummary", "RunError", "RunPage", "CurvesOut", "FitOut",
-           "ModelOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health", "Readiness", "RunStatus", "run_out",
-           "run_summary", "invalid_text"]
+           "ModelOut", "ValidationPathOut", "ValidationOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
+           "Readiness", "RunStatus", "run_out", "run_summary", "invalid_text"]
 
 
 def _is_text(value: str) -> bool:
@@ -137,6 +137,38 @@ class ModelOut(BaseModel):
     model: Optional[dict[str, Optional[dict[str, Any]]]] = None
 
 
+class ValidationPathOut(BaseModel):
+    """One validation path (``solver.validation``): the legs it ran, the
+    simulated ensemble, the model under the same control on the same grid and
+    the error figures; only error_type and message when no realization of it
+    finished."""
+
+    legs: Optional[list[dict[str, Any]]] = Field(None, description="the StrainLegs run (strain, stress or duration)")
+    curves: Optional[dict[str, Any]] = Field(
+        None, description="as in CurvesOut: strain_name (the abscissa: gamma, eps_v, eps_yy, eps_xx or path_strain), "
+                          "strain, single, mean, std, n_ok, single_index, indices, seeds")
+    model: Optional[dict[str, Any]] = Field(
+        None, description="the model on the path's grid: eps_xx, eps_yy, eps_v, gamma, sigma_xx, sigma_yy, sigma_v, "
+                          "sigma_dev, A, S (lists); None when it could not be integrated (model_error)")
+    error: Optional[dict[str, Optional[float]]] = Field(
+        None, description="RMS(model - mean) of sigma_v and sigma_dev relative to stress_scale [N/m], and with a "
+                          "stress-controlled axis of eps_v relative to strain_scale")
+    within_band: Optional[dict[str, Optional[float]]] = Field(
+        None, description="fraction of the recorded points where the model lies inside mean +/- std, per quantity")
+    model_error: Optional[dict[str, Any]] = Field(
+        None, description="error_type and message of a failed model integration")
+    error_type: Optional[str] = Field(None, description="set when every realization of the path failed")
+    message: Optional[str] = None
+
+
+class ValidationOut(BaseModel):
+    """The validation paths of the run, by name ({} without any; None for a run
+    stored before validation results were kept)."""
+
+    run_id: str
+    validation: Optional[dict[str, ValidationPathOut]] = None
+
+
 class SnapshotInfo(BaseModel):
     """One packing snapshot of realization 0, without its arrays."""
 
@@ -224,7 +256,7 @@ def _fields(row: dict, base: str) -> dict:
         created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]),
         finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
         links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
-               "model": f"{url}/model", "snapshots": f"{url}/snapshots"},
+               "model": f"{url}/model", "validation": f"{url}/validation", "snapshots": f"{url}/snapshots"},
     )
 
 

@@ -72,8 +72,9 @@ class Settings(BaseModel):
                     "cannot ask for years of computing")
     max_particle_steps: float = Field(
         1e12, gt=0,
-        description="cap on the whole run: n_particles x sum over its tests of realizations x test steps")
-    max_records: int = Field(10_000, ge=1, description="cap on n_records of each test")
+        description="cap on the whole run: n_particles x sum over its tests and validation paths of "
+                    "realizations x test steps")
+    max_records: int = Field(10_000, ge=1, description="cap on n_records of each test and validation path")
     max_snapshot_particles: int = Field(
         400_000, ge=0,
         description="cap on the stored snapshots of a run: n_particles x the snapshots of its tests (about 300 "

@@ -36,6 +36,7 @@ export const api = {
   curves: (id) => request(`${run(id)}/curves`),
   model: (id) => request(`${run(id)}/model`),
   fit: (id) => request(`${run(id)}/fit`),
+  validation: (id) => request(`${run(id)}/validation`),
   snapshots: (id) => request(`${run(id)}/snapshots`),
   snapshot: (id, k) => request(`${run(id)}/snapshots/${k}`),
   submit: (body, token) => request("/api/runs", { method: "POST", body, token }),

@@ -2,7 +2,8 @@
 // the service's limits, wires the modules together and reopens ?run=<id>.
 // Modules: api.js (requests), units.js (units from /api/schema, formatting),
 // form.js (the run form), runs.js (runs list, the open run), plots.js (curves,
-// fit), packing.js (snapshots: disks, force chains, rose).  No build step.
+// fit), validation.js (validation paths, error table, the sigma_v diagnosis),
+// packing.js (snapshots: disks, force chains, rose).  No build step.
 
 import { api } from "./api.js";
 import { initForm } from "./form.js";
@@ -19,7 +20,7 @@ async function start() {
     return;
   }
   setSchema(schema);
-  initForm({ defaults, limits, onSubmitted: (run) => { openRun(run.id, run, false); refreshRuns(); } });
+  initForm({ defaults, limits, paths: schema.validation_paths, onSubmitted: (run) => { openRun(run.id, run, false); refreshRuns(); } });
   initPacking();
   document.getElementById("cancel").addEventListener("click", cancelRun);
   document.getElementById("refresh-runs").addEventListener("click", refreshRuns);

@@ -4,7 +4,9 @@
 // the write token, and showing errors beside the field they name.
 // Inputs are named by the dotted path of their field in the request body
 // ("config.material.k"), so a 422's loc ["body", "config", "material", "k"]
-// finds its input directly.
+// finds its input directly.  The validation paths are checkboxes built from
+// the solver's catalogue (/api/schema validation_paths); an error at
+// config.validation.<i>.<field> shows beside them.
 
 import { api, ApiError } from "./api.js";
 import { bracket, field } from "./units.js";
@@ -13,7 +15,8 @@ const form = document.getElementById("run-form");
 const TOKEN_KEY = "biaxdem-token";
 // defaults: /api/defaults; base: the experiment the form edits (the defaults,
 // or a reopened run's config), so that fields the form lacks keep their value
-const state = { defaults: null, base: null };
+// paths: the built-in validation paths of /api/schema, by name
+const state = { defaults: null, base: null, paths: {} };
 
 function getPath(obj, path) {
   return path.split(".").reduce((o, k) => (o == null ? undefined : o[k]), obj);
@@ -45,7 +48,7 @@ const configInputs = () => form.querySelectorAll("[name^='config.']");
 function describeFields(limits) {
   // the service's caps are tighter than the model's bounds
   const caps = { n_particles: limits.max_particles, iso_realizations: limits.max_realizations,
-    shear_realizations: limits.max_realizations };
+    shear_realizations: limits.max_realizations, validation_realizations: limits.max_realizations };
   for (const el of configInputs()) {
     const path = el.name.slice("config.".length);
     const f = field(path);
@@ -63,12 +66,53 @@ function describeFields(limits) {
   }
 }
 
+const pathBoxes = () => [...form.querySelectorAll("input[name='validation-path']")];
+
+function describePaths(paths) {
+  const box = document.getElementById("validation-paths");
+  box.replaceChildren();
+  for (const [name, p] of Object.entries(paths)) {
+    const label = document.createElement("label");
+    label.className = "check";
+    const amplitudes = `a = ${p.amplitude}${p.secondary_amplitude != null ? `, b = ${p.secondary_amplitude}` : ""}`;
+    label.title = `${p.description} (${amplitudes}; ${p.duration} s at time scale 1; plotted against ${p.abscissa})`;
+    const input = document.createElement("input");
+    Object.assign(input, { type: "checkbox", name: "validation-path", value: name });
+    const caption = document.createElement("span");
+    caption.className = "caption";
+    caption.textContent = name;
+    const what = document.createElement("span");
+    what.className = "hint";
+    what.textContent = p.description;
+    label.append(input, caption, what);
+    box.append(label);
+  }
+}
+
+function fillPaths(config) {
+  const chosen = new Set((config.validation || []).map((p) => p.name));
+  for (const el of pathBoxes()) el.checked = chosen.has(el.value);
+  const custom = (config.validation || []).filter((p) => !(p.name in state.paths)).map((p) => p.name);
+  const note = document.getElementById("validation-custom");
+  note.hidden = custom.length === 0;
+  note.textContent = custom.length ? `and custom path${custom.length > 1 ? "s" : ""} ${custom.join(", ")} (kept)` : "";
+}
+
+function readPaths(base) {
+  // the checked built-ins, keeping the amplitudes and durations a reopened
+  // run gave them, then the custom paths of the experiment being edited
+  const before = new Map((base.validation || []).map((p) => [p.name, p]));
+  const checked = pathBoxes().filter((el) => el.checked).map((el) => before.get(el.value) || { name: el.value });
+  return [...checked, ...(base.validation || []).filter((p) => !(p.name in state.paths))];
+}
+
 export function fillForm(config, name) {
   state.base = config;
   for (const el of configInputs()) {
     const value = getPath({ config }, el.name);
     el.value = value == null ? "" : String(value);
   }
+  fillPaths(config);
   form.elements.name.value = name || "";
   form.elements.advanced.value = "";
   clearErrors();
@@ -81,16 +125,20 @@ function clearErrors() {
 }
 
 export function showError(path, message) {
-  // the field itself, else its nearest enclosing field on the form, else the
-  // advanced JSON (a field that only it can set), else the form
+  // the field itself, else its nearest enclosing field on the form (with the
+  // rest of the path said), else the advanced JSON (a field that only it can
+  // set), else the form
   let p = path;
   const onForm = (q) => form.querySelector(`[data-error-for="${CSS.escape(q)}"]`);
-  if (path.startsWith("config.") && !onForm(path) && form.elements.advanced.value.trim()) {
-    const parent = path.slice(0, path.lastIndexOf("."));
-    if (!onForm(parent) || parent === "config") {
-      message = `${path.slice("config.".length)}: ${message}`;
-      p = "advanced";
-    }
+  const up = (q) => (q.includes(".") ? q.slice(0, q.lastIndexOf(".")) : "");
+  let enclosing = up(path);
+  while (enclosing && enclosing !== "config" && !onForm(enclosing)) enclosing = up(enclosing);
+  if (path.startsWith("config.") && !onForm(path) && form.elements.advanced.value.trim()
+      && (!enclosing || enclosing === "config")) {
+    message = `${path.slice("config.".length)}: ${message}`;
+    p = "advanced";
+  } else if (path.startsWith("config.") && !onForm(path) && enclosing && enclosing !== "config") {
+    message = `${path.slice("config.".length)}: ${message}`;
   }
   while (p) {
     const slot = onForm(p);
@@ -100,7 +148,7 @@ export function showError(path, message) {
       if (input && input.setAttribute) input.setAttribute("aria-invalid", "true");
       return;
     }
-    p = p.includes(".") ? p.slice(0, p.lastIndexOf(".")) : "";
+    p = up(p);
   }
   const box = document.getElementById("form-error");
   const where = path ? `${path}: ` : "";
@@ -120,6 +168,7 @@ export function askForToken(message) {
 
 function readForm() {
   const body = { name: form.elements.name.value, config: structuredClone(state.base) };
+  body.config.validation = readPaths(state.base);
   for (const el of configInputs()) {
     const raw = el.value.trim();
     if (el.tagName === "SELECT") {
@@ -181,9 +230,12 @@ async function submitRun(event, onSubmitted) {
   }
 }
 
-/** Fill the form from the defaults, label its fields, and submit runs to onSubmitted(run). */
-export function initForm({ defaults, limits, onSubmitted }) {
+/** Fill the form from the defaults, label its fields (paths: the built-in
+ * validation paths of /api/schema), and submit runs to onSubmitted(run). */
+export function initForm({ defaults, limits, paths, onSubmitted }) {
   state.defaults = defaults;
+  state.paths = paths || {};
+  describePaths(state.paths);
   describeFields(limits);
   fillForm(defaults, "");
   document.getElementById("token-row").hidden = !limits.writes_need_token;

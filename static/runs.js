@@ -1,11 +1,12 @@
 // Runs: owns the list of runs, the open run (its status panel, polling it
 // while it is queued or running, cancelling it) and, once it has succeeded,
-// loading its results into the plots and the packing view.
+// loading its results into the plots, the validation view and the packing view.
 
 import { api } from "./api.js";
 import { askForToken, fillForm, token } from "./form.js";
 import { clearPacking, openPacking } from "./packing.js";
 import { clearPlots, drawResults } from "./plots.js";
+import { clearValidation, drawValidation } from "./validation.js";
 
 // runId: the open run; drawn: the run whose results are drawn
 const state = { runId: null, pollTimer: null, drawn: null };
@@ -17,7 +18,9 @@ function describe(run) {
   const c = run.config;
   const real = c.kind === "isotropic" ? c.iso_realizations
     : c.kind === "pure_shear" ? c.shear_realizations : `${c.iso_realizations}+${c.shear_realizations}`;
-  return `${c.kind}, N=${c.n_particles}, R=${real}, seed ${c.seed}`;
+  const paths = (c.validation || []).length;
+  const validated = paths ? `, ${paths} validation path${paths === 1 ? "" : "s"} x ${c.validation_realizations}` : "";
+  return `${c.kind}, N=${c.n_particles}, R=${real}${validated}, seed ${c.seed}`;
 }
 
 export async function refreshRuns() {
@@ -69,6 +72,7 @@ function showStatus(run) {
 
 function hideResults() {
   clearPlots();
+  clearValidation();
   clearPacking();
   state.drawn = null;
 }
@@ -108,7 +112,8 @@ async function poll(fillFromRecord = false) {
   if (run.status === "succeeded" && state.drawn !== id) {
     state.drawn = id;
     try {
-      const [curves, model, fit] = await Promise.all([api.curves(id), api.model(id), api.fit(id)]);
+      const [curves, model, fit, validation] = await Promise.all(
+        [api.curves(id), api.model(id), api.fit(id), api.validation(id)]);
       if (id !== state.runId) return;
       const failures = curves.failures || [];
       if (failures.length) {
@@ -118,6 +123,7 @@ async function poll(fillFromRecord = false) {
           + `${first.error_type}: ${first.message}`;
       }
       await drawResults(curves.curves, model.model, fit);
+      await drawValidation(curves.curves, model.model, fit, validation.validation);
       if (id === state.runId) document.body.dataset.drawn = id;
     } catch (err) {
       $("#run-message").textContent = `could not load the results: ${err.message}`;

@@ -1,8 +1,9 @@
-// Units and number formatting: owns the units the service reported in
-// /api/schema (fields, curves, parameters, snapshot quantities; the page
-// hard-codes none) and how numbers and units are printed.
+// Units and number formatting: owns what the service reported in /api/schema
+// (the units of fields, curves, parameters, snapshot quantities, and the
+// catalogue of built-in validation paths; the page hard-codes none) and how
+// numbers and units are printed.
 
-const known = { fields: {}, curve_units: {}, parameter_units: {}, snapshot_units: {} };
+const known = { fields: {}, curve_units: {}, parameter_units: {}, snapshot_units: {}, validation_paths: {} };
 
 export function setSchema(schema) {
   Object.assign(known, schema);
@@ -16,6 +17,8 @@ export function field(path) {
 export const curveUnit = (name) => known.curve_units[name];
 export const parameterUnit = (name) => known.parameter_units[name];
 export const snapshotUnit = (name) => known.snapshot_units[name];
+/** A built-in validation path (description, abscissa, amplitudes, duration), or undefined. */
+export const builtinPath = (name) => known.validation_paths[name];
 
 /** A unit as printed: "kg/m^2" as kg/m², the pure number "1" as "-". */
 export function unitText(unit) {

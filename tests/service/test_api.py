@@ -1,11 +1,14 @@
 """The run life cycle through the REST API (in process, the dispatcher running)."""
 from __future__ import annotations
 
+import json
 import os
 import signal
 
 import pytest
 
+from service.rundir import RunDir
+from service.schemas import ValidationOut
 from service.store import STATUSES
 from solver.config import ExperimentConfig
 from solver.measure import CURVE_NAMES
@@ -66,9 +69,50 @@ def test_single_test_kinds_have_no_fit_or_model(client):
     assert curves["pure_shear"] is None and curves["isotropic"]["n_ok"] == 1
     assert client.get(f"/api/runs/{run['id']}/fit").json()["fit"] is None
     assert client.get(f"/api/runs/{run['id']}/model").json()["model"] is None
+    assert client.get(f"/api/runs/{run['id']}/validation").json() == {"run_id": run["id"], "validation": {}}
 
 
-@pytest.mark.parametrize("path", ["", "/curves", "/fit", "/model"])
+def test_validation_paths_are_served(client):
+    """Issue 9: the validation paths of an identification, as ensembles with
+    the model on the same grid and the error figures, at /validation."""
+    paths = [{"name": "shear_reversal", "n_records": 30}, {"name": "biaxial", "n_records": 24}]
+    config = tiny(validation=paths, validation_realizations=2, validation_time_scale=0.1)
+    run = client.post("/api/runs", json={"config": config}).json()
+    assert run["links"]["validation"] == f"/api/runs/{run['id']}/validation"
+    early = client.get(run["links"]["validation"])
+    if early.status_code != 200:
+        assert early.status_code == 409 and early.json()["detail"]["status"] in ("queued", "running")
+    done = wait_for(client, run["id"])
+    assert done["status"] == "succeeded", done["error"]
+    out = client.get(run["links"]["validation"]).json()
+    assert out["run_id"] == run["id"] and list(out["validation"]) == ["shear_reversal", "biaxial"]
+    ValidationOut.model_validate(out)  # the documented response schema
+    for path, strain_name in zip(paths, ("gamma", "eps_yy")):
+        got = out["validation"][path["name"]]
+        curves, model = got["curves"], got["model"]
+        assert curves["strain_name"] == strain_name and curves["n_ok"] == 2 and got["model_error"] is None
+        points = path["n_records"] + 1
+        assert len(curves["strain"]) == points and len(curves["mean"]["sigma_v"]) == points
+        assert all(len(model[key]) == points for key in ("sigma_v", "sigma_dev", "A", "S", strain_name))
+        assert model[strain_name] == pytest.approx(curves["strain"], abs=1e-12)
+        assert got["error"]["sigma_v"] >= 0 and 0 <= got["within_band"]["sigma_dev"] <= 1
+    assert "eps_v" in out["validation"]["biaxial"]["error"] and "eps_v" not in out["validation"]["shear_reversal"]["error"]
+    assert min(out["validation"]["shear_reversal"]["curves"]["mean"]["gamma"]) < 0  # it went back through zero
+    # the identification tests carry their within-band fractions too
+    fit = client.get(run["links"]["fit"]).json()
+    assert set(fit["prediction_error"]["pure_shear"]["within_band"]) >= {"sigma_v", "sigma_dev"}
+
+    # a run stored before the validation part existed answers null, not a damaged result
+    run_dir = RunDir(client.app.state.settings.runs_dir, run["id"])
+    manifest_path = run_dir.path / RunDir.MANIFEST
+    manifest = json.loads(manifest_path.read_bytes())
+    del manifest["parts"]["validation"]
+    manifest_path.write_text(json.dumps(manifest))
+    assert client.get(run["links"]["validation"]).json() == {"run_id": run["id"], "validation": None}
+    assert client.get(run["links"]["curves"]).status_code == 200
+
+
+@pytest.mark.parametrize("path", ["", "/curves", "/fit", "/model", "/validation"])
 def test_unknown_run_is_404(client, path):
     r = client.get(f"/api/runs/{UNKNOWN}{path}")
     assert r.status_code == 404 and UNKNOWN in r.json()["detail"]
@@ -85,7 +129,7 @@ def test_cancel_queued_run(make_client):
     assert r.status_code == 200 and r.json()["status"] == "cancelled"
     assert r.json()["error"]["type"] == "Cancelled"
     assert client.post(f"/api/runs/{run['id']}/cancel").status_code == 200  # idempotent
-    for part in ("curves", "fit", "model"):
+    for part in ("curves", "fit", "model", "validation"):
         r = client.get(f"/api/runs/{run['id']}/{part}")
         assert r.status_code == 409 and r.json()["detail"]["status"] == "cancelled"
 

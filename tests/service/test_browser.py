@@ -1,6 +1,7 @@
 """The page in headless Chromium (Debian's package, driven by Playwright for
 Python through ``executable_path``; never a downloaded browser): prefilled
-form, a submitted tiny run, figures with simulation and model traces, a field
+form, a submitted tiny run with two validation paths, figures with simulation
+and model traces, the validation figures, error table and diagnosis, a field
 error shown beside its input, the packing view (disks, contact segments with
 their periodic images, the normal rose) and no console error."""
 from __future__ import annotations
@@ -160,6 +161,21 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     assert "fit.plateau_tolerance" in page.text_content("[data-error-for='advanced']")
     assert page.locator("#runs li").count() == 0
     page.fill("[name='config.material.r_min']", "0.0037")
+    page.fill("[name='advanced']", "")
+    # the validation paths are the solver's catalogue, as checkboxes; one on a
+    # kind without identification is refused beside them
+    builtin = httpx.get(f"{server.url}/api/schema", timeout=10).json()["validation_paths"]
+    boxes = page.eval_on_selector_all("input[name='validation-path']", "els => els.map(el => [el.value, el.checked])")
+    assert boxes == [[name, False] for name in builtin]
+    page.select_option("[name='config.kind']", "isotropic")
+    page.check("input[name='validation-path'][value='iso_unloading']")
+    page.click("#submit")
+    page.wait_for_function(
+        "document.querySelector(\"[data-error-for='config.validation']\").textContent.length > 0")
+    assert "identification" in page.text_content("[data-error-for='config.validation']")
+    assert page.locator("#runs li").count() == 0
+    page.select_option("[name='config.kind']", "identification")
+    page.uncheck("input[name='validation-path'][value='iso_unloading']")
     # the 422 above is expected; it is the only resource error the page may log
     console[:] = [c for c in console if "status of 422" not in c[1]]
 
@@ -174,8 +190,13 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     page.fill("[name='config.pure_shear.snapshots']", "5")
     page.fill("[name='advanced']", json.dumps({"fit": TINY["fit"]}))
     page.fill("[name='name']", "browser")
+    paths = ["shear_reversal", "biaxial"]
+    for name in paths:
+        page.check(f"input[name='validation-path'][value='{name}']")
+    page.fill("[name='config.validation_realizations']", "2")
+    page.fill("[name='config.validation_time_scale']", "0.1")
     page.click("#submit")
-    page.wait_for_selector("body[data-drawn]", timeout=60_000)
+    page.wait_for_selector("body[data-drawn]", timeout=90_000)
 
     assert page.text_content("#run-state").startswith("succeeded")
     for div in ("fig-isotropic", "fig-pure_shear"):
@@ -192,8 +213,49 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     assert page.locator("#runs li").count() == 1
     assert "browser" in page.text_content("#runs li")
 
-    # the packing view: the last pure-shear snapshot first, then the slider and the test selector
+    # the small-strain zoom: one 2G secant per fit window; the anisotropy
+    # figure: the initial-slope line and the saturation level
     run_id = page.evaluate("document.body.dataset.drawn")
+    fit = httpx.get(f"{server.url}/api/runs/{run_id}/fit", timeout=10).json()["fit"]
+    zoom = _traces(page, "fig-shear-zoom")
+    assert sum(t["meta"] == "G-window" for t in zoom) == len(fit["diagnostics"]["G_windows"]) == 3
+    assert {"band", "mean", "single", "model"} <= {t["meta"] for t in zoom}
+    assert {"initial-slope", "saturation"} <= anisotropy
+
+    # the validation: one figure per path (biaxial with sigma_yy and eps_v), every
+    # curve on the path's whole grid; the error table: both identification
+    # tests, then each path; the diagnosis of sigma_v in pure shear
+    config = httpx.get(f"{server.url}/api/runs/{run_id}", timeout=10).json()["config"]
+    assert [p["name"] for p in config["validation"]] == paths
+    validation = httpx.get(f"{server.url}/api/runs/{run_id}/validation", timeout=10).json()["validation"]
+    assert page.eval_on_selector_all(".validation-path", "els => els.map(el => el.dataset.path)") == paths
+    for path, panels in zip(config["validation"], (2, 4)):
+        traces = _traces(page, f"fig-validation-{path['name']}")
+        points = path["n_records"] + 1
+        assert len(validation[path["name"]]["curves"]["strain"]) == points
+        for meta in ("single", "mean", "model"):
+            assert sum(t["meta"] == meta for t in traces) == panels, (meta, traces)
+        assert sum(t["meta"] == "band" for t in traces) == 2 * panels
+        assert all(t["n"] == points for t in traces), traces
+    biaxial_axes = page.evaluate("""() => { const l = document.getElementById('fig-validation-biaxial').layout;
+        return [l.yaxis3.title.text, l.yaxis4.title.text, l.xaxis.title.text]; }""")
+    assert biaxial_axes[0].startswith("sigma_yy") and biaxial_axes[1].startswith("eps_v")
+    assert "eps_yy" in biaxial_axes[2]
+    rows = page.eval_on_selector_all("#error-table tbody tr",
+                                     "els => els.map(el => [el.dataset.set, el.children.length])")
+    assert rows == [["isotropic", 8], ["pure_shear", 8], ["shear_reversal", 8], ["biaxial", 8]]
+    biaxial_row = page.eval_on_selector_all("#error-table tbody tr[data-set='biaxial'] td",
+                                            "els => els.map(el => el.textContent)")
+    assert biaxial_row[3] != "–" and biaxial_row[6] != "–"  # eps_v error and band: its sigma_xx is held
+    shear_row = page.eval_on_selector_all("#error-table tbody tr[data-set='shear_reversal'] td",
+                                          "els => els.map(el => el.textContent)")
+    want = validation["shear_reversal"]["error"]["sigma_v"]
+    assert shear_row[1].endswith("%") and float(shear_row[1][:-1]) == pytest.approx(100 * want, rel=5e-3)
+    assert shear_row[3] == "–"
+    assert {t["meta"] for t in _traces(page, "fig-diagnosis")} == {"dsigma_v_dgamma_sim", "A_c_sim", "model"}
+    assert "d σ_v = A d γ" in page.text_content("#diagnosis-note")
+
+    # the packing view: the last pure-shear snapshot first, then the slider and the test selector
     listing = httpx.get(f"{server.url}/api/runs/{run_id}/snapshots", timeout=10).json()["snapshots"]
     assert [s["test"] for s in listing] == ["isotropic"] * 3 + ["pure_shear"] * 5
     assert page.is_visible("#packing-panel")
@@ -218,9 +280,11 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
                            % TINY["n_particles"], timeout=20_000)
     assert page.input_value("[name='name']") == "browser"
     assert page.input_value("[name='config.pure_shear.snapshots']") == "5"
+    assert page.eval_on_selector_all("input[name='validation-path']:checked", "els => els.map(el => el.value)") == paths
     # ... and Defaults puts the defaults back
     page.click("#reset")
     check_form_shows_defaults(page, server)
+    assert page.locator("input[name='validation-path']:checked").count() == 0
 
     assert (tmp_path / "page.png").stat().st_size > 10_000
     assert (tmp_path / "packing.png").stat().st_size > 10_000

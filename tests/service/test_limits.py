@@ -64,6 +64,52 @@ def test_caps_count_only_the_tests_that_run(idle):
     assert r.status_code == 202
 
 
+#: two built-in validation paths at a tenth of their default durations
+PATHS = {"validation": [{"name": "shear_reversal"}, {"name": "biaxial"}], "validation_realizations": 2,
+         "validation_time_scale": 0.1}
+
+
+def test_run_with_validation_paths_is_accepted(idle):
+    r = idle.post("/api/runs", json={"config": tiny(**PATHS)})
+    assert r.status_code == 202, r.text
+    assert [p["name"] for p in r.json()["config"]["validation"]] == ["shear_reversal", "biaxial"]
+    # validation_realizations above the cap count only when there are paths to run
+    assert idle.post("/api/runs", json={"config": tiny(validation_realizations=9)}).status_code == 202
+
+
+_V = ["body", "config", "validation"]
+
+
+@pytest.mark.parametrize("changes, locs, limit", [
+    ({"validation_realizations": 9}, [["body", "config", "validation_realizations"]], 4),
+    ({"validation": [{"name": "shear_reversal"}, {"name": "biaxial", "duration": 1000.0}]},
+     [_V + [1, "duration"]], 5_000_000),
+    # the time scale lengthens every built-in path: each is named
+    ({"validation_time_scale": 100.0}, [_V + [0, "duration"], _V + [1, "duration"]], 5_000_000),
+    ({"validation": [{"name": "mine", "legs": [{"d_eps_xx": 0.01, "d_eps_yy": -0.01, "duration": 1000.0}]}]},
+     [_V + [0, "legs"]], 5_000_000),
+    ({"validation": [{"name": "iso_unloading", "n_records": 20_000}]}, [_V + [0, "n_records"]], 10_000),
+])
+def test_validation_path_beyond_the_caps_is_422_naming_the_field(idle, changes, locs, limit):
+    r = idle.post("/api/runs", json={"config": tiny(**{**PATHS, **changes})})
+    assert _locs(r) == locs, r.text
+    for err in r.json()["detail"]:
+        assert err["type"] == "cap_exceeded" and err["ctx"]["limit"] == limit and "cap" in err["msg"]
+    assert idle.get("/api/runs").json()["total"] == 0
+
+
+def test_validation_work_counts_in_the_particle_step_cap(make_client):
+    # the tiny identification alone is about 5e6 particle-steps; two validation
+    # paths at their default durations and 4 realizations add about 2e8
+    idle = make_client(dispatch=False, max_particle_steps=2e7)
+    assert idle.post("/api/runs", json={"config": tiny()}).status_code == 202
+    r = idle.post("/api/runs", json={"config": tiny(**{**PATHS, "validation_time_scale": 1.0,
+                                                       "validation_realizations": 4})})
+    assert _locs(r) == [["body", "config", "n_particles"]]
+    err = r.json()["detail"][0]
+    assert err["ctx"]["limit"] == 2e7 and "validation paths" in err["msg"] and err["input"] == 60
+
+
 def test_full_queue_is_429(idle):
     for _ in range(5):
         assert idle.post("/api/runs", json={"config": tiny()}).status_code == 202

@@ -138,6 +138,17 @@ def test_damaged_result_file_is_a_clear_error(finished):
     _damaged(client.get(f"/api/runs/{run_id}/fit"), "manifest")
 
 
+def test_damaged_validation_part_is_a_clear_error(finished):
+    client, run_id, run_dir = finished
+    assert client.get(f"/api/runs/{run_id}/validation").json()["validation"] == {}
+    path = run_dir.part_path("validation")
+    path.write_bytes(path.read_bytes()[:-1])
+    _damaged(client.get(f"/api/runs/{run_id}/validation"), "validation")
+    path.unlink()
+    r = client.get(f"/api/runs/{run_id}/validation")
+    assert r.status_code == 404 and "missing" in r.json()["detail"]
+
+
 def test_damaged_snapshot_index_is_a_clear_error(finished):
     client, run_id, run_dir = finished
     path = run_dir.part_path("snapshots")

@@ -49,8 +49,19 @@ def test_schema_result_units(client):
 
 
 def test_page_modules_are_served_as_javascript(client):
-    for name in ("app.js", "api.js", "form.js", "plots.js", "packing.js", "runs.js", "units.js"):
+    for name in ("app.js", "api.js", "form.js", "plots.js", "validation.js", "packing.js", "runs.js", "units.js"):
         response = client.get(f"/static/{name}")
         assert response.status_code == 200 and response.headers["content-type"].startswith("text/javascript")
     for name in ("__init__.py", "nothere.js", "..%2Fservice%2Fapp.py"):
         assert client.get(f"/static/{name}").status_code == 404
+
+
+def test_schema_lists_the_builtin_validation_paths(client):
+    from solver.paths import BUILTIN_PATHS
+
+    paths = client.get("/api/schema").json()["validation_paths"]
+    assert list(paths) == list(BUILTIN_PATHS)  # the solver's catalogue, in its order
+    for name, (amplitude, secondary, duration, abscissa, description) in BUILTIN_PATHS.items():
+        assert paths[name]["description"] == description and paths[name]["abscissa"] == abscissa
+        assert (paths[name]["amplitude"], paths[name]["duration"]) == (amplitude, duration)
+        assert paths[name].get("secondary_amplitude") == secondary

@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+import oracles
 from solver.config import TestConfig
 from solver.export import write_vtk
 from solver.protocols import run_test
@@ -45,6 +46,59 @@ def test_snapshot_contacts_reproduce_recorded_stress(sheared):
         assert np.sum(Vp * snap["pressure"]) == pytest.approx(
             V * curves["sigma_v"][k] + 0.5 * np.sum(snap["force"] * snap["overlap"]), rel=1e-12)
         assert np.all(snap["pressure"][snap["rattler"] & (snap["contacts_per_particle"] == 0)] == 0)
+
+
+TENSOR_CURVES = ("C1111", "C2222", "C1122", "B_c", "G_c", "A_c", "A_over_2B")
+
+
+def test_snapshot_contacts_reproduce_recorded_stiffness_fabric_and_rattlers(sheared, small_packing):
+    """Issue 11, tests 4: numpy oracles from the snapshot's contacts
+    (tests/solver/oracles.py) for the stiffness tensor, B_c, G_c, A_c,
+    A/(2B), the fabric tensor, the rattler mask and the non-rattler
+    coordination, against the kernel's recorded values."""
+    curves, snaps = sheared
+    k = small_packing.material.k
+    n = len(small_packing.state.radius)
+    for snap in snaps:
+        r = snap["record"]
+        stiffness = oracles.stiffness_from_contacts(snap, k)
+        C = stiffness["tensor"]
+        # the minor and major symmetries of a sum of n n n n
+        for perm in ("jikl", "ijlk", "klij", "ikjl"):
+            np.testing.assert_allclose(np.einsum(f"ijkl->{perm}", C), C, rtol=1e-14, atol=0)
+        for name in TENSOR_CURVES:
+            assert stiffness[name] == pytest.approx(curves[name][r], rel=1e-12, abs=1e-14), (name, r)
+        fabric = oracles.fabric_from_contacts(snap)
+        assert fabric["F_xy"] == fabric["F_yx"]
+        for name in ("F_xx", "F_yy", "F_xy"):
+            assert fabric[name] == pytest.approx(curves[name][r], rel=1e-12, abs=1e-14 * curves["F_xx"][r]), (name, r)
+        rattler = oracles.rattlers_from_contacts(n, snap["contact_i"], snap["contact_j"])
+        np.testing.assert_array_equal(snap["rattler"], rattler)
+        assert 0 < rattler.sum() < n  # the comparison has rattlers to find
+        assert oracles.coordination_nonrattler_from_contacts(n, snap["contact_i"], snap["contact_j"]) == \
+            pytest.approx(curves["coordination_nonrattler"][r], rel=1e-14)
+    # pure shear makes the stiffness and the fabric anisotropic: the oracles see it too
+    first, last = (oracles.stiffness_from_contacts(s, k)["A_over_2B"] for s in (snaps[0], snaps[-1]))
+    assert abs(last) > abs(first)
+
+
+def test_rattler_oracle_peels_chains_to_the_core():
+    """A cluster hanging off a 3-core by one contact: peeling must remove
+    the whole cluster, one particle exposing the next (the iterative rule),
+    and agree with the solver's ``nonrattler_mask``."""
+    from solver.measure import nonrattler_mask
+
+    # a 4-clique (every particle 3 contacts: the core), a cluster 4-5-6-7
+    # attached to particle 0 by the contact 0-4, and particle 8 with no contact
+    edges = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3), (0, 4), (4, 5), (5, 6), (6, 7), (7, 5), (4, 6)]
+    ci, cj = (np.array(side) for side in zip(*edges))
+    rattler = oracles.rattlers_from_contacts(9, ci, cj)
+    # 4, 5 and 6 have 3 contacts each, but 7 has 2: 7 goes, then 5 and 6 fall below 3, then 4
+    np.testing.assert_array_equal(rattler, [False] * 4 + [True] * 5)
+    mask, n_contacts = nonrattler_mask(9, ci, cj)
+    np.testing.assert_array_equal(mask, ~rattler)
+    assert n_contacts == 6
+    assert oracles.coordination_nonrattler_from_contacts(9, ci, cj) == 2.0 * 6 / 4
 
 
 def test_snapshots_survive_checkpoint(small_packing, tmp_path):

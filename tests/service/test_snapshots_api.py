@@ -80,7 +80,14 @@ def test_snapshot_contacts_sum_to_the_recorded_stress(finished):
         pos = np.asarray(snap["pos"])
         assert np.all(pos >= 0) and np.all(pos[:, 0] < snap["Lx"]) and np.all(pos[:, 1] < snap["Ly"])
         assert min(snap["contact_i"] + snap["contact_j"]) >= 0 and max(snap["contact_i"] + snap["contact_j"]) < n
-        assert np.all(np.asarray(snap["force"]) > 0) and np.all(np.asarray(snap["overlap"]) > 0)
+        force, overlap = np.asarray(snap["force"]), np.asarray(snap["overlap"])
+        assert np.all(overlap > 0)
+        # eq. 5 lets the dashpot pull (Material.clip_attractive is off): a
+        # negative force only on a contact that is opening while almost open,
+        # its elastic force k delta below 1 % of the mean contact force
+        pulling = force <= 0
+        k = run["config"]["material"]["k"]
+        assert np.all(k * overlap[pulling] < 0.01 * force.mean()), (force[pulling], overlap[pulling])
         # every contact counted at both its particles
         assert sum(snap["contacts_per_particle"]) == 2 * m
         single = curves[info["test"]]["single"]

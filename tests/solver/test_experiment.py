@@ -10,8 +10,8 @@ import re
 import numpy as np
 import pytest
 
-from solver.config import TestConfig
 from solver.config import ExperimentConfig
+from helpers import miniature_config
 from solver.outputs import MAIN_CURVES, QUICK, experiment_config, reproduce
 from solver.fit import FitOptions
 from solver.model import integrate
@@ -20,16 +20,8 @@ PARAMETERS = ("B", "G", "s_max", "A_max", "beta_a", "A0")
 
 
 def miniature() -> ExperimentConfig:
-    """200 disks, 2 + 2 realizations.  So few, so small realizations are
-    noisy: the fit uses the straight-line initial slope, no plateau check and
-    a short bootstrap; seed 0 is one that this noise lets through."""
-    return ExperimentConfig(
-        n_particles=200, iso_realizations=2, shear_realizations=2, seed=0,
-        isotropic=TestConfig(test="isotropic", duration=0.3, n_records=60),
-        pure_shear=TestConfig(test="pure_shear", duration=1.0, n_records=100),
-        fit=FitOptions(shear_method="paper", shear_initial_window=0.01, plateau_tolerance=5.0,
-                       anisotropy_min_saturation=0.5, n_bootstrap=20),
-    )
+    """200 disks, 2 + 2 realizations (``helpers.miniature_config``)."""
+    return miniature_config(200, 0.3, 1.0, 60, 100, n_bootstrap=20)
 
 
 @pytest.fixture(scope="module")

@@ -23,23 +23,10 @@ from solver.fit import (
     prediction_error,
     predict,
 )
+from helpers import SIGMA_V0, half_cosine, true_params
 from solver.model import ModelParameters, integrate
 
-SIGMA_V0 = 100.0  # N/m
 NAMES = ("B", "G", "s_max", "A_max", "beta_a", "A0")
-
-
-def true_params(**overrides):
-    # DEM-like magnitudes at p0 = 100 N/m: 2G/(s_max sigma_v) = 100, so sigma_dev
-    # saturates within gamma ~ 0.05, and beta_a gamma_max = 9 on a 0.15 test
-    values = dict(B=5000.0, G=1500.0, s_max=0.3, A_max=400.0, beta_a=60.0, A0=0.0)
-    values.update(overrides)
-    return ModelParameters(**values)
-
-
-def half_cosine(amplitude, m):
-    """Half-cosine strain profile recorded at equal times (METHOD.md 3.2)."""
-    return amplitude * (1.0 - np.cos(np.pi * np.linspace(0.0, 1.0, m))) / 2.0
 
 
 def model_curves(p, gamma_max=0.15, m_shear=401, m_iso=51, eps_max=0.01, grid="half_cosine"):

@@ -10,20 +10,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from pydantic import ValidationError
 
+from helpers import SIGMA_V0, half_cosine, true_params
 from solver.model import ModelError, ModelParameters, anisotropy_closed_form, integrate
 
-SIGMA_V0 = 100.0  # N/m, the paper's preparation pressure
-
-
-def params(**overrides):
-    values = dict(B=5000.0, G=1500.0, s_max=0.3, A_max=400.0, beta_a=60.0, A0=0.0)
-    values.update(overrides)
-    return ModelParameters(**values)
-
-
-def half_cosine(amplitude, m):
-    """The strain profile of METHOD.md 3.2 sampled at equal times (dense at both ends)."""
-    return amplitude * (1.0 - np.cos(np.pi * np.linspace(0.0, 1.0, m))) / 2.0
+params = true_params
 
 
 # ----------------------------------------------------------------------- closed forms

@@ -7,23 +7,16 @@ import json
 import numpy as np
 import pytest
 
+from helpers import miniature_config
 from solver.cli import main
-from solver.config import ExperimentConfig, FitOptions, TestConfig
+from solver.config import ExperimentConfig
 from solver.errors import ConfigError
 from solver.experiment import run_experiment
 from solver.study import StudyConfig, power_law_fit, run_study, write_study
 
 
 def base(**overrides) -> ExperimentConfig:
-    fields = dict(
-        n_particles=120, iso_realizations=2, shear_realizations=2, seed=0,
-        isotropic=TestConfig(test="isotropic", duration=0.2, n_records=40),
-        pure_shear=TestConfig(test="pure_shear", duration=0.8, n_records=80),
-        fit=FitOptions(shear_method="paper", shear_initial_window=0.01, plateau_tolerance=5.0,
-                       anisotropy_min_saturation=0.5, n_bootstrap=10),
-    )
-    fields.update(overrides)
-    return ExperimentConfig(**fields)
+    return miniature_config(120, 0.2, 0.8, 40, 80, n_bootstrap=10, **overrides)
 
 
 def test_grid_is_the_product_of_the_axes_with_dotted_paths():

@@ -10,7 +10,8 @@ import json
 import numpy as np
 import pytest
 
-from solver.config import ExperimentConfig, FitOptions, StrainLeg, TestConfig, ValidationPath
+from helpers import miniature_config
+from solver.config import ExperimentConfig, StrainLeg, TestConfig, ValidationPath
 from solver.errors import ConfigError
 from solver.outputs import reproduce
 from solver.paths import VALIDATION_NAMES, parse_validation_names
@@ -19,19 +20,12 @@ from solver.validation import control_arrays
 
 
 def miniature(**overrides) -> ExperimentConfig:
-    """The test_experiment miniature plus all five validation paths at ten
+    """The identification miniature plus all five validation paths at ten
     times their default rate (tiny and fast; not quasi-static)."""
-    fields = dict(
-        n_particles=150, iso_realizations=2, shear_realizations=2, seed=0,
-        isotropic=TestConfig(test="isotropic", duration=0.3, n_records=60),
-        pure_shear=TestConfig(test="pure_shear", duration=1.0, n_records=100),
-        fit=FitOptions(shear_method="paper", shear_initial_window=0.01, plateau_tolerance=5.0,
-                       anisotropy_min_saturation=0.5, n_bootstrap=20),
-        validation=[ValidationPath(name=name, n_records=80) for name in VALIDATION_NAMES],
-        validation_realizations=2, validation_time_scale=0.1,
-    )
+    fields = dict(validation=[ValidationPath(name=name, n_records=80) for name in VALIDATION_NAMES],
+                  validation_realizations=2, validation_time_scale=0.1)
     fields.update(overrides)
-    return ExperimentConfig(**fields)
+    return miniature_config(150, 0.3, 1.0, 60, 100, n_bootstrap=20, **fields)
 
 
 @pytest.fixture(scope="module")

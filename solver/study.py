@@ -29,6 +29,7 @@ import json
 import math
 import os
 import time
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
@@ -66,9 +67,17 @@ def _field_at(path: str):
             model = info.annotation
             if not (isinstance(model, type) and issubclass(model, BaseModel)):
                 raise ConfigError(f"vary: {'.'.join(parts[:k + 1])!r} has no sub-fields")
-    if info.annotation not in (int, float):
+    if _numeric_type(info.annotation) is None:
         raise ConfigError(f"vary: {path!r} is not a numeric field (it is {info.annotation})")
     return info
+
+
+def _numeric_type(annotation):
+    """int or float for an int/float field, also an Optional one; else None."""
+    if annotation in (int, float):
+        return annotation
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    return args[0] if len(args) == 1 and args[0] in (int, float) else None
 
 
 class StudyAxis(BaseModel):
@@ -84,7 +93,7 @@ class StudyAxis(BaseModel):
     @model_validator(mode="after")
     def _numeric_field(self):
         info = _field_at(self.field)
-        if info.annotation is int and any(float(v) != int(v) for v in self.values):
+        if _numeric_type(info.annotation) is int and any(float(v) != int(v) for v in self.values):
             raise ValueError(f"vary {self.field}: integer field, got {self.values}")
         if len(set(self.values)) != len(self.values):
             raise ValueError(f"vary {self.field}: values must be distinct, got {self.values}")
@@ -117,12 +126,14 @@ class StudyConfig(BaseModel):
             values = {}
             for axis, value in zip(self.vary, combo):
                 info = _field_at(axis.field)
-                value = int(value) if info.annotation is int else float(value)
+                value = int(value) if _numeric_type(info.annotation) is int else float(value)
                 values[axis.field] = value
                 target = data
                 *head, last = axis.field.split(".")
                 for part in head:
                     target = target[part]
+                    if target is None:
+                        raise ConfigError(f"vary {axis.field}: {part} is not set in the base config")
                 target[last] = value
             try:
                 out.append((values, ExperimentConfig.model_validate(data)))

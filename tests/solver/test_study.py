@@ -28,6 +28,8 @@ def test_grid_is_the_product_of_the_axes_with_dotted_paths():
     for values, point in points:
         assert point.p0 == values["p0"] and point.material.r_max == values["material.r_max"]
         assert point.material.k == base().material.k and point.seed == 0
+    optional = StudyConfig(base=base(), vary=[{"field": "pure_shear.strain", "values": [0.1, 0.2]}]).points()
+    assert [p.pure_shear.strain for _, p in optional] == [0.1, 0.2]
     ints = StudyConfig(base=base(), vary=[{"field": "n_particles", "values": [100, 200]}]).points()
     assert [p.n_particles for _, p in ints] == [100, 200] and isinstance(ints[0][1].n_particles, int)
 

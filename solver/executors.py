@@ -18,11 +18,6 @@ Executors
   ``distributed.Event`` polled by the tasks at most once a second, and progress
   is counted per finished realization.
 * ``SerialExecutor()``: in this process, one after the other (debugging).
-
-Every realization is reported: one that raises becomes a ``Failure`` (index,
-seed, test, stage, error type, message) and the statistics use the others; if
-every realization of a test fails, ``run_experiment`` raises.
-
 """
 from __future__ import annotations
 

@@ -94,3 +94,17 @@ def test_ci_run_fails_when_chromium_cannot_be_installed(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 1, run.stdout + run.stderr
     assert "could not install Debian's chromium package" in run.stderr
+
+
+def test_ci_run_runs_readme_test_command_then_the_validate_tier():
+    """Issue 11, tests 6: ``.ci/run`` runs README's test command, then the
+    validate tier, and README's Tests section says so."""
+    readme = (TESTS.parent / "README.md").read_text()
+    test_command = "pip install -e '.[test]' && python -m pytest -q -p no:cacheprovider"
+    validate_command = "python -m pytest -q -p no:cacheprovider -m validate"
+    assert test_command in readme
+    lines = [line.strip() for line in (TESTS.parent / ".ci" / "run").read_text().splitlines()]
+    assert lines.index(test_command) < lines.index(validate_command)
+    tests_section = readme.split("\n## Tests\n", 1)[1]
+    assert "`.ci/run` runs both tiers" in tests_section
+    assert validate_command in " ".join(tests_section.split())

@@ -24,7 +24,7 @@ from . import page, routes
 from .dispatcher import Dispatcher
 from .limits import refine_validation_errors
 from .rundir import DamagedResult, MissingResult
-from .schemas import RunRequest
+from .schemas import RunRequest, StudyRequest
 from .security import SecurityGuard
 from .settings import Settings
 from .states import Conflict
@@ -129,7 +129,8 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-        return JSONResponse(status_code=422, content={"detail": refine_validation_errors(exc.errors(), RunRequest)})
+        body_model = StudyRequest if request.url.path.startswith("/api/studies") else RunRequest
+        return JSONResponse(status_code=422, content={"detail": refine_validation_errors(exc.errors(), body_model)})
 
     @app.exception_handler(Conflict)
     async def conflict(request: Request, exc: Conflict) -> JSONResponse:
@@ -144,6 +145,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         return JSONResponse(status_code=500, content={"detail": {"type": "DamagedResult", "msg": str(exc)}})
 
     app.include_router(routes.router)
+    app.include_router(routes.studies)
     app.include_router(routes.health)
     app.include_router(page.router)
     # level 1: a 0.6 MB curves answer compresses in ~6 ms (level 9: ~70 ms) to nearly the same size

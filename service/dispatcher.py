@@ -1,5 +1,11 @@
-"""The dispatcher: a thread of the server that leases queued runs and runs each
-in its own child process.
+"""The dispatcher: a thread of the server that leases queued runs and studies
+and runs each in its own child process.
+
+A study is one job like a run (``store.lease_job`` takes the oldest queued
+of either): one child runs ``solver.study.run_study`` with all the study's
+realizations in one pool, and its point runs follow its status; when the
+child has written the points' results, each point run succeeds (or, without
+its result, fails) in the same transaction as the study.
 
 Its loop, every ``tick_seconds``::
 
@@ -32,11 +38,11 @@ from typing import Optional
 from solver import jsonio
 
 from . import procs
-from .rundir import RunDir, delete_run
+from .rundir import RunDir, StudyDir, delete_run
 from .settings import Settings
 from .states import RunStatus
 from .store import RunStore
-from .worker import run_child
+from .worker import run_child, run_study_child
 
 try:
     import fcntl
@@ -61,6 +67,7 @@ class _Active:
     error_conn: object = None
     cancel_sent_at: Optional[float] = None
     timed_out: bool = False
+    job: str = "run"
     started: float = field(default_factory=time.monotonic)
     last_beat: float = field(default_factory=time.monotonic)
 
@@ -105,7 +112,10 @@ class Dispatcher:
         for active in list(self._active.values()):
             self._kill(active)
             active.process.join(timeout)
-            self.store.release(active.run_id, self.owner)
+            if active.job == "study":
+                self.store.release_study(active.run_id, self.owner)
+            else:
+                self.store.release(active.run_id, self.owner)
             self._close(active)
         self._active.clear()
         procs.reap_orphans()
@@ -169,42 +179,56 @@ class Dispatcher:
                 log.warning("run %s: lease expired, now %s", run_id, status)
             self.retain()
         while len(self._active) < self.settings.max_parallel_runs and not self._stop.is_set():
-            row = self.store.lease(self.owner, self.settings.lease_seconds)
-            if row is None:
+            leased = self.store.lease_job(self.owner, self.settings.lease_seconds)
+            if leased is None:
                 break
-            self._launch(row)
+            self._launch(*leased)
 
     def run_dir(self, run_id: str) -> RunDir:
         return RunDir(self.settings.runs_dir, run_id)
 
-    def _launch(self, row: dict) -> None:
+    def study_dir(self, study_id: str) -> StudyDir:
+        return StudyDir(self.settings.data_dir / "studies", study_id)
+
+    def _finish(self, job: str, job_id: str, status: str, etype: Optional[str] = None,
+                message: Optional[str] = None, points: Optional[dict] = None) -> bool:
+        if job == "study":
+            return self.store.finish_study(job_id, self.owner, status, etype, message, points)
+        return self.store.finish(job_id, self.owner, status, etype, message)
+
+    def _launch(self, job: str, row: dict) -> None:
         run_id = row["id"]
+        study = job == "study"
         try:
-            self.run_dir(run_id).prepare()
+            (self.study_dir(run_id) if study else self.run_dir(run_id)).prepare()
         except OSError as exc:
-            self.store.finish(run_id, self.owner, RunStatus.failed, "ResultWriteError",
-                              f"could not prepare the run's directory: {exc}")
+            self._finish(job, run_id, RunStatus.failed, "ResultWriteError",
+                         f"could not prepare the {job}'s directory: {exc}")
             return
         progress = self._ctx.Value("d", 0.0, lock=False)
         cancel_event = self._ctx.Event()
         error_recv, error_send = self._ctx.Pipe(duplex=False)
+        if study:
+            point_runs = [point["id"] for point in self.store.study_runs(run_id)]
+            target, args = run_study_child, (run_id, jsonio.dumps(row["config"]), str(self.settings.data_dir),
+                                             point_runs, progress, cancel_event, os.getpid())
+        else:
+            target, args = run_child, (run_id, jsonio.dumps(row["config"]), str(self.settings.runs_dir), progress,
+                                       cancel_event, os.getpid())
         process = self._ctx.Process(
-            target=run_child, name=f"biaxdem-run-{run_id[:8]}",
-            args=(run_id, jsonio.dumps(row["config"]), str(self.settings.runs_dir), progress, cancel_event,
-                  os.getpid()),
+            target=target, name=f"biaxdem-{job}-{run_id[:8]}", args=args,
             kwargs={"workers": self.settings.workers_per_run, "dask_address": self.settings.dask_address,
                     "error_conn": error_send})
         try:
             process.start()
         except Exception as exc:  # noqa: BLE001 - a run that cannot start is a failed run
             error_recv.close()
-            self.store.finish(run_id, self.owner, RunStatus.failed, "WorkerStartError",
-                              f"could not start the run: {exc}")
+            self._finish(job, run_id, RunStatus.failed, "WorkerStartError", f"could not start the {job}: {exc}")
             return
         finally:
             error_send.close()
-        self._active[run_id] = _Active(run_id, process, progress, cancel_event, error_recv)
-        log.info("run %s: started (attempt %s, pid %s)", run_id, row["attempts"], process.pid)
+        self._active[run_id] = _Active(run_id, process, progress, cancel_event, error_recv, job=job)
+        log.info("%s %s: started (attempt %s, pid %s)", job, run_id, row["attempts"], process.pid)
 
     def _kill(self, active: _Active) -> None:
         """SIGKILL the run's whole process group (the child leads its own group)."""
@@ -237,8 +261,8 @@ class Dispatcher:
             if now - active.last_beat < self.heartbeat_seconds and active.cancel_sent_at is None:
                 continue
             active.last_beat = now
-            cancel = self.store.heartbeat(active.run_id, self.owner, active.progress.value,
-                                          self.settings.lease_seconds)
+            beat = self.store.heartbeat_study if active.job == "study" else self.store.heartbeat
+            cancel = beat(active.run_id, self.owner, active.progress.value, self.settings.lease_seconds)
             if cancel is None:
                 log.warning("run %s: lease lost, stopping its process", active.run_id)
                 self._kill(active)
@@ -275,7 +299,9 @@ class Dispatcher:
             process.join()
             code = process.exitcode
             status, etype, message = self._outcome(active, code)
-            if not self.store.finish(active.run_id, self.owner, status, etype, message):
+            points = self._point_outcomes(active.run_id) if active.job == "study" and status == RunStatus.succeeded \
+                else None
+            if not self._finish(active.job, active.run_id, status, etype, message, points):
                 log.warning("run %s: finished after losing its lease; outcome dropped", active.run_id)
             else:
                 log.info("run %s: %s", active.run_id, status)
@@ -296,8 +322,20 @@ class Dispatcher:
             pass
         return None
 
+    def _point_outcomes(self, study_id: str) -> dict:
+        """Per point run of a study that succeeded: succeeded with its result
+        written, else failed."""
+        out = {}
+        for point in self.store.study_runs(study_id):
+            if self.run_dir(point["id"]).complete:
+                out[point["id"]] = (RunStatus.succeeded, None, None)
+            else:
+                out[point["id"]] = (RunStatus.failed, "MissingResult",
+                                    f"study {study_id} finished without this point's result")
+        return out
+
     def _outcome(self, active: _Active, code: int) -> tuple[str, Optional[str], Optional[str]]:
-        run_dir = self.run_dir(active.run_id)
+        run_dir = self.study_dir(active.run_id) if active.job == "study" else self.run_dir(active.run_id)
         if active.timed_out:
             limit = self.settings.max_run_seconds
             return (RunStatus.failed, "TimeLimitExceeded",

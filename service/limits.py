@@ -21,7 +21,7 @@ from pydantic import BaseModel
 from .schemas import ExperimentConfig
 from .settings import Settings
 
-__all__ = ["cap_errors", "refine_validation_errors"]
+__all__ = ["cap_errors", "study_cap_errors", "particle_steps", "refine_validation_errors"]
 
 _BODY = ("body", "config")
 #: the ExperimentConfig field that counts the realizations of each test
@@ -54,6 +54,20 @@ def _length_field(config: ExperimentConfig, name: str) -> tuple[str, Any]:
     return "duration", sum(leg.duration for leg in tc.resolved_legs())
 
 
+def _stage_steps(config: ExperimentConfig) -> dict:
+    try:
+        return config.stage_steps()
+    except (OverflowError, ValueError):  # a time step so small that the step counts are not finite
+        return dict.fromkeys(("prepare", *config.tests), math.inf)
+
+
+def particle_steps(config: ExperimentConfig, stage_steps: Optional[dict] = None) -> float:
+    """The work of ``config``: particles x realizations x steps, summed over
+    its tests and validation paths (the preparation apart)."""
+    stage_steps = _stage_steps(config) if stage_steps is None else stage_steps
+    return float(sum(config.n_particles * config.realizations(test) * stage_steps[test] for test in config.tests))
+
+
 def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
     """The caps of ``settings`` that ``config`` exceeds (empty when it fits)."""
     errors = []
@@ -73,24 +87,20 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
     dt = config.numerics.time_step(config.material)
     dt_field = ("numerics", "dt") if config.numerics.dt is not None else ("numerics", "dt_divisor")
     max_time = config.prepare_config(0).max_time
-    try:
-        stage_steps = config.stage_steps()
-    except (OverflowError, ValueError):  # a time step so small that the step counts are not finite
-        stage_steps = dict.fromkeys(("prepare", *config.tests), math.inf)
+    stage_steps = _stage_steps(config)
     prepare_steps = stage_steps["prepare"]
     if prepare_steps > settings.max_stage_steps:
         errors.append(_cap(dt_field, getattr(config.numerics, dt_field[1]), settings.max_stage_steps,
                            f"time step {dt:.3g} s: the preparation may take up to {prepare_steps:.3g} steps "
                            f"(max_time {max_time} s / dt), above this service's cap of "
                            f"{settings.max_stage_steps} steps per stage; use a larger time step"))
-    work = 0.0
+    work = particle_steps(config, stage_steps)
     for test in config.tests:
         tc = config.test_config(test)
         where = _where(config, test)
         label = ".".join(map(str, where))
         duration = sum(leg.duration for leg in tc.resolved_legs())
         steps = stage_steps[test]
-        work += config.n_particles * config.realizations(test) * steps
         if steps > settings.max_stage_steps:
             field, value = _length_field(config, test)
             what, shorten = (label, "the duration") if test in _REALIZATION_FIELDS else (
@@ -118,6 +128,42 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
                            f"over its tests and validation paths), above this service's cap of "
                            f"{settings.max_particle_steps:.3g}; use fewer particles, realizations or a shorter "
                            "test"))
+    return errors
+
+
+def study_cap_errors(study, settings: Settings) -> list[dict]:
+    """The caps that the study ``study`` (a ``solver.study.StudyConfig``)
+    exceeds, counted over the whole study: each point's own caps
+    (``cap_errors``, reported once per field, at ``vary.<i>.values.<j>`` when
+    the field is varied, else at ``base.<field>``), then the particle-steps
+    summed over all points."""
+    varied = {axis.field: i for i, axis in enumerate(study.vary)}
+    errors, seen, work = [], set(), 0.0
+    points = study.points()
+    for values, point in points:
+        work += particle_steps(point)
+        for err in cap_errors(point, settings):
+            rest = err["loc"][len(_BODY):]
+            dotted = ".".join(map(str, rest))
+            if dotted in varied:
+                i = varied[dotted]
+                loc = list(_BODY) + ["vary", i, "values", study.vary[i].values.index(values[dotted])]
+            else:
+                loc = list(_BODY) + ["base", *rest]
+            key = tuple(loc)
+            if key in seen:
+                continue
+            seen.add(key)
+            where = ", ".join(f"{k} = {v:g}" for k, v in values.items())
+            errors.append({**err, "loc": loc, "msg": f"study point {where}: {err['msg']}"})
+    if not errors and work > settings.max_particle_steps:
+        field = "n_particles"
+        loc = list(_BODY) + (["vary", varied[field], "values"] if field in varied else ["base", field])
+        errors.append({"type": "cap_exceeded", "loc": loc, "input": work if math.isfinite(work) else str(work), "ctx": {"limit": settings.max_particle_steps},
+                       "msg": f"the study needs {work:.3g} particle-steps over its {len(points)} points (particles "
+                              f"x realizations x steps, summed over every point's tests and validation paths), "
+                              f"above this service's cap of {settings.max_particle_steps:.3g}; use fewer points, "
+                              "particles, realizations or shorter tests"})
     return errors
 
 

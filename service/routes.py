@@ -11,17 +11,19 @@ from solver import jsonio
 
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
-from .limits import cap_errors
-from .rundir import RunDir, delete_run
+from .limits import cap_errors, study_cap_errors
+from .rundir import RunDir, StudyDir, delete_run
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
-                      RunStatus, SnapshotList, SnapshotOut, ValidationOut, run_out, run_summary)
+                      RunStatus, SnapshotList, SnapshotOut, Study, StudyPage, StudyRequest, ValidationOut, run_out,
+                      run_summary, study_out, study_summary)
 from .snapshots import public_entry
 from .states import Conflict
 from .store import QueueFull
 
-__all__ = ["router", "health"]
+__all__ = ["router", "studies", "health"]
 
 router = APIRouter(prefix="/api", tags=["runs"])
+studies = APIRouter(prefix="/api", tags=["studies"])
 health = APIRouter(tags=["health"])
 
 _NOT_FOUND = {"description": "no run with this id"}
@@ -52,6 +54,15 @@ def _result_bytes(request: Request, store, run_id: str, part: str) -> bytes:
     return _result_dir(request, store, run_id, part).read_part(part)
 
 
+def _check_free_space(settings) -> None:
+    free = shutil.disk_usage(settings.data_dir).free
+    if free < settings.min_free_bytes:
+        raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE,
+                            detail=f"only {free / 1e6:.0f} MB free under the data directory, below this service's "
+                                   f"threshold of {settings.min_free_bytes / 1e6:.0f} MB (BIAXDEM_MIN_FREE_BYTES); "
+                                   "delete finished runs (DELETE /api/runs/{id}) or free space")
+
+
 def _with_run_id(run_id: str, data: bytes) -> Response:
     # a stored part is a non-empty JSON object written by the worker (checked
     # against its manifest): splice the run id in rather than parse and
@@ -73,12 +84,7 @@ def submit_run(body: RunRequest, request: Request, response: Response, settings:
     errors = cap_errors(body.config, settings)
     if errors:
         return JSONResponse(status_code=422, content={"detail": errors})
-    free = shutil.disk_usage(settings.data_dir).free
-    if free < settings.min_free_bytes:
-        raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE,
-                            detail=f"only {free / 1e6:.0f} MB free under the data directory, below this service's "
-                                   f"threshold of {settings.min_free_bytes / 1e6:.0f} MB (BIAXDEM_MIN_FREE_BYTES); "
-                                   "delete finished runs (DELETE /api/runs/{id}) or free space")
+    _check_free_space(settings)
     try:
         row = store.submit(body.config.kind, body.config.model_dump(mode="json"), body.name,
                            max_queued=settings.max_queued_runs)
@@ -94,12 +100,16 @@ def submit_run(body: RunRequest, request: Request, response: Response, settings:
 def list_runs(store: StoreDep,
               offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
               limit: Annotated[int, Query(ge=1, le=100)] = 20,
-              status_: Annotated[Optional[RunStatus], Query(alias="status")] = None) -> RunPage:
+              status_: Annotated[Optional[RunStatus], Query(alias="status")] = None,
+              study: Annotated[Optional[str], Query(max_length=64, pattern="^[0-9a-f]+$",
+                                                    description="only the point runs of this study")] = None
+              ) -> RunPage:
     """Runs, newest first, one page at a time: summaries (no config) with a link to each run."""
-    rows, total = store.page(offset, limit, status_, with_config=False)
+    rows, total = store.page(offset, limit, status_, with_config=False, study_id=study)
     nxt = None
     if offset + len(rows) < total:
-        nxt = f"/api/runs?offset={offset + limit}&limit={limit}" + (f"&status={status_}" if status_ else "")
+        nxt = (f"/api/runs?offset={offset + limit}&limit={limit}" + (f"&status={status_}" if status_ else "")
+               + (f"&study={study}" if study else ""))
     return RunPage(items=[run_summary(r) for r in rows], total=total, offset=offset, limit=limit, next=nxt)
 
 
@@ -175,6 +185,81 @@ def get_snapshot(run_id: str, k: Annotated[int, Path(ge=0, le=10_000)], request:
         have = f"k = 0..{len(entries) - 1}" if entries else "it has none"
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"run {run_id} has no snapshot {k} ({have})")
     return _with_run_id(run_id, run_dir.snapshot(entries[k]))
+
+
+_NO_STUDY = {"description": "no study with this id"}
+
+
+def _study_or_404(store, study_id: str) -> dict:
+    row = store.get_study(study_id)
+    if row is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no study with id {study_id!r}")
+    return row
+
+
+def _study_view(request: Request, store, row: dict) -> Study:
+    result = None
+    if row["status"] == RunStatus.succeeded:
+        result = StudyDir(request.app.state.settings.data_dir / "studies", row["id"]).read_study()
+    return study_out(row, store.study_runs(row["id"]), result)
+
+
+@studies.post("/studies", status_code=status.HTTP_202_ACCEPTED, response_model=Study,
+              dependencies=[Depends(require_writer)],
+              responses={**_WRITE, 400: {"description": "the body is not decodable JSON, or the Host is not trusted"},
+                         413: {"description": "request body larger than the service accepts"},
+                         507: {"description": "free disk space is below this service's threshold"}})
+def submit_study(body: StudyRequest, request: Request, response: Response, settings: SettingsDep,
+                 store: StoreDep) -> Study:
+    """Queue a parameter study (one job, one pool of work) and its point runs; 202 with its Location."""
+    errors = study_cap_errors(body.config, settings)
+    if errors:
+        return JSONResponse(status_code=422, content={"detail": errors})
+    _check_free_space(settings)
+    label = body.name or "study"
+    points = [(point.kind, point.model_dump(mode="json"),
+               f"{label}: " + ", ".join(f"{k} = {v:g}" for k, v in values.items()))
+              for values, point in body.config.points()]
+    try:
+        row = store.submit_study(body.config.model_dump(mode="json"), points, body.name,
+                                 max_queued=settings.max_queued_runs)
+    except QueueFull as exc:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, detail=str(exc),
+                            headers={"Retry-After": "30"}) from None
+    study = _study_view(request, store, row)
+    response.headers["Location"] = study.links["self"]
+    return study
+
+
+@studies.get("/studies", response_model=StudyPage)
+def list_studies(store: StoreDep,
+                 offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+                 limit: Annotated[int, Query(ge=1, le=100)] = 20,
+                 status_: Annotated[Optional[RunStatus], Query(alias="status")] = None) -> StudyPage:
+    """Studies, newest first: summaries (varied fields, status, progress) with a link to each."""
+    rows, total = store.page_studies(offset, limit, status_)
+    nxt = None
+    if offset + len(rows) < total:
+        nxt = f"/api/studies?offset={offset + limit}&limit={limit}" + (f"&status={status_}" if status_ else "")
+    return StudyPage(items=[study_summary(r) for r in rows], total=total, offset=offset, limit=limit, next=nxt)
+
+
+@studies.get("/studies/{study_id}", response_model=Study, responses={404: _NO_STUDY, 500: _DAMAGED})
+def get_study(study_id: str, request: Request, store: StoreDep) -> Study:
+    """A study's status and progress, its points with their runs, and (once succeeded) the fits."""
+    return _study_view(request, store, _study_or_404(store, study_id))
+
+
+@studies.post("/studies/{study_id}/cancel", response_model=Study, dependencies=[Depends(require_writer)],
+              responses={**_WRITE, 202: {"model": Study, "description": "running: it stops at its next check"},
+                         404: _NO_STUDY, 409: {"description": "the study has already succeeded or failed"}})
+def cancel_study(study_id: str, request: Request, store: StoreDep) -> Response:
+    """Cancel a queued study and its runs now, or ask a running one to stop (202)."""
+    row = store.request_cancel_study(study_id)
+    if row is None:
+        _study_or_404(store, study_id)
+    code = status.HTTP_202_ACCEPTED if row["status"] == RunStatus.running else status.HTTP_200_OK
+    return JSONResponse(status_code=code, content=_study_view(request, store, row).model_dump(mode="json"))
 
 
 @router.get("/defaults", tags=["experiment"])

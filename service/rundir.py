@@ -17,6 +17,11 @@
   written;
 * temporaries of ``solver.jsonio``'s atomic writes (``.<name>.<pid>.tmp``).
 
+A study's directory, ``studies/<id>/`` (``StudyDir``), holds ``study.json``
+(``solver.study.StudyResult.to_json``), ``study.csv``, ``study.html``, then
+the manifest of ``study.json`` (written last, checked when served) or
+``error.json``; its points' results are their runs' directories.
+
 Every file goes through ``solver.jsonio.write_bytes_atomic`` (temporary file,
 fsync, rename, fsync of the directory), so a reader sees the old file or the
 whole new one.
@@ -33,7 +38,7 @@ from solver import jsonio
 
 from . import snapshots
 
-__all__ = ["RunDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
+__all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
 
 #: Result parts, in write order; the manifest follows them.
 PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary")
@@ -233,6 +238,35 @@ class RunDir:
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise DamagedResult(f"snapshot {entry.get('index')} of run {self.run_id} is damaged ({exc}); "
                                 "resubmit the run") from None
+
+
+class StudyDir(RunDir):
+    """``<studies_dir>/<study_id>/``: the study's result files and its error."""
+
+    STUDY = "study.json"
+
+    def write_study(self, result) -> dict:
+        """``solver.study.write_study`` into the directory, then the manifest
+        of ``study.json``; returns the manifest."""
+        from solver.study import write_study
+
+        write_study(result, self.path)
+        data = (self.path / self.STUDY).read_bytes()
+        manifest = {"study_id": self.run_id,
+                    "parts": {"study": {"file": self.STUDY, "size": len(data), "sha256": _digest(data)}}}
+        jsonio.write_json_atomic(self.path / self.MANIFEST, manifest)
+        return manifest
+
+    def read_study(self) -> dict:
+        """``study.json``, checked against the manifest."""
+        expected = self._expected("study")
+        try:
+            data = (self.path / self.STUDY).read_bytes()
+        except FileNotFoundError:
+            raise MissingResult(f"the result of study {self.run_id} is missing from the data directory") from None
+        if len(data) != expected["size"] or _digest(data) != expected["sha256"]:
+            raise DamagedResult(f"the stored result of study {self.run_id} is damaged; resubmit the study")
+        return json.loads(data)
 
 
 def delete_run(store, runs_dir, run_id: str) -> Optional[dict]:

@@ -1,22 +1,26 @@
 """REST schemas.  The experiment itself is ``solver.config.ExperimentConfig``
 (the one source of truth for the API, the CLI and the page), as are the test
 and strain names; this module only wraps it with what the service adds: a
-run's name, status (``service.states.RunStatus``) and links.
+run's name, status (``service.states.RunStatus``) and links.  A study is
+``solver.study.StudyConfig`` likewise, wrapped with its name, status, points
+(each an ordinary run) and fits.
 """
 from __future__ import annotations
 
 from datetime import datetime, timezone
-from typing import Any, Literal, Optional
+from typing import Any, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from solver.config import ExperimentConfig, StrainName, TestName
+from solver.study import StudyConfig
 
 from .states import RunStatus
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunSummary", "RunError", "RunPage", "CurvesOut", "FitOut",
            "ModelOut", "ValidationPathOut", "ValidationOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
-           "Readiness", "RunStatus", "run_out", "run_summary", "invalid_text"]
+           "Readiness", "RunStatus", "run_out", "run_summary", "invalid_text", "StudyConfig", "StudyRequest",
+           "StudySummary", "Study", "StudyPoint", "StudyPage", "study_out", "study_summary"]
 
 
 def _is_text(value: str) -> bool:
@@ -65,6 +69,23 @@ class RunRequest(BaseModel):
         return data
 
 
+class StudyRequest(BaseModel):
+    """A study to queue: the parameter study and a label for the lists."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = Field("", max_length=200, description="free label shown in the list of studies (and of its runs)")
+    config: StudyConfig = Field(..., description="the base experiment and the one or two varied fields")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _valid_text(cls, data):
+        where = invalid_text(data)
+        if where is not None:
+            raise ValueError(f"{where} is not valid Unicode text (a lone surrogate, say)")
+        return data
+
+
 class RunError(BaseModel):
     """Why a run failed or was cancelled (a failed simulation is data, not a server error)."""
 
@@ -88,6 +109,8 @@ class RunSummary(BaseModel):
     finished_at: Optional[datetime] = None
     updated_at: datetime
     error: Optional[RunError] = None
+    study_id: Optional[str] = Field(None, description="the study this run is a point of (links.study), if any")
+    study_point: Optional[int] = Field(None, ge=0, description="its index in the study's grid")
     links: dict[str, str]
 
 
@@ -105,6 +128,69 @@ class RunPage(BaseModel):
     offset: int
     limit: int
     next: Optional[str] = Field(None, description="URL of the next page, if any")
+
+
+class StudySummary(BaseModel):
+    """A study in the list of studies: status, progress (of its one pool of
+    work), the varied fields, timestamps (UTC), error and links."""
+
+    id: str
+    name: str
+    status: RunStatus
+    progress: float = Field(..., ge=0, le=1)
+    attempts: int = Field(..., ge=0)
+    cancel_requested: bool
+    vary: list[dict[str, Any]] = Field(..., description="the varied fields: field (dotted path) and values")
+    n_points: int = Field(..., ge=0)
+    created_at: datetime
+    started_at: Optional[datetime] = None
+    finished_at: Optional[datetime] = None
+    updated_at: datetime
+    error: Optional[RunError] = None
+    links: dict[str, str]
+
+
+class StudyPoint(BaseModel):
+    """One grid point: its values, its run (status and links), and once the
+    study has succeeded its summary (``solver.study``: parameters with
+    standard errors, prepared state, model errors, wall time, reuse)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    index: int = Field(..., ge=0)
+    values: dict[str, Union[int, float]] = Field(..., description="the varied fields' values at this point")
+    run_id: Optional[str] = Field(None, description="the point's run (None if it was deleted)")
+    run_status: Optional[RunStatus] = None
+    links: dict[str, str] = Field(default_factory=dict)
+    key: Optional[str] = Field(None, description="identity of the computed point (config, seeds, version)")
+    parameters: Optional[dict[str, Any]] = None
+    state: Optional[dict[str, Any]] = None
+    errors: Optional[dict[str, Any]] = None
+    fit_error: Optional[dict[str, Any]] = None
+    wall_seconds: Optional[float] = None
+    reused: Optional[bool] = Field(None, description="read back from an earlier computation of the same point")
+    failures: Optional[int] = None
+
+
+class Study(StudySummary):
+    """A study's record: its config, its points with their runs, and (once it
+    has succeeded) the fits per quantity along the first varied field."""
+
+    config: dict[str, Any] = Field(..., description="the StudyConfig, as submitted and validated")
+    points: list[StudyPoint]
+    fits: Optional[dict[str, Any]] = Field(
+        None, description="per quantity: against, log_axes, series of {fixed, x, y, yerr, power_law}")
+    provenance: Optional[dict[str, Any]] = None
+
+
+class StudyPage(BaseModel):
+    """One page of studies, newest first."""
+
+    items: list[StudySummary]
+    total: int
+    offset: int
+    limit: int
+    next: Optional[str] = None
 
 
 class CurvesOut(BaseModel):
@@ -256,8 +342,56 @@ def _fields(row: dict, base: str) -> dict:
         created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]),
         finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
         links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
-               "model": f"{url}/model", "validation": f"{url}/validation", "snapshots": f"{url}/snapshots"},
+               "model": f"{url}/model", "validation": f"{url}/validation", "snapshots": f"{url}/snapshots",
+               **({"study": f"/api/studies/{row['study_id']}"} if row.get("study_id") else {})},
+        study_id=row.get("study_id"), study_point=row.get("study_point"),
     )
+
+
+def run_links(run_id: str, base: str = "/api/runs") -> dict[str, str]:
+    url = f"{base}/{run_id}"
+    return {"run": url, "curves": f"{url}/curves", "fit": f"{url}/fit", "model": f"{url}/model",
+            "validation": f"{url}/validation"}
+
+
+def _study_fields(row: dict, base: str) -> dict:
+    error = None
+    if row.get("error_type"):
+        error = RunError(type=row["error_type"], message=row.get("error_message") or "")
+    url = f"{base}/{row['id']}"
+    vary = row["config"].get("vary", []) if isinstance(row.get("config"), dict) else []
+    n_points = 1
+    for axis in vary:
+        n_points *= len(axis.get("values", []))
+    return dict(
+        id=row["id"], name=row["name"], status=row["status"], progress=row["progress"], attempts=row["attempts"],
+        cancel_requested=row["cancel_requested"], vary=vary, n_points=n_points if vary else 0,
+        created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]), finished_at=_ts(row["finished_at"]),
+        updated_at=_ts(row["updated_at"]), error=error,
+        links={"self": url, "cancel": f"{url}/cancel", "runs": f"/api/runs?study={row['id']}"},
+    )
+
+
+def study_summary(row: dict, base: str = "/api/studies") -> StudySummary:
+    """The list view of a study row."""
+    return StudySummary(**_study_fields(row, base))
+
+
+def study_out(row: dict, runs: list[dict], result: Optional[dict], base: str = "/api/studies") -> Study:
+    """The API view of a study row, its point runs (grid order) and its
+    result (``StudyResult.to_json``, None until it has succeeded)."""
+    config = StudyConfig.model_validate(row["config"])
+    by_point = {run["study_point"]: run for run in runs}
+    summaries = (result or {}).get("points") or []
+    points = []
+    for k, (values, _) in enumerate(config.points()):
+        run = by_point.get(k)
+        point = dict(summaries[k]) if k < len(summaries) else {}
+        point.update(index=k, values=values, run_id=run["id"] if run else None,
+                     run_status=run["status"] if run else None, links=run_links(run["id"]) if run else {})
+        points.append(StudyPoint(**point))
+    return Study(**_study_fields(row, base), config=row["config"], points=points,
+                 fits=(result or {}).get("fits"), provenance=(result or {}).get("provenance"))
 
 
 def run_out(row: dict, base: str = "/api/runs") -> Run:

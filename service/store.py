@@ -13,6 +13,15 @@ At-least-once execution with queryable status, in the manner of procrastinate:
 * ``finish`` records the outcome, only for the current lease owner, so a
   dispatcher that lost its lease cannot overwrite a newer attempt.
 
+Studies (``solver.study``) live in a second table, ``studies``, with the
+same statuses, moves and leases: a study is one job (one child process, one
+pool of work) and its points are ordinary rows of ``runs`` carrying the
+study's id (``study_id``, ``study_point``).  Point runs are never leased on
+their own: their status follows their study's in the same transaction
+(queued and running with it, then succeeded or failed per point, or
+cancelled), and a point run of an unfinished study cannot be cancelled or
+deleted alone.
+
 Status moves only as ``service.states.TRANSITIONS`` allows (queued ->
 running -> {succeeded, failed, cancelled}, queued -> cancelled, running ->
 queued when stalled or released): every change goes through
@@ -38,7 +47,7 @@ __all__ = ["RunStore", "QueueFull", "STATUSES", "TERMINAL"]
 STATUSES = tuple(status.value for status in RunStatus)
 _Q, _R = RunStatus.queued.value, RunStatus.running.value
 
-_SCHEMA_VERSION = 1
+_SCHEMA_VERSION = 2
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS runs (
     seq              INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -60,20 +69,46 @@ CREATE TABLE IF NOT EXISTS runs (
     error_message    TEXT
 );
 CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, seq);
+CREATE TABLE IF NOT EXISTS studies (
+    seq              INTEGER PRIMARY KEY AUTOINCREMENT,
+    id               TEXT    NOT NULL UNIQUE,
+    name             TEXT    NOT NULL DEFAULT '',
+    config           TEXT    NOT NULL,
+    status           TEXT    NOT NULL {sql_check("status")},
+    progress         REAL    NOT NULL DEFAULT 0,
+    attempts         INTEGER NOT NULL DEFAULT 0,
+    cancel_requested INTEGER NOT NULL DEFAULT 0,
+    lease_owner      TEXT,
+    lease_expires    REAL,
+    created_at       REAL    NOT NULL,
+    started_at       REAL,
+    finished_at      REAL,
+    updated_at       REAL    NOT NULL,
+    error_type       TEXT,
+    error_message    TEXT
+);
+CREATE INDEX IF NOT EXISTS studies_by_status ON studies (status, seq);
 """
+#: columns added to ``runs`` by schema version 2 (a version-1 store gains them)
+_RUN_COLUMNS_V2 = (("study_id", "TEXT"), ("study_point", "INTEGER"))
 
 _COLUMNS = ("seq", "id", "name", "kind", "config", "status", "progress", "attempts", "cancel_requested",
             "lease_owner", "lease_expires", "created_at", "started_at", "finished_at", "updated_at",
-            "error_type", "error_message")
+            "error_type", "error_message", "study_id", "study_point")
+_STUDY_COLUMNS = tuple(c for c in _COLUMNS if c not in ("kind", "study_id", "study_point"))
+#: runs the dispatcher leases on their own (a point run follows its study)
+_SOLO = "study_id IS NULL"
 
 
 class QueueFull(Exception):
     """The queue holds ``max_queued`` runs already."""
 
-    def __init__(self, queued: int, limit: int):
-        super().__init__(f"the queue is full ({queued} queued runs, limit {limit}); retry later")
+    def __init__(self, queued: int, limit: int, wanted: int = 1):
+        need = "" if wanted == 1 else f"; this study needs {wanted} places, one per point"
+        super().__init__(f"the queue is full ({queued} queued runs, limit {limit}{need}); retry later")
         self.queued = queued
         self.limit = limit
+        self.wanted = wanted
 
 
 def _row(row: Optional[sqlite3.Row], columns=_COLUMNS) -> Optional[dict]:
@@ -83,7 +118,8 @@ def _row(row: Optional[sqlite3.Row], columns=_COLUMNS) -> Optional[dict]:
     if "config" in out:
         out["config"] = json.loads(out["config"])
     out["status"] = RunStatus(out["status"])
-    out["cancel_requested"] = bool(out["cancel_requested"])
+    if "cancel_requested" in out:
+        out["cancel_requested"] = bool(out["cancel_requested"])
     return out
 
 
@@ -102,6 +138,11 @@ class RunStore:
                 raise RuntimeError(f"{self.path}: store schema version {version} is newer than this "
                                    f"biaxdem ({_SCHEMA_VERSION}); upgrade biaxdem")
             db.executescript(_SCHEMA)
+            have = {r[1] for r in db.execute("PRAGMA table_info(runs)").fetchall()}
+            for name, kind in _RUN_COLUMNS_V2:
+                if name not in have:
+                    db.execute(f"ALTER TABLE runs ADD COLUMN {name} {kind}")
+            db.execute("CREATE INDEX IF NOT EXISTS runs_by_study ON runs (study_id, study_point)")
             db.execute(f"PRAGMA user_version={_SCHEMA_VERSION}")
 
     @contextmanager
@@ -127,9 +168,20 @@ class RunStore:
             db.execute("COMMIT")
 
     @staticmethod
-    def _select(db, where: str = "", params=(), suffix: str = "", columns=_COLUMNS) -> list[dict]:
-        sql = f"SELECT {', '.join(columns)} FROM runs {where} {suffix}"
+    def _select(db, where: str = "", params=(), suffix: str = "", columns=_COLUMNS, table: str = "runs") -> list[dict]:
+        sql = f"SELECT {', '.join(columns)} FROM {table} {where} {suffix}"
         return [_row(r, columns) for r in db.execute(sql, params).fetchall()]
+
+    def _study(self, db, study_id: str) -> Optional[dict]:
+        rows = self._select(db, "WHERE id = ?", (study_id,), columns=_STUDY_COLUMNS, table="studies")
+        return rows[0] if rows else None
+
+    def _unfinished_study_of(self, db, row: dict) -> Optional[dict]:
+        """The study of point run ``row`` while that study is not finished."""
+        if not row.get("study_id"):
+            return None
+        study = self._study(db, row["study_id"])
+        return study if study is not None and study["status"] not in TERMINAL else None
 
     def _one(self, db, run_id: str) -> Optional[dict]:
         rows = self._select(db, "WHERE id = ?", (run_id,))
@@ -156,10 +208,14 @@ class RunStore:
             return self._one(db, run_id)
 
     def page(self, offset: int = 0, limit: int = 20, status: Optional[str] = None,
-             with_config: bool = True) -> tuple[list[dict], int]:
-        """Runs newest first, and the total count (of that status, if given);
-        ``with_config=False`` leaves the (possibly large) config column unread."""
-        where, params = ("WHERE status = ?", (str(status),)) if status else ("", ())
+             with_config: bool = True, study_id: Optional[str] = None) -> tuple[list[dict], int]:
+        """Runs newest first, and the total count (of that status, of that
+        study's points, if given); ``with_config=False`` leaves the (possibly
+        large) config column unread."""
+        conditions = [(c, v) for c, v in (("status = ?", str(status) if status else None),
+                                           ("study_id = ?", study_id)) if v is not None]
+        where = ("WHERE " + " AND ".join(c for c, _ in conditions)) if conditions else ""
+        params = tuple(v for _, v in conditions)
         columns = _COLUMNS if with_config else tuple(c for c in _COLUMNS if c != "config")
         with self._connect() as db:
             total = db.execute(f"SELECT COUNT(*) FROM runs {where}", params).fetchone()[0]
@@ -185,6 +241,10 @@ class RunStore:
             row = self._one(db, run_id)
             if row is None or row["status"] == RunStatus.cancelled:
                 return row
+            study = self._unfinished_study_of(db, row)
+            if study is not None:
+                raise Conflict(row["status"], f"run {run_id} is a point of study {study['id']}: cancel the "
+                                              f"study (POST /api/studies/{study['id']}/cancel)")
             if row["status"] == RunStatus.running:
                 db.execute("UPDATE runs SET cancel_requested = 1, updated_at = ? WHERE id = ?", (now, run_id))
             else:
@@ -205,6 +265,10 @@ class RunStore:
                 return None
             if row["status"] == RunStatus.running:
                 raise Conflict(row["status"], f"run {run_id} is running: cancel it first, then delete it")
+            study = self._unfinished_study_of(db, row)
+            if study is not None:
+                raise Conflict(row["status"], f"run {run_id} is a point of study {study['id']}, which is "
+                                              f"{study['status']}: delete it once the study has finished")
             db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
             return row
 
@@ -221,15 +285,19 @@ class RunStore:
         """Move the oldest queued run to running for ``owner``; None if the queue is empty."""
         now = time.time()
         with self._write() as db:
-            rows = self._select(db, "WHERE status = ?", (_Q,), "ORDER BY seq LIMIT 1")
+            rows = self._select(db, f"WHERE status = ? AND {_SOLO}", (_Q,), "ORDER BY seq LIMIT 1")
             if not rows:
                 return None
             run_id = rows[0]["id"]
-            check_transition(run_id, rows[0]["status"], RunStatus.running)
-            db.execute("UPDATE runs SET status = ?, lease_owner = ?, lease_expires = ?, "
-                       "attempts = attempts + 1, progress = 0, started_at = ?, updated_at = ? WHERE id = ?",
-                       (_R, owner, now + lease_seconds, now, now, run_id))
+            self._lease_row(db, "runs", rows[0], owner, lease_seconds, now)
             return self._one(db, run_id)
+
+    @staticmethod
+    def _lease_row(db, table: str, row: dict, owner: str, lease_seconds: float, now: float) -> None:
+        check_transition(row["id"], row["status"], RunStatus.running)
+        db.execute(f"UPDATE {table} SET status = ?, lease_owner = ?, lease_expires = ?, "
+                   "attempts = attempts + 1, progress = 0, started_at = ?, updated_at = ? WHERE id = ?",
+                   (_R, owner, now + lease_seconds, now, now, row["id"]))
 
     def heartbeat(self, run_id: str, owner: str, progress: float, lease_seconds: float) -> Optional[bool]:
         """Renew the lease and record progress.
@@ -300,8 +368,8 @@ class RunStore:
         cutoff = now_wall if now is None else now
         changed = []
         with self._write() as db:
-            for row in self._select(db, "WHERE status = ? AND (lease_expires IS NULL OR lease_expires < ?)",
-                                    (_R, cutoff)):
+            for row in self._select(db, f"WHERE status = ? AND {_SOLO} AND (lease_expires IS NULL OR "
+                                    "lease_expires < ?)", (_R, cutoff)):
                 if row["cancel_requested"]:
                     new, etype, msg = RunStatus.cancelled, "Cancelled", "cancelled; its worker was lost before it stopped"
                 elif row["attempts"] >= max_attempts:
@@ -318,4 +386,173 @@ class RunStore:
                     "error_type = ?, error_message = ? WHERE id = ?",
                     (new.value, new.value, _Q, finished, now_wall, etype, msg, row["id"]))
                 changed.append((row["id"], new.value))
+            for row in self._select(db, "WHERE status = ? AND (lease_expires IS NULL OR lease_expires < ?)",
+                                    (_R, cutoff), columns=_STUDY_COLUMNS, table="studies"):
+                if row["cancel_requested"]:
+                    new, etype, msg = RunStatus.cancelled, "Cancelled", "cancelled; its worker was lost before it stopped"
+                elif row["attempts"] >= max_attempts:
+                    new, etype = RunStatus.failed, "Interrupted"
+                    msg = (f"the study was interrupted {row['attempts']} times (service restart or lost worker) "
+                           f"and max_attempts is {max_attempts}; resubmit it to try again")
+                else:
+                    new, etype, msg = RunStatus.queued, None, None
+                self._move_study(db, row, new, etype, msg, now_wall)
+                changed.append((row["id"], new.value))
         return changed
+
+    # -- studies ----------------------------------------------------------------------
+    def submit_study(self, config: dict, points: list[tuple[str, dict, str]], name: str = "",
+                     max_queued: Optional[int] = None) -> dict:
+        """Queue a study and its point runs (``points``: kind, config and name of
+        each, in grid order); ``QueueFull`` when the queued runs and the
+        points would exceed ``max_queued``."""
+        now = time.time()
+        study_id = uuid.uuid4().hex
+        with self._write() as db:
+            if max_queued is not None:
+                queued = db.execute("SELECT COUNT(*) FROM runs WHERE status = ?", (_Q,)).fetchone()[0]
+                if queued + len(points) > max_queued:
+                    raise QueueFull(queued, max_queued, len(points))
+            db.execute("INSERT INTO studies (id, name, config, status, created_at, updated_at) "
+                       "VALUES (?, ?, ?, ?, ?, ?)", (study_id, name, json.dumps(config), _Q, now, now))
+            for k, (kind, point_config, point_name) in enumerate(points):
+                db.execute(
+                    "INSERT INTO runs (id, name, kind, config, status, created_at, updated_at, study_id, "
+                    "study_point) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (uuid.uuid4().hex, point_name, kind, json.dumps(point_config), _Q, now, now, study_id, k))
+            return self._study(db, study_id)
+
+    def get_study(self, study_id: str) -> Optional[dict]:
+        with self._connect() as db:
+            return self._study(db, study_id)
+
+    def study_runs(self, study_id: str, with_config: bool = False) -> list[dict]:
+        """The point runs of a study, in grid order."""
+        columns = _COLUMNS if with_config else tuple(c for c in _COLUMNS if c != "config")
+        with self._connect() as db:
+            return self._select(db, "WHERE study_id = ?", (study_id,), "ORDER BY study_point", columns)
+
+    def page_studies(self, offset: int = 0, limit: int = 20, status: Optional[str] = None) -> tuple[list[dict], int]:
+        """Studies newest first, and the total count (of that status, if given)."""
+        where, params = ("WHERE status = ?", (str(status),)) if status else ("", ())
+        with self._connect() as db:
+            total = db.execute(f"SELECT COUNT(*) FROM studies {where}", params).fetchone()[0]
+            rows = self._select(db, where, params + (limit, offset), "ORDER BY seq DESC LIMIT ? OFFSET ?",
+                                _STUDY_COLUMNS, "studies")
+        return rows, total
+
+    def request_cancel_study(self, study_id: str) -> Optional[dict]:
+        """Cancel a queued study and its point runs at once; flag a running one
+        for its dispatcher.  As ``request_cancel``: the row after the change,
+        None for an unknown id, ``InvalidTransition`` once it has finished."""
+        now = time.time()
+        with self._write() as db:
+            row = self._study(db, study_id)
+            if row is None or row["status"] == RunStatus.cancelled:
+                return row
+            if row["status"] == RunStatus.running:
+                db.execute("UPDATE studies SET cancel_requested = 1, updated_at = ? WHERE id = ?", (now, study_id))
+                db.execute("UPDATE runs SET cancel_requested = 1, updated_at = ? WHERE study_id = ? AND status = ?",
+                           (now, study_id, _R))
+            else:
+                check_transition(study_id, row["status"], RunStatus.cancelled,
+                                 f"study {study_id} has already {row['status']}; nothing to cancel")
+                db.execute("UPDATE studies SET cancel_requested = 1, updated_at = ? WHERE id = ?", (now, study_id))
+                self._move_study(db, row, RunStatus.cancelled, "Cancelled", "cancelled while queued", now)
+            return self._study(db, study_id)
+
+    def lease_job(self, owner: str, lease_seconds: float) -> Optional[tuple[str, dict]]:
+        """Lease the oldest queued job, a run of its own or a study (with its
+        point runs): ``("run" | "study", row)``, or None when nothing is queued."""
+        now = time.time()
+        with self._write() as db:
+            runs = self._select(db, f"WHERE status = ? AND {_SOLO}", (_Q,), "ORDER BY seq LIMIT 1")
+            studies = self._select(db, "WHERE status = ?", (_Q,), "ORDER BY seq LIMIT 1", _STUDY_COLUMNS, "studies")
+            if not runs and not studies:
+                return None
+            if runs and (not studies or runs[0]["created_at"] <= studies[0]["created_at"]):
+                self._lease_row(db, "runs", runs[0], owner, lease_seconds, now)
+                return "run", self._one(db, runs[0]["id"])
+            study = studies[0]
+            self._lease_row(db, "studies", study, owner, lease_seconds, now)
+            for point in self._select(db, "WHERE study_id = ? AND status = ?", (study["id"], _Q)):
+                self._lease_row(db, "runs", point, owner, lease_seconds, now)
+            return "study", self._study(db, study["id"])
+
+    def heartbeat_study(self, study_id: str, owner: str, progress: float, lease_seconds: float) -> Optional[bool]:
+        """As ``heartbeat``, for a study; its running point runs show its progress."""
+        now = time.time()
+        progress = min(max(float(progress), 0.0), 1.0)
+        with self._write() as db:
+            cur = db.execute("UPDATE studies SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
+                             "WHERE id = ? AND status = ? AND lease_owner = ?",
+                             (now + lease_seconds, progress, now, study_id, _R, owner))
+            if cur.rowcount == 0:
+                return None
+            db.execute("UPDATE runs SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
+                       "WHERE study_id = ? AND status = ?", (now + lease_seconds, progress, now, study_id, _R))
+            return bool(db.execute("SELECT cancel_requested FROM studies WHERE id = ?",
+                                   (study_id,)).fetchone()[0])
+
+    def finish_study(self, study_id: str, owner: str, status: str, error_type: Optional[str] = None,
+                     error_message: Optional[str] = None,
+                     points: Optional[dict[str, tuple[str, Optional[str], Optional[str]]]] = None) -> bool:
+        """Record the outcome of ``owner``'s attempt at a study and of its point
+        runs (``points``: run id -> (status, error type, message); a point not
+        named takes the study's); False if it lost the lease."""
+        if RunStatus(status) not in TERMINAL:
+            raise InvalidTransition(study_id, RunStatus.running, status, "finish_study: status must be one of "
+                                    f"{sorted(s.value for s in TERMINAL)}, got {str(status)!r}")
+        now = time.time()
+        points = points or {}
+        with self._write() as db:
+            row = self._study(db, study_id)
+            if row is None or row["status"] != RunStatus.running or row["lease_owner"] != owner:
+                return False
+            check_transition(study_id, row["status"], status)
+            self._set_outcome(db, "studies", study_id, RunStatus(status), error_type, error_message, now)
+            for point in self._select(db, "WHERE study_id = ? AND status = ?", (study_id, _R)):
+                p_status, p_type, p_msg = points.get(point["id"], (status, error_type, error_message))
+                check_transition(point["id"], point["status"], p_status)
+                self._set_outcome(db, "runs", point["id"], RunStatus(p_status), p_type, p_msg, now)
+            return True
+
+    def release_study(self, study_id: str, owner: str) -> bool:
+        """As ``release``, for a study and its running point runs."""
+        now = time.time()
+        with self._write() as db:
+            row = self._study(db, study_id)
+            if row is None or row["status"] != RunStatus.running or row["lease_owner"] != owner:
+                return False
+            for table, where, params in (("studies", "id = ?", (study_id,)),
+                                         ("runs", "study_id = ? AND status = ?", (study_id, _R))):
+                for item in self._select(db, f"WHERE {where}", params, columns=("id", "status"), table=table):
+                    check_transition(item["id"], item["status"], RunStatus.queued)
+                db.execute(f"UPDATE {table} SET status = ?, lease_owner = NULL, lease_expires = NULL, progress = 0, "
+                           f"attempts = MAX(attempts - 1, 0), started_at = NULL, updated_at = ? WHERE {where}",
+                           (_Q, now) + params)
+            return True
+
+    @staticmethod
+    def _set_outcome(db, table: str, item_id: str, status: RunStatus, error_type, error_message, now) -> None:
+        progress_sql = ", progress = 1" if status == RunStatus.succeeded else ""
+        db.execute(f"UPDATE {table} SET status = ?, finished_at = ?, updated_at = ?, error_type = ?, "
+                   f"error_message = ?, lease_owner = NULL, lease_expires = NULL{progress_sql} WHERE id = ?",
+                   (status.value, now, now, error_type, error_message, item_id))
+
+    def _move_study(self, db, row: dict, new: RunStatus, error_type, error_message, now: float) -> None:
+        """Move a study (queued or stalled) and its unfinished point runs to ``new``."""
+        check_transition(row["id"], row["status"], new)
+        points = [p for p in self._select(db, "WHERE study_id = ?", (row["id"],), columns=("id", "status"))
+                  if p["status"] not in TERMINAL]
+        for point in points:
+            if point["status"] != new:
+                check_transition(point["id"], point["status"], new)
+        finished = None if new == RunStatus.queued else now
+        for table, ids in (("studies", [row["id"]]), ("runs", [p["id"] for p in points])):
+            for item_id in ids:
+                db.execute(
+                    f"UPDATE {table} SET status = ?, lease_owner = NULL, lease_expires = NULL, progress = "
+                    "CASE WHEN ? = ? THEN 0 ELSE progress END, finished_at = ?, updated_at = ?, "
+                    "error_type = ?, error_message = ? WHERE id = ?",
+                    (new.value, new.value, _Q, finished, now, error_type, error_message, item_id))

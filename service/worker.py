@@ -1,4 +1,12 @@
-"""The child process of one run: run the experiment, write its result atomically.
+"""The child process of one run (or one study): run the experiment, write its
+result atomically.
+
+A study (``run_study_child``) is one job: ``solver.study.run_study`` puts all
+realizations of all its points in one pool of work, keeps every computed point
+in the data directory's shared point cache (``<data_dir>/points/<key>.json``,
+so a later study reuses it), then gives each point run its ordinary result
+parts (``RunDir.write_result`` of the point's ``ExperimentResult`` document)
+and writes the study's ``study.json`` (with ``.csv`` and ``.html``) last.
 
 ``run_child`` is the target of a spawned process (a fresh interpreter: no
 state shared with the server but the synchronisation objects).  It never
@@ -22,17 +30,19 @@ not keep computing.
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
 import threading
 import time
 import traceback
+from pathlib import Path
 from typing import Optional
 
-from .rundir import RunDir
+from .rundir import RunDir, StudyDir
 
-__all__ = ["run_child", "ResultWriteError"]
+__all__ = ["run_child", "run_study_child", "ResultWriteError"]
 
 
 class ResultWriteError(OSError):
@@ -54,10 +64,64 @@ def run_child(run_id: str, config_json: str, runs_dir: str, progress_value, canc
               ppid: int, workers: Optional[int] = None, dask_address: Optional[str] = None,
               error_conn=None) -> None:
     """Run one experiment (the target of the spawned process)."""
+    run_dir = RunDir(runs_dir, run_id)
+
+    def body(progress, cancel) -> None:
+        from solver.config import ExperimentConfig
+        from solver.experiment import run_experiment
+
+        run_dir.path.mkdir(parents=True, exist_ok=True)
+        config = ExperimentConfig.model_validate_json(config_json)
+        result = run_experiment(config, workers=workers, dask_address=dask_address,
+                                progress=progress, cancel=cancel, realization_store=run_dir.realizations_path)
+        _write(run_dir, result.to_json())
+        run_dir.drop_realizations()
+
+    _as_child(run_dir, body, progress_value, cancel_event, ppid, error_conn)
+
+
+def run_study_child(study_id: str, config_json: str, data_dir: str, run_ids: list, progress_value, cancel_event,
+                    ppid: int, workers: Optional[int] = None, dask_address: Optional[str] = None,
+                    error_conn=None) -> None:
+    """Run one study (the target of the spawned process); ``run_ids``: the
+    point runs, in grid order."""
+    data = Path(data_dir)
+    study_dir = StudyDir(data / "studies", study_id)
+
+    def body(progress, cancel) -> None:
+        from solver.study import StudyConfig, run_study
+
+        study_dir.path.mkdir(parents=True, exist_ok=True)
+        config = StudyConfig.model_validate_json(config_json)
+        result = run_study(config, out_dir=data, workers=workers, dask_address=dask_address,
+                           progress=progress, cancel=cancel)
+        doc = result.to_json()
+        for point, run_id in zip(doc["points"], run_ids):
+            point_doc = json.loads((data / "points" / f"{point['key']}.json").read_bytes())
+            _write(RunDir(data / "runs", run_id).prepare(), point_doc)
+        try:
+            study_dir.write_study(result)
+        except OSError as exc:
+            raise ResultWriteError(exc.errno, f"could not write the study's result in {study_dir.path}: "
+                                              f"{exc.strerror or exc}") from exc
+
+    _as_child(study_dir, body, progress_value, cancel_event, ppid, error_conn)
+
+
+def _write(run_dir: RunDir, doc: dict) -> None:
+    try:
+        run_dir.write_result(doc)
+    except OSError as exc:
+        raise ResultWriteError(exc.errno, f"could not write the run's result in {run_dir.path}: "
+                                          f"{exc.strerror or exc}") from exc
+
+
+def _as_child(run_dir: RunDir, body, progress_value, cancel_event, ppid: int, error_conn) -> None:
+    """``body(progress, cancel)`` in this child process; every failure is
+    recorded in ``run_dir`` and sent through ``error_conn``."""
     if hasattr(os, "setpgrp"):
         os.setpgrp()
         _watch_parent(ppid)
-    run_dir = RunDir(runs_dir, run_id)
 
     def progress(fraction: float) -> None:
         try:
@@ -69,20 +133,7 @@ def run_child(run_id: str, config_json: str, runs_dir: str, progress_value, canc
         return cancel_event.is_set()
 
     try:
-        from solver.config import ExperimentConfig
-        from solver.experiment import run_experiment
-
-        run_dir.path.mkdir(parents=True, exist_ok=True)
-        config = ExperimentConfig.model_validate_json(config_json)
-        result = run_experiment(config, workers=workers, dask_address=dask_address,
-                                progress=progress, cancel=cancel, realization_store=run_dir.realizations_path)
-        doc = result.to_json()
-        try:
-            run_dir.write_result(doc)
-        except OSError as exc:
-            raise ResultWriteError(exc.errno, f"could not write the run's result in {run_dir.path}: "
-                                              f"{exc.strerror or exc}") from exc
-        run_dir.drop_realizations()
+        body(progress, cancel)
     except BaseException as exc:  # noqa: BLE001 - every failure is recorded as data
         etype, message = type(exc).__name__, str(exc) or type(exc).__name__
         if isinstance(exc, ResultWriteError):

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -63,8 +64,14 @@ def test_retention_keeps_the_newest_finished_runs(make_client):
     client = make_client(keep_runs=1)
     ids = [client.post("/api/runs", json={"config": QUICK}).json()["id"] for _ in range(2)]
     assert wait_for(client, ids[1])["status"] == "succeeded"
+    # the dispatcher applies the retention rule after it has marked the run
+    # finished, and removes a run's row before its files: wait for both
+    old_dir = client.app.state.settings.runs_dir / ids[0]
+    deadline = time.monotonic() + 10.0
+    while (client.get(f"/api/runs/{ids[0]}").status_code != 404 or old_dir.exists()) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert client.get(f"/api/runs/{ids[0]}").status_code == 404
-    assert not (client.app.state.settings.runs_dir / ids[0]).exists()
+    assert not old_dir.exists()
     assert client.get("/api/runs").json()["total"] == 1
 
 

@@ -1,7 +1,9 @@
 """The directory of one run, ``runs/<id>/``: the one place that knows its layout.
 
 * the result parts, in write order: ``curves.json``, ``fit.json``,
-  ``model.json``, ``snapshots.ndjson`` (realization 0's packing snapshots,
+  ``model.json``, ``validation.json`` (the validation paths: simulated
+  ensembles, the model under the same control, error figures; absent from
+  runs stored before it existed), ``snapshots.ndjson`` (realization 0's packing snapshots,
   an index line then one line per snapshot, see ``service.snapshots``) and
   ``summary.json``;
 * ``manifest.json``, written last: the size and SHA-256 of every part as
@@ -9,7 +11,16 @@
   against it when served, so a damaged or truncated file is reported
   (``DamagedResult``) instead of being answered as if it were valid;
 * ``error.json``: the type and message of a failed or cancelled attempt;
+* ``realizations/``: the finished realizations of the attempts so far
+  (``solver.resume.RealizationStore``), kept across a crash or a restart so
+  that the next attempt computes only the rest; removed once the result is
+  written;
 * temporaries of ``solver.jsonio``'s atomic writes (``.<name>.<pid>.tmp``).
+
+A study's directory, ``studies/<id>/`` (``StudyDir``), holds ``study.json``
+(``solver.study.StudyResult.to_json``), ``study.csv``, ``study.html``, then
+the manifest of ``study.json`` (written last, checked when served) or
+``error.json``; its points' results are their runs' directories.
 
 Every file goes through ``solver.jsonio.write_bytes_atomic`` (temporary file,
 fsync, rename, fsync of the directory), so a reader sees the old file or the
@@ -27,10 +38,10 @@ from solver import jsonio
 
 from . import snapshots
 
-__all__ = ["RunDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
+__all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
 
 #: Result parts, in write order; the manifest follows them.
-PARTS = ("curves", "fit", "model", "snapshots", "summary")
+PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary")
 
 
 class DamagedResult(Exception):
@@ -48,6 +59,7 @@ def split_result(doc: dict) -> dict[str, dict]:
         "curves": ("curves", "failures"),
         "fit": ("fit", "fit_error", "prediction_error"),
         "model": ("model",),
+        "validation": ("validation",),
         "snapshots": ("snapshots",),
         "summary": ("config", "failures", "prediction_error", "provenance"),
     }
@@ -64,6 +76,7 @@ class RunDir:
     MANIFEST = "manifest.json"
     ERROR = "error.json"
     SNAPSHOTS = "snapshots.ndjson"
+    REALIZATIONS = "realizations"
 
     def __init__(self, runs_dir, run_id: str):
         self.run_id = run_id
@@ -79,10 +92,20 @@ class RunDir:
     def part_path(self, part: str) -> Path:
         return self.path / self.part_file(part)
 
+    @property
+    def realizations_path(self) -> Path:
+        """The realization store of the run's attempts (kept by ``prepare``)."""
+        return self.path / self.REALIZATIONS
+
+    def drop_realizations(self) -> None:
+        """Remove the realization store (the written result supersedes it)."""
+        shutil.rmtree(self.realizations_path, ignore_errors=True)
+
     # -- the worker's side ------------------------------------------------------------
     def prepare(self) -> "RunDir":
         """Create the directory and remove the files of an earlier attempt
-        (results, manifest, error, temporaries)."""
+        (results, manifest, error, temporaries), keeping its finished
+        realizations (``realizations_path``)."""
         self.path.mkdir(parents=True, exist_ok=True)
         outcome = {self.ERROR, self.MANIFEST} | {self.part_file(part) for part in PARTS}
         for path in self.path.iterdir():
@@ -159,6 +182,11 @@ class RunDir:
             raise DamagedResult(f"the result manifest of run {self.run_id} is damaged; resubmit the run")
         return manifest
 
+    def stored(self, part: str) -> bool:
+        """The manifest lists ``part`` (False for a part added to the layout
+        after the run was stored)."""
+        return part in self.manifest()["parts"]
+
     def _expected(self, part: str) -> dict:
         entry = self.manifest()["parts"].get(part)
         if not isinstance(entry, dict) or not {"size", "sha256"} <= set(entry):
@@ -210,6 +238,35 @@ class RunDir:
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise DamagedResult(f"snapshot {entry.get('index')} of run {self.run_id} is damaged ({exc}); "
                                 "resubmit the run") from None
+
+
+class StudyDir(RunDir):
+    """``<studies_dir>/<study_id>/``: the study's result files and its error."""
+
+    STUDY = "study.json"
+
+    def write_study(self, result) -> dict:
+        """``solver.study.write_study`` into the directory, then the manifest
+        of ``study.json``; returns the manifest."""
+        from solver.study import write_study
+
+        write_study(result, self.path)
+        data = (self.path / self.STUDY).read_bytes()
+        manifest = {"study_id": self.run_id,
+                    "parts": {"study": {"file": self.STUDY, "size": len(data), "sha256": _digest(data)}}}
+        jsonio.write_json_atomic(self.path / self.MANIFEST, manifest)
+        return manifest
+
+    def read_study(self) -> dict:
+        """``study.json``, checked against the manifest."""
+        expected = self._expected("study")
+        try:
+            data = (self.path / self.STUDY).read_bytes()
+        except FileNotFoundError:
+            raise MissingResult(f"the result of study {self.run_id} is missing from the data directory") from None
+        if len(data) != expected["size"] or _digest(data) != expected["sha256"]:
+            raise DamagedResult(f"the stored result of study {self.run_id} is damaged; resubmit the study")
+        return json.loads(data)
 
 
 def delete_run(store, runs_dir, run_id: str) -> Optional[dict]:

@@ -1,7 +1,7 @@
 """What friction costs (issue 10), measured side by side in one run.
 
 Workload: the LAMMPS anchor's packed state (N = 1000 dense disks at
-p0 = 100 N/m, shipped as tests/solver/golden/lammps_packed.dump), pure shear
+p0 = 100 N/m, shipped as tests/solver/golden/lammps_packed.dump.gz), pure shear
 at true strain rate 0.2/s for 50,000 steps, one thread pinned with taskset to
 one core.  Interleaved rounds of
 
@@ -31,7 +31,7 @@ import pytest
 pytestmark = pytest.mark.benchmark
 
 ROOT = Path(__file__).resolve().parents[2]
-DUMP = ROOT / "tests" / "solver" / "golden" / "lammps_packed.dump"
+DUMP_GZ = ROOT / "tests" / "solver" / "golden" / "lammps_packed.dump.gz"
 LAMMPS_DIR = ROOT.parent / "shared" / "bench" / "lammps"
 REF = Path(os.environ.get("BIAXDEM_REF", "/work/old-ref"))
 REPEATS = int(os.environ.get("REPEATS", "3"))
@@ -43,8 +43,8 @@ def pinned(cmd):
     return (["taskset", "-c", CPU] if shutil.which("taskset") else []) + cmd
 
 
-def biaxdem(tree: Path, mu=None):
-    cmd = [sys.executable, "-m", "solver", "bench", "--packing", str(DUMP), "--steps", str(STEPS), "--json"]
+def biaxdem(tree: Path, dump: Path, mu=None):
+    cmd = [sys.executable, "-m", "solver", "bench", "--packing", str(dump), "--steps", str(STEPS), "--json"]
     if mu is not None:
         cmd += ["--mu", str(mu)]
     env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
@@ -62,17 +62,22 @@ def lammps_frictional():
     return float(line.split("us/step")[1].split()[0])
 
 
-def test_friction_cost():
+def test_friction_cost(tmp_path):
     if not (LAMMPS_DIR / "run.sh").is_file():
         pytest.skip(f"{LAMMPS_DIR} not found")
     if not list((REF / "solver").glob("_core*.so")):
         pytest.skip(f"no built reference tree at {REF} (python setup.py build_ext --inplace there)")
+    import gzip
+
+    dump = tmp_path / "packed.dump"
+    with gzip.open(DUMP_GZ, "rb") as packed, open(dump, "wb") as out:
+        shutil.copyfileobj(packed, out)
     rates = {"lammps_mu0.5": [], "biaxdem_mu0.5": [], "biaxdem_mu0": [], "before_mu0": []}
     for _ in range(REPEATS):   # interleaved, so that machine noise hits all four
         rates["lammps_mu0.5"].append(lammps_frictional())
-        rates["biaxdem_mu0.5"].append(biaxdem(ROOT, 0.5))
-        rates["biaxdem_mu0"].append(biaxdem(ROOT))
-        rates["before_mu0"].append(biaxdem(REF))
+        rates["biaxdem_mu0.5"].append(biaxdem(ROOT, dump, 0.5))
+        rates["biaxdem_mu0"].append(biaxdem(ROOT, dump))
+        rates["before_mu0"].append(biaxdem(REF, dump))
     med = {k: statistics.median(v) for k, v in rates.items()}
     print()
     for k, v in rates.items():

@@ -10,8 +10,8 @@ import re
 import numpy as np
 import pytest
 
-from solver.config import TestConfig
 from solver.config import ExperimentConfig
+from helpers import miniature_config
 from solver.outputs import MAIN_CURVES, QUICK, experiment_config, reproduce
 from solver.fit import FitOptions
 from solver.model import integrate
@@ -20,16 +20,8 @@ PARAMETERS = ("B", "G", "s_max", "A_max", "beta_a", "A0")
 
 
 def miniature() -> ExperimentConfig:
-    """200 disks, 2 + 2 realizations.  So few, so small realizations are
-    noisy: the fit uses the straight-line initial slope, no plateau check and
-    a short bootstrap; seed 0 is one that this noise lets through."""
-    return ExperimentConfig(
-        n_particles=200, iso_realizations=2, shear_realizations=2, seed=0,
-        isotropic=TestConfig(test="isotropic", duration=0.3, n_records=60),
-        pure_shear=TestConfig(test="pure_shear", duration=1.0, n_records=100),
-        fit=FitOptions(shear_method="paper", shear_initial_window=0.01, plateau_tolerance=5.0,
-                       anisotropy_min_saturation=0.5, n_bootstrap=20),
-    )
+    """200 disks, 2 + 2 realizations (``helpers.miniature_config``)."""
+    return miniature_config(200, 0.3, 1.0, 60, 100, n_bootstrap=20)
 
 
 @pytest.fixture(scope="module")
@@ -93,9 +85,18 @@ def test_model_is_integrated_along_the_simulated_mean_path(reproduced):
     eps = np.array(iso["strain"])
     np.testing.assert_allclose(data["model"]["isotropic"]["sigma_v"],
                                iso["mean"]["sigma_v"][0] + 2.0 * params.B * (eps - eps[0]), rtol=1e-9)
-    # a reasonable prediction: the mean pressure within 20% along both paths
+    # a reasonable prediction where the model holds: the isotropic pressure and
+    # the pure-shear deviator within 20 %
     assert data["prediction_error"]["isotropic"]["sigma_v"] < 0.2
-    assert data["prediction_error"]["pure_shear"]["sigma_v"] < 0.2
+    assert data["prediction_error"]["pure_shear"]["sigma_dev"] < 0.2
+    # the pure-shear pressure is the model's known miss (issue 9's diagnosis):
+    # its sigma_v rises by int A d gamma while the frictionless packing's does
+    # not; the recorded model A is the one that drives it
+    A = np.array(data["model"]["pure_shear"]["A"])
+    rise = np.array(data["model"]["pure_shear"]["sigma_v"]) - data["model"]["pure_shear"]["sigma_v"][0]
+    integral = np.concatenate(([0.0], np.cumsum(0.5 * (A[1:] + A[:-1]) * np.diff(gamma))))
+    np.testing.assert_allclose(rise, integral, atol=1e-3 * abs(integral[-1]))
+    assert rise[-1] > 0.0
 
 
 def test_csv_files_hold_the_curves(reproduced):

@@ -6,6 +6,7 @@ with seeded noise within the reported standard errors.
 """
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -22,23 +23,10 @@ from solver.fit import (
     prediction_error,
     predict,
 )
+from helpers import SIGMA_V0, half_cosine, true_params
 from solver.model import ModelParameters, integrate
 
-SIGMA_V0 = 100.0  # N/m
 NAMES = ("B", "G", "s_max", "A_max", "beta_a", "A0")
-
-
-def true_params(**overrides):
-    # DEM-like magnitudes at p0 = 100 N/m: 2G/(s_max sigma_v) = 100, so sigma_dev
-    # saturates within gamma ~ 0.05, and beta_a gamma_max = 9 on a 0.15 test
-    values = dict(B=5000.0, G=1500.0, s_max=0.3, A_max=400.0, beta_a=60.0, A0=0.0)
-    values.update(overrides)
-    return ModelParameters(**values)
-
-
-def half_cosine(amplitude, m):
-    """Half-cosine strain profile recorded at equal times (METHOD.md 3.2)."""
-    return amplitude * (1.0 - np.cos(np.pi * np.linspace(0.0, 1.0, m))) / 2.0
 
 
 def model_curves(p, gamma_max=0.15, m_shear=401, m_iso=51, eps_max=0.01, grid="half_cosine"):
@@ -330,3 +318,33 @@ def test_prediction_reproduces_the_simulated_path_and_detects_a_wrong_model():
         prediction_error(pred, sim_v[:-1], sim_dev)
     with pytest.raises(ValueError, match="stress_scale"):
         prediction_error(pred, sim_v, sim_dev, stress_scale=0.0)
+
+
+# ---------------------------------------------------------------- cancellation (issue 11, reliability 2)
+
+def test_cancel_during_the_bootstrap_stops_it_promptly():
+    from solver.errors import Cancelled
+
+    iso, shear = noisy_ensemble(true_params(), np.random.default_rng(0), 4, 4)
+    options = FitOptions(n_bootstrap=100_000, seed=0, shear_method="model")  # minutes of resamples
+    polls = []
+
+    def cancel():  # cancelled at the 6th poll: the point estimate and 4 resamples done
+        polls.append(1)
+        return len(polls) > 5
+
+    with pytest.raises(Cancelled, match="after 4 of 100000 bootstrap resamples"):
+        identify(iso, shear, options, cancel=cancel)
+    assert len(polls) == 6  # polled once per resample, nothing computed after the cancel
+
+    start, calls = time.monotonic(), []
+    with pytest.raises(Cancelled):
+        identify(iso, shear, options, cancel=lambda: calls.append(1) or time.monotonic() - start > 0.3)
+    assert time.monotonic() - start < 2.0
+    assert 1 < len(calls) < 100_000
+
+
+def test_uncancelled_fit_is_unchanged_by_the_cancel_hook():
+    iso, shear = noisy_ensemble(true_params(), np.random.default_rng(1), 3, 3)
+    options = FitOptions(n_bootstrap=10, seed=0, shear_method="model")
+    assert identify(iso, shear, options, cancel=lambda: False) == identify(iso, shear, options)

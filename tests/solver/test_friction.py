@@ -355,11 +355,11 @@ def _lammps_rows(name):
     return {int(r["Step"]) - 300000: r for r in golden["rows"]}
 
 
-def _shear_lammps_packing(nsteps, affine):
+def _shear_lammps_packing(dump, nsteps, affine):
     from solver.bench import packing_from_lammps_dump
 
     mat = Material(mu=0.5, k_t=2857.142857, gamma_t=0.0, gamma_r=0.0)
-    p = packing_from_lammps_dump(GOLDEN / "lammps_packed.dump", mat)
+    p = packing_from_lammps_dump(dump, mat)
     p.numerics = Numerics(dt=1.3e-5)
     T = nsteps * 1.3e-5
     sim = Simulation(p, TestConfig(legs=[StrainLeg(d_eps_xx=0.2 * T, d_eps_yy=-0.2 * T, duration=T,
@@ -368,7 +368,7 @@ def _shear_lammps_packing(nsteps, affine):
     return sim.run()
 
 
-def test_frictional_shear_of_lammps_packing_matches_lammps():
+def test_frictional_shear_of_lammps_packing_matches_lammps(tmp_path):
     """Golden file from LAMMPS (MU=0.5 in shared/bench/lammps/run.sh,
     tangential linear_history k_t = 2/7 k, no tangential damping, mu = 0.5,
     rotations integrated, no rotational drag): the same packed state
@@ -384,8 +384,14 @@ def test_frictional_shear_of_lammps_packing_matches_lammps():
     With the physical kinematics (the default) the pressure still agrees
     within 0.5 N/m, and the deviatoric stress is larger, as it must be when
     the springs are loaded by the affine motion too."""
+    import gzip
+    import shutil
+
+    dump = tmp_path / "packed.dump"
+    with gzip.open(GOLDEN / "lammps_packed.dump.gz", "rb") as packed, open(dump, "wb") as out:
+        shutil.copyfileobj(packed, out)
     rows = _lammps_rows("lammps_friction_mu0.5_thermo.json")
-    c = _shear_lammps_packing(10000, affine=False)
+    c = _shear_lammps_packing(dump, 10000, affine=False)
     for k, step in enumerate(range(0, 10001, 500)):
         ref = rows[step]
         assert c["sigma_xx"][k] == pytest.approx(ref["v_pxx"], abs=0.1), step
@@ -394,7 +400,7 @@ def test_frictional_shear_of_lammps_packing_matches_lammps():
         assert c["coordination"][k] == pytest.approx(ref["c_zavg"], abs=0.02), step
         assert c["Lx"][k] == pytest.approx(ref["Lx"], rel=1e-7)
     assert c["sigma_v"][-1] > 1.2 * c["sigma_v"][0]  # friction: pressure rises by 26 %
-    full = _shear_lammps_packing(10000, affine=True)
+    full = _shear_lammps_packing(dump, 10000, affine=True)
     for k, step in enumerate(range(0, 10001, 500)):
         assert full["sigma_v"][k] == pytest.approx(rows[step]["v_P"], abs=0.5), step
     lammps_dev = 0.5 * (rows[5000]["v_pxx"] - rows[5000]["v_pyy"])

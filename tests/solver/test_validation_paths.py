@@ -10,7 +10,8 @@ import json
 import numpy as np
 import pytest
 
-from solver.config import ExperimentConfig, FitOptions, StrainLeg, TestConfig, ValidationPath
+from helpers import miniature_config
+from solver.config import ExperimentConfig, StrainLeg, TestConfig, ValidationPath
 from solver.errors import ConfigError
 from solver.outputs import reproduce
 from solver.paths import VALIDATION_NAMES, parse_validation_names
@@ -19,19 +20,12 @@ from solver.validation import control_arrays
 
 
 def miniature(**overrides) -> ExperimentConfig:
-    """The test_experiment miniature plus all five validation paths at ten
+    """The identification miniature plus all five validation paths at ten
     times their default rate (tiny and fast; not quasi-static)."""
-    fields = dict(
-        n_particles=150, iso_realizations=2, shear_realizations=2, seed=0,
-        isotropic=TestConfig(test="isotropic", duration=0.3, n_records=60),
-        pure_shear=TestConfig(test="pure_shear", duration=1.0, n_records=100),
-        fit=FitOptions(shear_method="paper", shear_initial_window=0.01, plateau_tolerance=5.0,
-                       anisotropy_min_saturation=0.5, n_bootstrap=20),
-        validation=[ValidationPath(name=name, n_records=80) for name in VALIDATION_NAMES],
-        validation_realizations=2, validation_time_scale=0.1,
-    )
+    fields = dict(validation=[ValidationPath(name=name, n_records=80) for name in VALIDATION_NAMES],
+                  validation_realizations=2, validation_time_scale=0.1)
     fields.update(overrides)
-    return ExperimentConfig(**fields)
+    return miniature_config(150, 0.3, 1.0, 60, 100, n_bootstrap=20, **fields)
 
 
 @pytest.fixture(scope="module")
@@ -99,15 +93,20 @@ def test_cyclic_path_visits_both_amplitudes_three_times(reproduced):
 
 def test_drained_biaxial_holds_sigma_xx_at_p0(small_packing):
     """The default box of a stress-controlled axis (1e-3 of the particle
-    mass, gamma_L = 10 N s/m, as in the preparation) holds sigma_xx within
-    3 % of p0 at every record of the default biaxial path (200 disks:
-    measured 0.7 %; 1000 disks: 0.9 %), while y is compressed by 5 % and
-    loads (200 disks slip: sigma_yy jumps, so its mean over the second half
-    is checked, not its last value)."""
+    mass, gamma_L = 10 N s/m, as in the preparation) holds sigma_xx at p0
+    along the default biaxial path while y is compressed by 5 % and loads:
+    RMS deviation below 1 % of p0 and 95 % of the records within 2 %
+    (measured on these 200 disks: 0.61 % and 1.3 %).  Not every record: a
+    200-disk packing slips (sigma_yy drops by 10 %, the kinetic energy jumps
+    tenfold within one record) and the box lags such an avalanche by a few
+    percent (measured 4 %); the validate tier checks every record on 1000
+    disks.  sigma_yy jumps too, so its mean over the second half is checked,
+    not its last value."""
     leg = ValidationPath(name="biaxial").resolved_legs(p0=100.0)
     assert leg == [StrainLeg(d_eps_yy=0.05, sigma_xx=100.0, duration=2.5)]
     curves = run_test(small_packing.copy(), TestConfig(legs=leg, n_records=100))
-    assert np.max(np.abs(curves["sigma_xx"] - 100.0)) < 3.0
+    deviation = np.abs(curves["sigma_xx"] - 100.0)
+    assert np.sqrt(np.mean(deviation ** 2)) < 1.0 and np.percentile(deviation, 95) < 2.0
     assert curves["eps_yy"][-1] == pytest.approx(0.05, rel=1e-9)
     assert np.mean(curves["sigma_yy"][50:]) > 105.0
 

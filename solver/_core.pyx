@@ -637,7 +637,7 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
     cdef double Dy = box[B_LYDOT] / box[B_LY]
     cdef int status
     if friction:
-        # two call sites with a constant affine_t: the inlined loop has no branch on it
+        # a constant affine_t at each call site: the compiler specializes the loop on it
         if affine_t:
             status = contact_forces_friction(&pos[0, 0], &vel[0, 0], &omega[0], &force[0, 0], &torque[0],
                                              &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],

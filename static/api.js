@@ -24,6 +24,7 @@ async function request(url, { method = "GET", body, token } = {}) {
 }
 
 const run = (id) => `/api/runs/${encodeURIComponent(id)}`;
+const study = (id) => `/api/studies/${encodeURIComponent(id)}`;
 
 export const api = {
   /** The default experiment: the only source of the form's values. */
@@ -41,4 +42,8 @@ export const api = {
   snapshot: (id, k) => request(`${run(id)}/snapshots/${k}`),
   submit: (body, token) => request("/api/runs", { method: "POST", body, token }),
   cancel: (id, token) => request(`${run(id)}/cancel`, { method: "POST", token }),
+  studies: (limit) => request(`/api/studies?limit=${limit}`),
+  study: (id) => request(study(id)),
+  submitStudy: (body, token) => request("/api/studies", { method: "POST", body, token }),
+  cancelStudy: (id, token) => request(`${study(id)}/cancel`, { method: "POST", token }),
 };

@@ -3,12 +3,16 @@
 // Modules: api.js (requests), units.js (units from /api/schema, formatting),
 // form.js (the run form), runs.js (runs list, the open run), plots.js (curves,
 // fit), validation.js (validation paths, error table, the sigma_v diagnosis),
-// packing.js (snapshots: disks, force chains, rose).  No build step.
+// packing.js (snapshots: disks, force chains, rose), studies.js (the study
+// form, list and view), overlay.js (curves of selected runs on one plot).
+// No build step.
 
 import { api } from "./api.js";
 import { initForm } from "./form.js";
+import { initOverlay } from "./overlay.js";
 import { initPacking } from "./packing.js";
 import { cancelRun, openRun, refreshRuns } from "./runs.js";
+import { initStudies, openStudy, refreshStudies } from "./studies.js";
 import { setSchema } from "./units.js";
 
 async function start() {
@@ -22,11 +26,14 @@ async function start() {
   setSchema(schema);
   initForm({ defaults, limits, paths: schema.validation_paths, onSubmitted: (run) => { openRun(run.id, run, false); refreshRuns(); } });
   initPacking();
+  initOverlay({ schema });
+  initStudies({ schema, openRun: (id) => openRun(id, null, false) });
   document.getElementById("cancel").addEventListener("click", cancelRun);
   document.getElementById("refresh-runs").addEventListener("click", refreshRuns);
-  await refreshRuns();
-  const wanted = new URLSearchParams(location.search).get("run");
-  if (wanted) openRun(wanted, null, false);
+  await Promise.all([refreshRuns(), refreshStudies()]);
+  const query = new URLSearchParams(location.search);
+  if (query.get("run")) openRun(query.get("run"), null, false);
+  else if (query.get("study")) openStudy(query.get("study"), null);
   document.body.dataset.ready = "1";
 }
 

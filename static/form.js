@@ -118,7 +118,7 @@ export function fillForm(config, name) {
   clearErrors();
 }
 
-function clearErrors() {
+export function clearErrors() {
   for (const el of form.querySelectorAll(".error")) el.textContent = "";
   for (const el of form.querySelectorAll("[aria-invalid]")) el.removeAttribute("aria-invalid");
   document.getElementById("form-error").textContent = "";
@@ -166,7 +166,9 @@ export function askForToken(message) {
   showError("token", message);
 }
 
-function readForm() {
+/** The run form as a RunRequest ({name, config}); throws an Error with
+ * ``field`` for input the page can refuse itself (the advanced JSON). */
+export function readForm() {
   const body = { name: form.elements.name.value, config: structuredClone(state.base) };
   body.config.validation = readPaths(state.base);
   for (const el of configInputs()) {

@@ -1,9 +1,12 @@
-// Runs: owns the list of runs, the open run (its status panel, polling it
-// while it is queued or running, cancelling it) and, once it has succeeded,
-// loading its results into the plots, the validation view and the packing view.
+// Runs: owns the list of runs (with the overlay's selection checkboxes), the
+// open run (its status panel, polling it while it is queued or running,
+// cancelling it) and, once it has succeeded, loading its results into the
+// plots, the validation view and the packing view.  Opening a run closes the
+// study and overlay views ("biaxdem:open" events), and the reverse.
 
 import { api } from "./api.js";
 import { askForToken, fillForm, token } from "./form.js";
+import { isPicked, pick } from "./overlay.js";
 import { clearPacking, openPacking } from "./packing.js";
 import { clearPlots, drawResults } from "./plots.js";
 import { clearValidation, drawValidation } from "./validation.js";
@@ -40,10 +43,16 @@ export async function refreshRuns() {
     const badge = document.createElement("span");
     badge.className = `state ${run.status}`;
     badge.textContent = run.status === "running" ? `running ${Math.round(100 * run.progress)}%` : run.status;
-    title.append(`${run.name || run.id.slice(0, 8)} `, badge);
+    const box = document.createElement("input");
+    Object.assign(box, { type: "checkbox", className: "overlay-pick", title: "select for the overlay",
+      checked: isPicked(run.id) });
+    box.addEventListener("click", (event) => event.stopPropagation());
+    box.addEventListener("change", () => pick(run.id, run.name || run.id.slice(0, 8), box.checked));
+    title.append(box, `${run.name || run.id.slice(0, 8)} `, badge);
     const meta = document.createElement("div");
     meta.className = "meta";
-    meta.textContent = `${describe(run)} · ${new Date(run.created_at).toLocaleString()}`;
+    const inStudy = run.study_id ? ` · point ${run.study_point} of study ${run.study_id.slice(0, 8)}` : "";
+    meta.textContent = `${describe(run)}${inStudy} · ${new Date(run.created_at).toLocaleString()}`;
     li.append(title, meta);
     li.addEventListener("click", () => openRun(run.id, run, true));
     list.append(li);
@@ -80,6 +89,7 @@ function hideResults() {
 /** Open run id (run: its record if known; intoForm: load its config into the form). */
 export function openRun(id, run, intoForm) {
   if (state.pollTimer) clearTimeout(state.pollTimer);
+  document.dispatchEvent(new CustomEvent("biaxdem:open", { detail: "run" }));
   state.runId = id;
   hideResults();
   for (const li of document.querySelectorAll("#runs li")) li.classList.toggle("current", li.dataset.id === id);
@@ -146,3 +156,16 @@ export async function cancelRun() {
     if (err.status === 401) askForToken("cancelling needs the write token");
   }
 }
+
+/** Close the open run (another view opens in the results pane). */
+function closeRun() {
+  if (state.pollTimer) clearTimeout(state.pollTimer);
+  state.runId = null;
+  hideResults();
+  $("#run-status").hidden = true;
+  $("#placeholder").hidden = true;
+  for (const li of document.querySelectorAll("#runs li")) li.classList.remove("current");
+}
+
+document.addEventListener("biaxdem:open", (event) => { if (event.detail !== "run") closeRun(); });
+document.addEventListener("biaxdem:runs-changed", () => refreshRuns());

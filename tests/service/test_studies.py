@@ -181,3 +181,41 @@ def test_a_queued_study_survives_a_restart(make_client):
     done = wait_study(after, study["id"])
     assert done["status"] == "succeeded", done["error"]
     assert done["points"][0]["run_status"] == "succeeded" and done["points"][0]["parameters"]["B"]["value"] > 0
+
+
+def test_a_failed_simulation_fails_the_study_and_its_runs_as_data(make_client):
+    client = make_client()
+    # every preparation blows up at once: overlaps beyond 1e-4 of the pair radius
+    blowing_up = {**BASE, "numerics": {**BASE["numerics"], "max_overlap": 1e-4}}
+    study = client.post("/api/studies", json=study_body([50.0, 100.0], base=blowing_up)).json()
+    done = wait_study(client, study["id"])
+    assert done["status"] == "failed" and done["error"]["type"] == "SimulationError"
+    assert "max_overlap" in done["error"]["message"] and done["fits"] is None
+    for point in done["points"]:
+        run = client.get(point["links"]["run"]).json()
+        assert run["status"] == point["run_status"] == "failed"
+        assert run["error"] == done["error"]
+        assert client.get(point["links"]["fit"]).status_code == 409
+
+
+def test_a_version_1_store_gains_the_study_columns(tmp_path):
+    import sqlite3
+
+    from service.store import RunStore
+
+    path = tmp_path / "runs.sqlite3"
+    old = RunStore(path)  # then strip it back to version 1: no studies, no study columns
+    with sqlite3.connect(path) as db:
+        db.execute("DROP TABLE studies")
+        db.execute("DROP INDEX runs_by_study")
+        db.execute("ALTER TABLE runs DROP COLUMN study_point")
+        db.execute("ALTER TABLE runs DROP COLUMN study_id")
+        db.execute("INSERT INTO runs (id, name, kind, config, status, created_at, updated_at) "
+                   "VALUES ('a1', '', 'identification', '{}', 'queued', 1.0, 1.0)")
+        db.execute("PRAGMA user_version=1")
+    del old
+    store = RunStore(path)
+    row = store.get("a1")
+    assert row["study_id"] is None and row["study_point"] is None
+    assert store.lease_job("owner", 60.0)[1]["id"] == "a1"
+    assert store.page_studies() == ([], 0)

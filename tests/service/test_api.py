@@ -230,7 +230,8 @@ def test_frictional_run_through_the_service(client):
     shear = client.get(f"/api/runs/{done['id']}/curves").json()["curves"]["pure_shear"]
     assert max(shear["mean"]["sliding_fraction"]) > 0 and max(shear["mean"]["mobilized_friction"]) > 0
     snap = client.get(f"/api/runs/{done['id']}/snapshots/1").json()
-    assert len(snap["force_t"]) == len(snap["force"]) == len(snap["sliding"]) and any(snap["sliding"])
+    assert len(snap["force_t"]) == len(snap["force"]) == len(snap["sliding"]) and any(snap["force_t"])
+    assert all(abs(ft) <= 0.5 * max(fn, 0.0) * (1 + 1e-12) for fn, ft in zip(snap["force"], snap["force_t"]))
     assert len(snap["omega"]) == len(snap["radius"])
     bad = client.post("/api/runs", json={"config": tiny(material={**defaults["material"], "mu": -1.0})})
     assert bad.status_code == 422

@@ -629,8 +629,9 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
     by v_t dt if ``update``; a force evaluation that is not a time step,
     e.g. the first one of a run, leaves them) and the rotation gets
     alpha = (tau - gamma_r r^2 omega) / I with I = m r^2 / 2
-    (``inv_inertia`` = 1/I, permuted with the particles), and the half kick
-    of omega."""
+    (``inv_inertia`` = 1/I, permuted with the particles; gamma_r r^2 / I =
+    2 gamma_r / m), and the half kick of omega, in the same pass as the
+    translation."""
     cdef Py_ssize_t i, n = pos.shape[0]
     cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al
     cdef double Dx = box[B_LXDOT] / box[B_LX]
@@ -652,16 +653,26 @@ cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel,
                                              k, gamma_p, clip, k_t, gamma_t, mu,
                                              2.0 * half if update else 0.0, 0, max_overlap,
                                              &sxx, &syy, worst)
+        V = box[B_LX] * box[B_LY]
+        box[B_SXX] = sxx / V
+        box[B_SYY] = syy / V
+        # one pass for translation and rotation; gamma_r r^2 / I = 2 gamma_r / m
         for i in range(n):
-            al = (torque[i] - gamma_r * radius[i] * radius[i] * omega[i]) * inv_inertia[i]
+            ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
+            ay = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
+            al = torque[i] * inv_inertia[i] - 2.0 * gamma_r * invm[i] * omega[i]
+            acc[i, 0] = ax
+            acc[i, 1] = ay
             alpha[i] = al
             if kick:
+                vel[i, 0] += half * ax
+                vel[i, 1] += half * ay
                 omega[i] += half * al
-    else:
-        status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
-                                &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
-                                box[B_LX], box[B_LY], Dx, Dy,
-                                k, gamma_p, clip, max_overlap, &sxx, &syy, worst)
+        return status
+    status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
+                            &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
+                            box[B_LX], box[B_LY], Dx, Dy,
+                            k, gamma_p, clip, max_overlap, &sxx, &syy, worst)
     V = box[B_LX] * box[B_LY]
     box[B_SXX] = sxx / V
     box[B_SYY] = syy / V

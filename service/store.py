@@ -48,44 +48,34 @@ STATUSES = tuple(status.value for status in RunStatus)
 _Q, _R = RunStatus.queued.value, RunStatus.running.value
 
 _SCHEMA_VERSION = 2
+#: the columns a queued job has, runs and studies alike (leases, attempts, cancel, outcome)
+_JOB_COLUMNS = f"""
+    status           TEXT    NOT NULL {sql_check("status")},
+    progress         REAL    NOT NULL DEFAULT 0,
+    attempts         INTEGER NOT NULL DEFAULT 0,
+    cancel_requested INTEGER NOT NULL DEFAULT 0,
+    lease_owner      TEXT,
+    lease_expires    REAL,
+    created_at       REAL    NOT NULL,
+    started_at       REAL,
+    finished_at      REAL,
+    updated_at       REAL    NOT NULL,
+    error_type       TEXT,
+    error_message    TEXT"""
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS runs (
     seq              INTEGER PRIMARY KEY AUTOINCREMENT,
     id               TEXT    NOT NULL UNIQUE,
     name             TEXT    NOT NULL DEFAULT '',
     kind             TEXT    NOT NULL,
-    config           TEXT    NOT NULL,
-    status           TEXT    NOT NULL {sql_check("status")},
-    progress         REAL    NOT NULL DEFAULT 0,
-    attempts         INTEGER NOT NULL DEFAULT 0,
-    cancel_requested INTEGER NOT NULL DEFAULT 0,
-    lease_owner      TEXT,
-    lease_expires    REAL,
-    created_at       REAL    NOT NULL,
-    started_at       REAL,
-    finished_at      REAL,
-    updated_at       REAL    NOT NULL,
-    error_type       TEXT,
-    error_message    TEXT
+    config           TEXT    NOT NULL,{_JOB_COLUMNS}
 );
 CREATE INDEX IF NOT EXISTS runs_by_status ON runs (status, seq);
 CREATE TABLE IF NOT EXISTS studies (
     seq              INTEGER PRIMARY KEY AUTOINCREMENT,
     id               TEXT    NOT NULL UNIQUE,
     name             TEXT    NOT NULL DEFAULT '',
-    config           TEXT    NOT NULL,
-    status           TEXT    NOT NULL {sql_check("status")},
-    progress         REAL    NOT NULL DEFAULT 0,
-    attempts         INTEGER NOT NULL DEFAULT 0,
-    cancel_requested INTEGER NOT NULL DEFAULT 0,
-    lease_owner      TEXT,
-    lease_expires    REAL,
-    created_at       REAL    NOT NULL,
-    started_at       REAL,
-    finished_at      REAL,
-    updated_at       REAL    NOT NULL,
-    error_type       TEXT,
-    error_message    TEXT
+    config           TEXT    NOT NULL,{_JOB_COLUMNS}
 );
 CREATE INDEX IF NOT EXISTS studies_by_status ON studies (status, seq);
 """

@@ -51,39 +51,34 @@ def invalid_text(value: Any, path: str = "") -> Optional[str]:
     return None
 
 
-class RunRequest(BaseModel):
-    """A run to queue: the experiment and a label for the list of runs."""
+class _TextRequest(BaseModel):
+    """A request body whose every string (values, keys, the name) must be
+    valid Unicode text: a lone surrogate is a 422, not a 500."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _valid_text(cls, data):
+        where = invalid_text(data)
+        if where is not None:
+            raise ValueError(f"{where} is not valid Unicode text (a lone surrogate, say)")
+        return data
+
+
+class RunRequest(_TextRequest):
+    """A run to queue: the experiment and a label for the list of runs."""
 
     name: str = Field("", max_length=200, description="free label shown in the list of runs")
     config: ExperimentConfig = Field(
         default_factory=ExperimentConfig, description="the experiment")
 
-    @model_validator(mode="before")
-    @classmethod
-    def _valid_text(cls, data):
-        where = invalid_text(data)
-        if where is not None:
-            raise ValueError(f"{where} is not valid Unicode text (a lone surrogate, say)")
-        return data
 
-
-class StudyRequest(BaseModel):
+class StudyRequest(_TextRequest):
     """A study to queue: the parameter study and a label for the lists."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     name: str = Field("", max_length=200, description="free label shown in the list of studies (and of its runs)")
     config: StudyConfig = Field(..., description="the base experiment and the one or two varied fields")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _valid_text(cls, data):
-        where = invalid_text(data)
-        if where is not None:
-            raise ValueError(f"{where} is not valid Unicode text (a lone surrogate, say)")
-        return data
 
 
 class RunError(BaseModel):

@@ -63,6 +63,12 @@ def _check_free_space(settings) -> None:
                                    "delete finished runs (DELETE /api/runs/{id}) or free space")
 
 
+#: the answers of a submission beyond 202 (runs and studies alike)
+_SUBMIT = {**_WRITE, 400: {"description": "the body is not decodable JSON, or the Host is not trusted"},
+           413: {"description": "request body larger than the service accepts"},
+           507: {"description": "free disk space is below this service's threshold"}}
+
+
 def _with_run_id(run_id: str, data: bytes) -> Response:
     # a stored part is a non-empty JSON object written by the worker (checked
     # against its manifest): splice the run id in rather than parse and
@@ -75,9 +81,7 @@ def _with_run_id(run_id: str, data: bytes) -> Response:
 
 @router.post("/runs", status_code=status.HTTP_202_ACCEPTED, response_model=Run,
              dependencies=[Depends(require_writer)],
-             responses={**_WRITE, 400: {"description": "the body is not decodable JSON, or the Host is not trusted"},
-                        413: {"description": "request body larger than the service accepts"},
-                        507: {"description": "free disk space is below this service's threshold"}})
+             responses=_SUBMIT)
 def submit_run(body: RunRequest, request: Request, response: Response, settings: SettingsDep,
                store: StoreDep) -> Run:
     """Queue an experiment; 202 with the run and its Location."""
@@ -206,9 +210,7 @@ def _study_view(request: Request, store, row: dict) -> Study:
 
 @studies.post("/studies", status_code=status.HTTP_202_ACCEPTED, response_model=Study,
               dependencies=[Depends(require_writer)],
-              responses={**_WRITE, 400: {"description": "the body is not decodable JSON, or the Host is not trusted"},
-                         413: {"description": "request body larger than the service accepts"},
-                         507: {"description": "free disk space is below this service's threshold"}})
+              responses=_SUBMIT)
 def submit_study(body: StudyRequest, request: Request, response: Response, settings: SettingsDep,
                  store: StoreDep) -> Study:
     """Queue a parameter study (one job, one pool of work) and its point runs; 202 with its Location."""

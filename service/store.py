@@ -295,15 +295,25 @@ class RunStore:
         Returns whether cancellation was requested, or None when ``owner`` no
         longer holds the run (its lease expired and it was requeued).
         """
+        return self._renew("runs", run_id, owner, progress, lease_seconds)
+
+    def _renew(self, table: str, job_id: str, owner: str, progress: float,
+               lease_seconds: float) -> Optional[bool]:
+        """Renew the lease of a run or study held by ``owner`` and record its
+        progress (a study's running point runs too); whether cancellation was
+        requested, None when ``owner`` no longer holds it."""
         now = time.time()
         progress = min(max(float(progress), 0.0), 1.0)
+        lease = (now + lease_seconds, progress, now)
         with self._write() as db:
-            cur = db.execute("UPDATE runs SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
-                             "WHERE id = ? AND status = ? AND lease_owner = ?",
-                             (now + lease_seconds, progress, now, run_id, _R, owner))
+            cur = db.execute(f"UPDATE {table} SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
+                             "WHERE id = ? AND status = ? AND lease_owner = ?", (*lease, job_id, _R, owner))
             if cur.rowcount == 0:
                 return None
-            return bool(db.execute("SELECT cancel_requested FROM runs WHERE id = ?", (run_id,)).fetchone()[0])
+            if table == "studies":
+                db.execute("UPDATE runs SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
+                           "WHERE study_id = ? AND status = ?", (*lease, job_id, _R))
+            return bool(db.execute(f"SELECT cancel_requested FROM {table} WHERE id = ?", (job_id,)).fetchone()[0])
 
     def _owned(self, db, run_id: str, owner: str) -> Optional[dict]:
         """The row if ``owner`` holds its lease (it is running), else None."""
@@ -471,18 +481,7 @@ class RunStore:
 
     def heartbeat_study(self, study_id: str, owner: str, progress: float, lease_seconds: float) -> Optional[bool]:
         """As ``heartbeat``, for a study; its running point runs show its progress."""
-        now = time.time()
-        progress = min(max(float(progress), 0.0), 1.0)
-        with self._write() as db:
-            cur = db.execute("UPDATE studies SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
-                             "WHERE id = ? AND status = ? AND lease_owner = ?",
-                             (now + lease_seconds, progress, now, study_id, _R, owner))
-            if cur.rowcount == 0:
-                return None
-            db.execute("UPDATE runs SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
-                       "WHERE study_id = ? AND status = ?", (now + lease_seconds, progress, now, study_id, _R))
-            return bool(db.execute("SELECT cancel_requested FROM studies WHERE id = ?",
-                                   (study_id,)).fetchone()[0])
+        return self._renew("studies", study_id, owner, progress, lease_seconds)
 
     def finish_study(self, study_id: str, owner: str, status: str, error_type: Optional[str] = None,
                      error_message: Optional[str] = None,

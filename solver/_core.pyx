@@ -855,6 +855,45 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     return status
 
 
+cdef inline void _record_contact(double* s, int[::1] contacts_per_particle, int[::1] contact_i,
+                                 int[::1] contact_j, double[:, ::1] contact_data, Py_ssize_t nc,
+                                 Py_ssize_t i, Py_ssize_t j, double dx, double dy, double d2,
+                                 double nx, double ny, double delta, double rs, double r_i, double r_j,
+                                 double k, double fn, double fx, double fy, double ft,
+                                 int sliding) noexcept nogil:
+    """The sums every contact adds to ``s`` (stress of the full force
+    (fx, fy), fabric, stiffness / k, count, elastic energy, largest overlap),
+    its count at both particles, and its row of the contact list when the
+    buffers hold it (l_x, l_y, delta, f_n, f_t, sliding)."""
+    cdef double vi = M_PI * r_i * r_i
+    cdef double vj = M_PI * r_j * r_j
+    s[S_FX_LX] += fx * dx
+    s[S_FY_LY] += fy * dy
+    s[S_FX_LY] += fx * dy
+    s[S_FY_LX] += fy * dx
+    s[S_FAB_XX] += (vi + vj) * nx * nx
+    s[S_FAB_YY] += (vi + vj) * ny * ny
+    s[S_FAB_XY] += (vi + vj) * nx * ny
+    s[S_K_XXXX] += d2 * nx * nx * nx * nx
+    s[S_K_YYYY] += d2 * ny * ny * ny * ny
+    s[S_K_XXYY] += d2 * nx * nx * ny * ny
+    s[S_CONTACTS] += 1.0
+    s[S_ELASTIC] += 0.5 * k * delta * delta
+    if 2.0 * delta / rs > s[S_MAX_OVERLAP]:
+        s[S_MAX_OVERLAP] = 2.0 * delta / rs
+    contacts_per_particle[i] += 1
+    contacts_per_particle[j] += 1
+    if nc < contact_i.shape[0]:
+        contact_i[nc] = <int>i
+        contact_j[nc] = <int>j
+        contact_data[nc, 0] = dx
+        contact_data[nc, 1] = dy
+        contact_data[nc, 2] = delta
+        contact_data[nc, 3] = fn
+        contact_data[nc, 4] = ft
+        contact_data[nc, 5] = sliding
+
+
 cdef Py_ssize_t _contact_sums_friction(const double[:, ::1] pos, const double[:, ::1] vel,
                                        const double[::1] radius, const int[::1] pair_i,
                                        const int[::1] pair_j, const signed char[:, ::1] pair_shift,
@@ -867,8 +906,8 @@ cdef Py_ssize_t _contact_sums_friction(const double[:, ::1] pos, const double[:,
                                        double gamma_t, double mu) noexcept nogil:
     """The loop of ``contact_sums`` with friction (mu > 0): the full contact
     force and the frictional sums; returns the number of contacts."""
-    cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
-    cdef double dx, dy, d2, rs, nx, ny, delta, fn, ft, fx, fy, vi, vj, dvx, dvy, vt, xi_kept
+    cdef Py_ssize_t p, i, j, nc = 0
+    cdef double dx, dy, d2, rs, nx, ny, delta, fn, ft, fx, fy, dvx, dvy, vt, xi_kept
     cdef int sliding
     for p in range(npairs):
         i = pair_i[p]
@@ -897,33 +936,8 @@ cdef Py_ssize_t _contact_sums_friction(const double[:, ::1] pos, const double[:,
         s[S_TANGENTIAL_ELASTIC] += 0.5 * k_t * pair_xi[p] * pair_xi[p]
         if not sliding:
             s[S_KT_XXYY] += d2 * nx * nx * ny * ny
-        s[S_FX_LX] += fx * dx
-        s[S_FY_LY] += fy * dy
-        s[S_FX_LY] += fx * dy
-        s[S_FY_LX] += fy * dx
-        vi = M_PI * radius[i] * radius[i]
-        vj = M_PI * radius[j] * radius[j]
-        s[S_FAB_XX] += (vi + vj) * nx * nx
-        s[S_FAB_YY] += (vi + vj) * ny * ny
-        s[S_FAB_XY] += (vi + vj) * nx * ny
-        s[S_K_XXXX] += d2 * nx * nx * nx * nx
-        s[S_K_YYYY] += d2 * ny * ny * ny * ny
-        s[S_K_XXYY] += d2 * nx * nx * ny * ny
-        s[S_CONTACTS] += 1.0
-        s[S_ELASTIC] += 0.5 * k * delta * delta
-        if 2.0 * delta / rs > s[S_MAX_OVERLAP]:
-            s[S_MAX_OVERLAP] = 2.0 * delta / rs
-        contacts_per_particle[i] += 1
-        contacts_per_particle[j] += 1
-        if nc < cap:
-            contact_i[nc] = <int>i
-            contact_j[nc] = <int>j
-            contact_data[nc, 0] = dx
-            contact_data[nc, 1] = dy
-            contact_data[nc, 2] = delta
-            contact_data[nc, 3] = fn
-            contact_data[nc, 4] = ft
-            contact_data[nc, 5] = sliding
+        _record_contact(s, contacts_per_particle, contact_i, contact_j, contact_data, nc, i, j, dx, dy, d2,
+                        nx, ny, delta, rs, radius[i], radius[j], k, fn, fx, fy, ft, sliding)
         nc += 1
     return nc
 
@@ -957,8 +971,8 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
     the Coulomb limit (``pair_slip``) or if the springs exceed it at the
     current velocities; a sliding contact carries f_t = +-mu f_n.
     """
-    cdef Py_ssize_t p, i, j, nc = 0, cap = contact_i.shape[0]
-    cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy, vi, vj
+    cdef Py_ssize_t p, i, j, nc = 0
+    cdef double dx, dy, d2, rs, nx, ny, delta, fn
     cdef double Dx = Lxdot / Lx, Dy = Lydot / Ly
     cdef double s[S_NSIZE]
     cdef int q
@@ -987,35 +1001,8 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
                 continue
             fn = normal_force(dx, dy, d2, vel[i, 0] - vel[j, 0] + Dx * dx, vel[i, 1] - vel[j, 1] + Dy * dy,
                               rs, k, gamma_p, clip, &nx, &ny, &delta)
-            fx = fn * nx
-            fy = fn * ny
-            s[S_FX_LX] += fx * dx
-            s[S_FY_LY] += fy * dy
-            s[S_FX_LY] += fx * dy
-            s[S_FY_LX] += fy * dx
-            vi = M_PI * radius[i] * radius[i]
-            vj = M_PI * radius[j] * radius[j]
-            s[S_FAB_XX] += (vi + vj) * nx * nx
-            s[S_FAB_YY] += (vi + vj) * ny * ny
-            s[S_FAB_XY] += (vi + vj) * nx * ny
-            s[S_K_XXXX] += d2 * nx * nx * nx * nx
-            s[S_K_YYYY] += d2 * ny * ny * ny * ny
-            s[S_K_XXYY] += d2 * nx * nx * ny * ny
-            s[S_CONTACTS] += 1.0
-            s[S_ELASTIC] += 0.5 * k * delta * delta
-            if 2.0 * delta / rs > s[S_MAX_OVERLAP]:
-                s[S_MAX_OVERLAP] = 2.0 * delta / rs
-            contacts_per_particle[i] += 1
-            contacts_per_particle[j] += 1
-            if nc < cap:
-                contact_i[nc] = <int>i
-                contact_j[nc] = <int>j
-                contact_data[nc, 0] = dx
-                contact_data[nc, 1] = dy
-                contact_data[nc, 2] = delta
-                contact_data[nc, 3] = fn
-                contact_data[nc, 4] = 0.0
-                contact_data[nc, 5] = 0.0
+            _record_contact(s, contacts_per_particle, contact_i, contact_j, contact_data, nc, i, j, dx, dy,
+                            d2, nx, ny, delta, rs, radius[i], radius[j], k, fn, fn * nx, fn * ny, 0.0, 0)
             nc += 1
     for q in range(S_NSIZE):
         out[q] = s[q]

@@ -1,0 +1,56 @@
+"""The parameter models: units, bounds, defaults.
+
+One source of truth for the Python API, the CLI, the REST schema and the page
+defaults.  Every model is a frozen pydantic model with ``extra="forbid"``;
+units are in the field descriptions; physical cross-checks (time step against
+the contact time, overdamping, radius order) live in model validators.
+
+Defaults are the paper's Table 1 (METHOD.md section 2).  Choices the paper
+leaves open are documented on the field that makes them.
+
+The models live in ``material`` (particles, contact law, numerics,
+preparation), ``strain`` (strain legs, element tests, validation paths,
+names) and ``experiment`` (identification choices, the experiment); this
+package re-exports them all, and importing it imports neither scipy nor the
+compiled kernel.
+"""
+from __future__ import annotations
+
+from .experiment import DEFAULT_SNAPSHOTS, ExperimentConfig, FitOptions
+from .material import Material, Numerics, PrepareConfig, contact_time, default_box_mass, default_time_step
+from .strain import (DEFAULT_DURATION, DEFAULT_STRAIN, MAX_SNAPSHOTS, PARAMETER_NAMES,  # noqa: F401
+                     PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, StrainLeg, StrainName, TestConfig, TestName,
+                     ValidationPath, leg_steps)
+from ..errors import ConfigError
+
+__all__ = [
+    "Material",
+    "Numerics",
+    "PrepareConfig",
+    "StrainLeg",
+    "TestConfig",
+    "FitOptions",
+    "ValidationPath",
+    "ExperimentConfig",
+    "TEST_NAMES",
+    "STRAIN_NAMES",
+    "PARAMETER_NAMES",
+    "PARAMETER_UNITS",
+    "DEFAULT_SNAPSHOTS",
+    "leg_steps",
+    "contact_time",
+    "default_time_step",
+    "default_box_mass",
+    "validate",
+]
+
+
+def validate(model_cls, **fields):
+    """Build ``model_cls(**fields)``; pydantic errors become a ConfigError
+    whose message names each field, the value and the allowed range."""
+    from pydantic import ValidationError
+
+    try:
+        return model_cls(**fields)
+    except ValidationError as exc:
+        raise ConfigError.from_validation(exc, model_cls.__name__) from None

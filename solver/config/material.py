@@ -1,0 +1,186 @@
+"""Particles, contact law, numerics and the preparation (METHOD.md sections
+1-3.1, 5): ``Material``, ``Numerics``, ``PrepareConfig`` and the defaults
+derived from them (contact time, time step, box mass)."""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from ..errors import ConfigError
+
+__all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass"]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Material(_Frozen):
+    """Particles and the normal contact law (METHOD.md sections 1-2, eq. 5)."""
+
+    k: float = Field(1.0e4, gt=0, le=1e12, description="normal contact stiffness k [N/m]")
+    gamma_p: float = Field(0.2938, ge=0, le=1e6, description="normal (inter-particle) contact damping gamma_p [N s/m]")
+    gamma_b: float = Field(0.0294, ge=0, le=1e6, description="background damping gamma_b on the velocity relative to the affine flow [N s/m]")
+    rho: float = Field(20.0, ge=1e-6, le=1e8, description="2D particle density [kg/m^2]; m_p = rho pi r_p^2")
+    r_min: float = Field(3.7e-3, ge=1e-7, le=10.0, description="smallest radius [m] (uniform radius distribution)")
+    r_max: float = Field(7.4e-3, ge=1e-7, le=10.0, description="largest radius [m] (uniform radius distribution)")
+    clip_attractive: bool = Field(False, description="clip the total normal force at zero (eq. 5 lets the dashpot pull; off by default)")
+    mu: float = Field(0.0, ge=0, le=10.0, description="Coulomb friction coefficient mu [-]: |f_t| <= mu f_n; 0 = frictionless disks (the paper)")
+    k_t: Optional[float] = Field(
+        None, gt=0, le=1e12,
+        description="tangential contact stiffness k_t [N/m] (Cundall-Strack spring); default 2/7 k")
+    gamma_t: Optional[float] = Field(
+        None, ge=0, le=1e6,
+        description="tangential contact damping gamma_t [N s/m] on the tangential relative velocity; default gamma_p/4 (Luding's ratio)")
+    gamma_r: Optional[float] = Field(
+        None, ge=0, le=1e6,
+        description="rotational background damping gamma_r [N s/m]: torque -gamma_r r_p^2 omega_p; default gamma_b/2, "
+                    "so that rotation relaxes at the translational rate gamma_b/m_p")
+
+    @model_validator(mode="after")
+    def _physics(self):
+        if self.r_min > self.r_max:
+            raise ValueError(f"material.r_min ({self.r_min} m) must be <= material.r_max ({self.r_max} m)")
+        m_r = 0.5 * self.rho * math.pi * self.r_min**2  # > 0: rho and r_min have lower bounds
+        if self.k / m_r <= (self.gamma_p / (2.0 * m_r)) ** 2:
+            raise ValueError(
+                "material.gamma_p: the smallest contact is overdamped "
+                f"(gamma_p must be < 2 sqrt(k m_r) = {2.0 * math.sqrt(self.k * m_r):.4g} N s/m)"
+            )
+        return self
+
+    @property
+    def frictional(self) -> bool:
+        """True when contacts carry tangential forces (mu > 0)."""
+        return self.mu > 0.0
+
+    @property
+    def k_tangential(self) -> float:
+        """k_t in force [N/m]: the field, or 2/7 k (the ratio of LAMMPS'
+        examples and Luding's papers; for disks it puts the tangential
+        contact frequency, sqrt(3 k_t/m_r), just below the normal one)."""
+        return self.k_t if self.k_t is not None else 2.0 / 7.0 * self.k
+
+    @property
+    def gamma_tangential(self) -> float:
+        """gamma_t in force [N s/m]: the field, or gamma_p/4."""
+        return self.gamma_t if self.gamma_t is not None else 0.25 * self.gamma_p
+
+    @property
+    def gamma_rotational(self) -> float:
+        """gamma_r in force [N s/m]: the field, or gamma_b/2 (with I = m r^2/2
+        the rotational relaxation rate 2 gamma_r/m then equals gamma_b/m)."""
+        return self.gamma_r if self.gamma_r is not None else 0.5 * self.gamma_b
+
+    @property
+    def m_min(self) -> float:
+        """Mass of the smallest particle [kg]."""
+        return self.rho * math.pi * self.r_min**2
+
+    @property
+    def d_mean(self) -> float:
+        """Mean diameter of the radius distribution [m]."""
+        return self.r_min + self.r_max
+
+
+def contact_time(material: Material) -> float:
+    """Half period t_c of the smallest pair [s] (eq. 6).
+
+    t_c = pi / sqrt(k/m_r - (gamma_p/(2 m_r))^2), m_r = m_min/2.
+    """
+    m_r = 0.5 * material.m_min
+    return math.pi / math.sqrt(material.k / m_r - (material.gamma_p / (2.0 * m_r)) ** 2)
+
+
+def default_time_step(material: Material, divisor: float = 50.0) -> float:
+    """dt = t_c / divisor [s]; the paper's eq. 6 uses divisor 50."""
+    return contact_time(material) / divisor
+
+
+def default_box_mass(total_particle_mass: float) -> float:
+    """Default box mass m_L [kg]: 1e-3 of the total particle mass.
+
+    The paper gives none.  With gamma_L = 10 N s/m the box then moves in the
+    overdamped regime (gamma_L^2 > 4 m_L K_box with K_box ~ 2B ~ 1e4 N/m), so
+    it settles at p0 without oscillating and without ramming the jammed
+    packing; a heavy box (of the order of the particle mass) overshoots into
+    overlaps of tens of percent.
+    """
+    return 1e-3 * total_particle_mass
+
+
+class Numerics(_Frozen):
+    """Integration and neighbour-search settings."""
+
+    dt: Optional[float] = Field(None, ge=1e-12, description="time step [s]; default t_c/dt_divisor (eq. 6). Must be <= t_c/10")
+    dt_divisor: float = Field(50.0, ge=10.0, le=1e6, description="t_c/dt when dt is not given (eq. 6: 50)")
+    skin: float = Field(0.2, gt=0, le=2.0, description="Verlet-list skin as a fraction of the mean diameter (LAMMPS-style, 0.2)")
+    max_overlap: float = Field(
+        0.5, gt=0, le=1.0,
+        description="blow-up threshold: largest overlap / mean radius of the pair, 2 delta/(r_i + r_j); the "
+                    "equilibrium at p0/k = 0.1 (p0 = 1000 N/m with Table 1) holds overlaps up to 0.36",
+    )
+    chunk_steps: int = Field(5000, ge=1, le=10**8, description="steps per compiled call (GIL released for a whole chunk)")
+
+    def time_step(self, material: Material) -> float:
+        """The time step in force for this material [s]."""
+        return self.dt if self.dt is not None else default_time_step(material, self.dt_divisor)
+
+    def check(self, material: Material) -> None:
+        """Cross-check against the material: dt within the stability margin
+        (with friction also of the tangential oscillation of the smallest
+        pair, angular frequency sqrt(3 k_t / m_r) for disks: the tangential
+        effective mass of two disks with I = m r^2/2 is m_r/3)."""
+        t_c = contact_time(material)
+        if material.frictional:
+            t_c = min(t_c, math.pi / math.sqrt(3.0 * material.k_tangential / (0.5 * material.m_min)))
+        if self.time_step(material) > t_c / 10.0:
+            raise ConfigError(
+                f"numerics.dt = {self.time_step(material):.4g} s is above the stability limit: allowed range "
+                f"(0, {t_c / 10.0:.4g}] s, i.e. at most t_c/10 with t_c = {t_c:.4g} s (eq. 6)"
+            )
+
+
+class PrepareConfig(_Frozen):
+    """Preparation of an isotropic packing at pressure p0 (METHOD.md 3.1).
+
+    A random, overlap-free gas at ``gas_packing_fraction`` is compressed by the
+    stress-controlled box of eqs. 7-8, its rate |Ldot|/L capped at
+    ``max_strain_rate`` (works from p0 = 1 to 1000 N/m, p0/k = 1e-4 to 0.1:
+    measured for 1000 disks 1.4e6 steps, 34 s at p0 = 1 N/m, where the gas
+    closes at p0/gamma_L = 0.1/s; 3-5e4 steps, about 1 s from 100 to
+    1000 N/m), until (all three hold, checked every
+    ``check_every`` steps after at least one box relaxation time):
+    |sigma_xx - p0| and |sigma_yy - p0| <= pressure_rtol p0, and the kinetic
+    energy <= kinetic_rtol times the elastic energy.  Since each axis is
+    controlled separately, isotropy follows from the pressure tolerance:
+    |sigma_xx - sigma_yy| <= 2 pressure_rtol p0.
+    """
+
+    n_particles: int = Field(1000, ge=2, le=200_000, description="number of disks N")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of the radii, positions and velocities")
+    p0: float = Field(100.0, gt=0, le=1e9, description="target pressure p0 [N/m]")
+    gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping gamma_L [N s/m] (eqs. 7-8)")
+    box_mass: Optional[float] = Field(
+        None, gt=0, le=1e9,
+        description="box mass m_L [kg]; default 1e-3 of the total particle mass (the paper gives none)",
+    )
+    max_strain_rate: float = Field(
+        5.0, ge=0, le=1e6,
+        description="largest compression rate |Ldot|/L of the box [1/s]; 0: uncapped.  Without a cap the gas "
+                    "collapses at its terminal rate p0/gamma_L (100/s at p0 = 1000 N/m) faster than the "
+                    "contacts push back; 5/s prepared every tried seed from p0 = 1 to 1000 N/m",
+    )
+    gas_packing_fraction: float = Field(0.3, gt=0.01, le=0.5, description="packing fraction of the initial random gas")
+    initial_speed: float = Field(0.0, ge=0, le=100.0, description="rms speed of the initial gas velocities [m/s]")
+    pressure_rtol: float = Field(1e-3, gt=0, le=0.5, description="tolerance on |sigma_aa - p0|/p0 for each axis")
+    kinetic_rtol: float = Field(1e-6, gt=0, le=1.0, description="tolerance on kinetic energy / elastic energy")
+    check_every: int = Field(500, ge=1, le=10**7, description="steps between convergence checks")
+    max_time: float = Field(30.0, gt=0, le=1e4, description="simulated time [s] after which the preparation fails")
+    material: Material = Field(default_factory=Material)
+    numerics: Numerics = Field(default_factory=Numerics)
+
+    def model_post_init(self, __context) -> None:
+        self.numerics.check(self.material)

@@ -17,6 +17,7 @@ _EXPORTS = {
     "TestConfig": "config",
     "ExperimentConfig": "config",
     "FitOptions": "config",
+    "ValidationPath": "config",
     "default_time_step": "config",
     "contact_time": "config",
     # errors
@@ -49,6 +50,10 @@ _EXPORTS = {
     "run_experiment": "experiment",
     "reproduce": "outputs",
     "write_vtk": "export",
+    # parameter studies
+    "StudyConfig": "study",
+    "run_study": "study",
+    "write_study": "study",
 }
 
 

@@ -304,14 +304,7 @@ class RunStore(StudyQueue):
         with self._write() as db:
             for row in self._select(db, f"WHERE status = ? AND {_SOLO} AND (lease_expires IS NULL OR "
                                     "lease_expires < ?)", (_R, cutoff)):
-                if row["cancel_requested"]:
-                    new, etype, msg = RunStatus.cancelled, "Cancelled", "cancelled; its worker was lost before it stopped"
-                elif row["attempts"] >= max_attempts:
-                    new, etype = RunStatus.failed, "Interrupted"
-                    msg = (f"the run was interrupted {row['attempts']} times (service restart or lost worker) "
-                           f"and max_attempts is {max_attempts}; resubmit it to try again")
-                else:
-                    new, etype, msg = RunStatus.queued, None, None
+                new, etype, msg = _stalled_outcome(row, "run", max_attempts)
                 check_transition(row["id"], row["status"], new)
                 finished = None if new == RunStatus.queued else now_wall
                 db.execute(
@@ -322,14 +315,19 @@ class RunStore(StudyQueue):
                 changed.append((row["id"], new.value))
             for row in self._select(db, "WHERE status = ? AND (lease_expires IS NULL OR lease_expires < ?)",
                                     (_R, cutoff), columns=_STUDY_COLUMNS, table="studies"):
-                if row["cancel_requested"]:
-                    new, etype, msg = RunStatus.cancelled, "Cancelled", "cancelled; its worker was lost before it stopped"
-                elif row["attempts"] >= max_attempts:
-                    new, etype = RunStatus.failed, "Interrupted"
-                    msg = (f"the study was interrupted {row['attempts']} times (service restart or lost worker) "
-                           f"and max_attempts is {max_attempts}; resubmit it to try again")
-                else:
-                    new, etype, msg = RunStatus.queued, None, None
+                new, etype, msg = _stalled_outcome(row, "study", max_attempts)
                 self._move_study(db, row, new, etype, msg, now_wall)
                 changed.append((row["id"], new.value))
         return changed
+
+
+def _stalled_outcome(row: dict, what: str, max_attempts: int) -> tuple:
+    """(status, error type, message) of a stalled run or study: cancelled if
+    that was asked, failed after ``max_attempts``, else back in the queue."""
+    if row["cancel_requested"]:
+        return RunStatus.cancelled, "Cancelled", "cancelled; its worker was lost before it stopped"
+    if row["attempts"] >= max_attempts:
+        return (RunStatus.failed, "Interrupted",
+                f"the {what} was interrupted {row['attempts']} times (service restart or lost worker) "
+                f"and max_attempts is {max_attempts}; resubmit it to try again")
+    return RunStatus.queued, None, None

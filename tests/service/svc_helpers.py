@@ -57,15 +57,16 @@ def local_client(app, **kwargs) -> TestClient:
 
 
 def wait_for(client, run_id: str, statuses=("succeeded", "failed", "cancelled"), timeout: float = 60.0,
-             predicate=None) -> dict:
-    """Poll a run until its status is in ``statuses`` (and ``predicate(run)`` holds)."""
+             predicate=None, collection: str = "runs") -> dict:
+    """Poll a run (or, with ``collection="studies"``, a study) until its
+    status is in ``statuses`` (and ``predicate(item)`` holds)."""
     deadline = time.monotonic() + timeout
     while True:
-        run = client.get(f"/api/runs/{run_id}").json()
+        run = client.get(f"/api/{collection}/{run_id}").json()
         if run["status"] in statuses and (predicate is None or predicate(run)):
             return run
         if time.monotonic() > deadline:
-            raise AssertionError(f"run {run_id} still {run['status']} (progress {run['progress']}) "
+            raise AssertionError(f"{collection} {run_id} still {run['status']} (progress {run['progress']}) "
                                  f"after {timeout} s, wanted {statuses}")
         time.sleep(0.05)
 

@@ -5,13 +5,12 @@ cancels its runs; a queued study survives a restart; a computed point is
 reused by a later study."""
 from __future__ import annotations
 
-import time
-
 import pytest
 
 from service.limits import particle_steps
 from solver.config import ExperimentConfig, FitOptions, TestConfig
 from solver.study import StudyConfig, run_study
+from svc_helpers import wait_for
 
 #: about a second per point: 100 disks, 2 + 2 realizations, short tests, the
 #: loosened fit of tests/solver/helpers.py ``miniature_config``
@@ -31,14 +30,7 @@ def study_body(values, field="p0", name="", base=None, **more) -> dict:
 
 def wait_study(client, study_id, statuses=("succeeded", "failed", "cancelled"), timeout=90.0,
                predicate=None) -> dict:
-    deadline = time.monotonic() + timeout
-    while True:
-        study = client.get(f"/api/studies/{study_id}").json()
-        if study["status"] in statuses and (predicate is None or predicate(study)):
-            return study
-        if time.monotonic() > deadline:
-            raise AssertionError(f"study {study_id} still {study['status']} after {timeout} s, wanted {statuses}")
-        time.sleep(0.05)
+    return wait_for(client, study_id, statuses, timeout, predicate, collection="studies")
 
 
 def test_study_points_are_linked_runs_and_the_result_is_run_study(make_client, tmp_path):

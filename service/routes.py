@@ -69,6 +69,19 @@ _SUBMIT = {**_WRITE, 400: {"description": "the body is not decodable JSON, or th
            507: {"description": "free disk space is below this service's threshold"}}
 
 
+def _admit(errors: list, settings, submit):
+    """A submission's admission: 422 naming the caps exceeded, 507 when free
+    disk space is short, 429 when the queue is full; else ``submit()``'s row."""
+    if errors:
+        return JSONResponse(status_code=422, content={"detail": errors})
+    _check_free_space(settings)
+    try:
+        return submit()
+    except QueueFull as exc:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, detail=str(exc),
+                            headers={"Retry-After": "30"}) from None
+
+
 def _with_run_id(run_id: str, data: bytes) -> Response:
     # a stored part is a non-empty JSON object written by the worker (checked
     # against its manifest): splice the run id in rather than parse and
@@ -85,16 +98,11 @@ def _with_run_id(run_id: str, data: bytes) -> Response:
 def submit_run(body: RunRequest, request: Request, response: Response, settings: SettingsDep,
                store: StoreDep) -> Run:
     """Queue an experiment; 202 with the run and its Location."""
-    errors = cap_errors(body.config, settings)
-    if errors:
-        return JSONResponse(status_code=422, content={"detail": errors})
-    _check_free_space(settings)
-    try:
-        row = store.submit(body.config.kind, body.config.model_dump(mode="json"), body.name,
-                           max_queued=settings.max_queued_runs)
-    except QueueFull as exc:
-        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, detail=str(exc),
-                            headers={"Retry-After": "30"}) from None
+    row = _admit(cap_errors(body.config, settings), settings,
+                 lambda: store.submit(body.config.kind, body.config.model_dump(mode="json"), body.name,
+                                      max_queued=settings.max_queued_runs))
+    if isinstance(row, Response):
+        return row
     run = run_out(row)
     response.headers["Location"] = run.links["self"]
     return run
@@ -214,20 +222,15 @@ def _study_view(request: Request, store, row: dict) -> Study:
 def submit_study(body: StudyRequest, request: Request, response: Response, settings: SettingsDep,
                  store: StoreDep) -> Study:
     """Queue a parameter study (one job, one pool of work) and its point runs; 202 with its Location."""
-    errors = study_cap_errors(body.config, settings)
-    if errors:
-        return JSONResponse(status_code=422, content={"detail": errors})
-    _check_free_space(settings)
     label = body.name or "study"
     points = [(point.kind, point.model_dump(mode="json"),
                f"{label}: " + ", ".join(f"{k} = {v:g}" for k, v in values.items()))
               for values, point in body.config.points()]
-    try:
-        row = store.submit_study(body.config.model_dump(mode="json"), points, body.name,
-                                 max_queued=settings.max_queued_runs)
-    except QueueFull as exc:
-        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, detail=str(exc),
-                            headers={"Retry-After": "30"}) from None
+    row = _admit(study_cap_errors(body.config, settings), settings,
+                 lambda: store.submit_study(body.config.model_dump(mode="json"), points, body.name,
+                                            max_queued=settings.max_queued_runs))
+    if isinstance(row, Response):
+        return row
     study = _study_view(request, store, row)
     response.headers["Location"] = study.links["self"]
     return study

@@ -204,8 +204,8 @@ def _point_summary(values: dict, key: str, result_json: dict, wall: float, reuse
         vals = [p[name] for p in packings if p.get(name) is not None]
         state[name] = float(np.mean(vals)) if vals else None
         state[name + "_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
-    errors = {name: {k: v for k, v in err.items() if k != "within_band"} | {"within_band": err.get("within_band")}
-              for name, err in (result_json.get("prediction_error") or {}).items() if "message" not in err}
+    errors = {name: dict(err) for name, err in (result_json.get("prediction_error") or {}).items()
+              if "message" not in err}
     for name, path in (result_json.get("validation") or {}).items():
         if path.get("error") is not None:
             errors[name] = dict(path["error"], within_band=path.get("within_band"))

@@ -27,12 +27,12 @@ async function start() {
   initForm({ defaults, limits, paths: schema.validation_paths, onSubmitted: (run) => { openRun(run.id, run, false); refreshRuns(); } });
   initPacking();
   initOverlay({ schema });
-  initStudies({ schema, openRun: (id) => openRun(id, null, false) });
+  initStudies({ schema, openRun: (id) => openRun(id, null, true) });
   document.getElementById("cancel").addEventListener("click", cancelRun);
   document.getElementById("refresh-runs").addEventListener("click", refreshRuns);
   await Promise.all([refreshRuns(), refreshStudies()]);
   const query = new URLSearchParams(location.search);
-  if (query.get("run")) openRun(query.get("run"), null, false);
+  if (query.get("run")) openRun(query.get("run"), null, true);  // a shared link shows the run with its own config
   else if (query.get("study")) openStudy(query.get("study"), null);
   document.body.dataset.ready = "1";
 }

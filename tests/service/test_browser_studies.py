@@ -60,9 +60,14 @@ def test_page_runs_a_tiny_study_and_overlays_its_runs(server_factory, browser_pa
     links = page.eval_on_selector_all("#study-points a.point-run", "els => els.map(el => el.getAttribute('href'))")
     assert links == [f"/?run={p['run_id']}" for p in study["points"]]
     page.screenshot(path=str(tmp_path / "study.png"), full_page=True)
-    page.click("#study-points a.point-run >> nth=1")
-    page.wait_for_selector(f"body[data-drawn='{study['points'][1]['run_id']}']", timeout=20_000)
+    page.click("#study-points a.point-run >> nth=0")
+    page.wait_for_selector(f"body[data-drawn='{study['points'][0]['run_id']}']", timeout=20_000)
     assert page.is_hidden("#study-panel")
+    # a run's link shows the run with its own config in the form: p0 = 50, not the default 100
+    assert float(page.input_value("[name='config.p0']")) == study["points"][0]["values"]["p0"] == 50.0
+    page.goto(f"{server.url}/?run={study['points'][0]['run_id']}")  # the same as a shared link
+    page.wait_for_selector(f"body[data-drawn='{study['points'][0]['run_id']}']", timeout=20_000)
+    assert float(page.input_value("[name='config.p0']")) == 50.0
 
     # the overlay: both point runs, selected in the runs list, on one plot
     page.wait_for_function("document.querySelectorAll('#runs li').length === 2", timeout=20_000)

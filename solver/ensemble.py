@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
@@ -366,15 +367,21 @@ class EnsembleCurves:
 
     @property
     def mean(self) -> dict[str, np.ndarray]:
-        """Mean over realizations of each curve, shape (m,)."""
-        return {name: values.mean(axis=0) for name, values in self.realizations.items()}
+        """Mean over realizations of each curve, shape (m,).  A NaN (a
+        quantity a realization does not have at that point, such as the
+        coordination of an empty non-rattler backbone) is skipped, not
+        averaged as 0; a point where no realization has a value is NaN."""
+        return {name: _skipping_nan(np.mean, np.nanmean, values, name) for name, values in self.realizations.items()}
 
     @property
     def std(self) -> dict[str, np.ndarray]:
-        """Standard deviation over realizations (ddof=1; 0 with one realization)."""
+        """Standard deviation over realizations (ddof=1; 0 with one
+        realization), NaNs skipped as in ``mean`` (NaN with fewer than two values)."""
         if self.n_ok < 2:
             return {name: np.zeros(values.shape[1]) for name, values in self.realizations.items()}
-        return {name: values.std(axis=0, ddof=1) for name, values in self.realizations.items()}
+        return {name: _skipping_nan(lambda v, axis: v.std(axis=axis, ddof=1),
+                                    lambda v, axis: np.nanstd(v, axis=axis, ddof=1), values, name)
+                for name, values in self.realizations.items()}
 
     def to_json(self, include_realizations: bool = False) -> dict:
         out = {
@@ -391,6 +398,23 @@ class EnsembleCurves:
         if include_realizations:
             out["realizations"] = clean(self.realizations)
         return out
+
+
+#: curves whose NaN means "no value here" (an empty non-rattler backbone has no
+#: coordination), skipped by ensemble means; a NaN anywhere else is a fault
+#: and stays visible
+ABSENT_AS_NAN = frozenset({"coordination_nonrattler"})
+
+
+def _skipping_nan(plain, skipping, values: np.ndarray, name: str) -> np.ndarray:
+    """``plain(values, axis=0)``, or for a curve of ``ABSENT_AS_NAN`` with
+    NaNs ``skipping`` (numpy's nan-function), without its all-NaN warning:
+    curves without NaNs are reduced exactly as before."""
+    if name not in ABSENT_AS_NAN or not np.isnan(values).any():
+        return plain(values, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return skipping(values, axis=0)
 
 
 # a strain grid that differs by more than this between realizations is a bug

@@ -15,10 +15,17 @@ Conventions
   r_p + r_q; the two differ by the overlap):
   C_ijkl = (k/V) sum_c |l^c|^2 n_i n_j n_k n_l.
 * Fabric: F_ij = (1/V) sum_p V_p sum_{c in p} n_i n_j, V_p = pi r_p^2.
-* Rattlers: particles with fewer than 3 contacts (d + 1 in 2D, frictionless),
-  removed iteratively; ``coordination_nonrattler`` = 2 C' / N' over the rest.
-  The same rule is kept with friction (where 3 contacts are not needed for
-  stability), so the two cases are comparable.
+* Rattlers: particles that cannot carry load in equilibrium, removed
+  iteratively (``rattler_min_contacts``): a frictionless disk needs at least
+  d + 1 = 3 contacts (normal forces alone must balance), a frictional disk 2
+  (two opposed forces along the line of its contacts balance with friction),
+  the usual criterion for frictional packings (Silbert, Ertas, Grest, Halsey,
+  Levine, Plimpton, Phys. Rev. E 65, 031304 (2002); Agnolin and Roux,
+  Phys. Rev. E 76, 061302 (2007)).  With the frictionless rule a frictional
+  packing, isostatic at z = 3, is peeled almost entirely.
+  ``coordination_nonrattler`` = 2 C' / N' over the rest; with no particle
+  left (N' = 0) it is NaN, not 0: an empty backbone has no coordination, and
+  ensemble means skip it (``solver.ensemble.EnsembleCurves.mean``).
 
 Friction (``Material.mu > 0``)
 ------------------------------
@@ -63,7 +70,8 @@ from ._core import (S_CONTACTS, S_ELASTIC, S_FAB_XX, S_FAB_XY, S_FAB_YY, S_FX_LX
 from .kernels import contact_sums
 from .state import State
 
-__all__ = ["CURVE_NAMES", "measure", "measure_with_snapshot", "nonrattler_mask", "stress_tensor"]
+__all__ = ["CURVE_NAMES", "measure", "measure_with_snapshot", "nonrattler_mask", "rattler_min_contacts",
+           "stress_tensor"]
 
 #: Recorded curves, in order (units: s, m, -, N/m, N/m, -, J, -).
 CURVE_NAMES = (
@@ -89,8 +97,23 @@ CURVE_UNITS = {
 }
 
 
-def nonrattler_mask(n: int, contact_i: np.ndarray, contact_j: np.ndarray, min_contacts: int = 3):
-    """Particles left after iteratively removing those with < min_contacts.
+#: contacts a disk needs to be in equilibrium (module docstring: rattlers)
+FRICTIONLESS_MIN_CONTACTS = 3
+FRICTIONAL_MIN_CONTACTS = 2
+
+
+def rattler_min_contacts(material: Material) -> int:
+    """Fewest contacts of a non-rattler under ``material``'s contact law:
+    3 (d + 1) for frictionless disks, 2 with friction (``mu > 0``; the usual
+    criterion for frictional packings, Silbert et al. 2002, Agnolin and Roux
+    2007)."""
+    return FRICTIONAL_MIN_CONTACTS if material.frictional else FRICTIONLESS_MIN_CONTACTS
+
+
+def nonrattler_mask(n: int, contact_i: np.ndarray, contact_j: np.ndarray,
+                    min_contacts: int = FRICTIONLESS_MIN_CONTACTS):
+    """Particles left after iteratively removing those with < min_contacts
+    (``rattler_min_contacts`` of the material).
 
     Returns
     -------
@@ -137,7 +160,8 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
     time [s], Lx, Ly [m], eps_v, gamma, sigma_xx, sigma_yy, sigma_xy [N/m];
     pos (n, 2) [m], wrapped into the box; radius (n,) [m];
     contacts_per_particle (n,); rattler (n,) bool (not in the non-rattler
-    backbone); pressure (n,) [N/m], the particle stress
+    backbone); rattler_min_contacts, the rule used (``rattler_min_contacts``);
+    pressure (n,) [N/m], the particle stress
     p_p = (1/(2 V_p)) sum_{c in p} f^c . (r_p n^c) with the contact point on
     the particle's surface (a share of the total by the branch fraction);
     contact_i, contact_j (m,) original ids; branch (m, 2) [m], l = x_i - x_j
@@ -164,7 +188,8 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
     eps_xx = -math.log(Lx / L0[0])
     eps_yy = -math.log(Ly / L0[1])
     n = state.n
-    mask, nc_nr = nonrattler_mask(n, cs.contact_i, cs.contact_j)
+    min_contacts = rattler_min_contacts(material)
+    mask, nc_nr = nonrattler_mask(n, cs.contact_i, cs.contact_j, min_contacts)
     n_nr = int(mask.sum())
     mass = state.mass
     values = {
@@ -178,7 +203,8 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
         "B_c": B_c, "G_c": G_c, "A_c": A_c,
         "A_over_2B": A_c / (2.0 * B_c) if B_c > 0 else 0.0,
         "coordination": 2.0 * cs.n_contacts / n,
-        "coordination_nonrattler": 2.0 * nc_nr / n_nr if n_nr else 0.0,
+        # an empty backbone has no coordination (NaN, skipped by ensemble means)
+        "coordination_nonrattler": 2.0 * nc_nr / n_nr if n_nr else math.nan,
         "kinetic_energy": 0.5 * float(np.sum(mass[:, None] * state.vel**2)),
         "elastic_energy": float(s[S_ELASTIC]),
         "packing_fraction": float(math.pi * np.sum(state.radius**2) / V),
@@ -211,6 +237,7 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
         "radius": state.by_id(r),
         "contacts_per_particle": state.by_id(cs.contacts_per_particle.astype(np.int32)),
         "rattler": state.by_id(~mask),
+        "rattler_min_contacts": min_contacts,
         "pressure": state.by_id(pressure),
         "contact_i": ids[ci].astype(np.int32),
         "contact_j": ids[cj].astype(np.int32),

@@ -18,8 +18,26 @@ identification).  Per quantity: its dependence on the first varied field, and
 for pressure-like fields (``POWER_LAW_FIELDS``: p0 and the contact stiffness,
 where the jamming literature predicts power laws in p/k) a power-law fit
 y = c x^a by weighted least squares in log-log, with the exponent's standard
-error.  The non-rattler coordination is fitted as its excess over the
-isostatic value of frictionless disks, z - 4 (z - z_iso ~ (p/k)^(1/2)).
+error, and only with at least ``MIN_POWER_LAW_POINTS`` (3) points: through
+two points the line is exact by construction and its exponent has no error.
+The non-rattler coordination is fitted as its excess over the isostatic value,
+z - 4 for frictionless disks, z - 3 with friction (z - z_iso ~ (p/k)^(1/2)).
+
+Amplitudes in pressure studies: along a pressure-like field the isotropic
+test's strain (when the base leaves ``isotropic.strain`` null, the solver's
+choice) is proportional to p0/k, eps_v = ``ISO_STRAIN_PER_P_OVER_K`` p0/k,
+which is the default 0.01 at the default p0/k = 1e-2, and its duration
+scales with it (the base's strain rate is kept): every point then raises its
+pressure by about the same fraction of p0, instead of a fixed eps_v = 0.01
+that takes p0 = 10 N/m to about 105 N/m.  Set ``isotropic.strain`` in the
+base to fix it instead.  The pure-shear strain is not scaled (saturation
+needs gamma ~ 0.1 at every pressure); its 2G window adapts by halving.
+Beside the fitted B and G each point reports the tangent moduli of the
+initial window, ``B_initial`` (half the slope of the mean sigma_v against
+eps_v over the first ``INITIAL_WINDOW`` of the isotropic loading) and
+``G_initial`` (likewise for sigma_dev against gamma over the fit's chosen
+2G window), which compare with the jamming literature (B ~ const,
+G ~ p^(1/2) for harmonic contacts).
 """
 from __future__ import annotations
 
@@ -43,14 +61,24 @@ from .errors import ConfigError
 from .jsonio import clean, write_json_atomic, write_text_atomic
 
 __all__ = ["StudyAxis", "StudyConfig", "StudyResult", "run_study", "power_law_fit", "POWER_LAW_FIELDS",
-           "STATE_NAMES", "write_study"]
+           "STATE_NAMES", "TANGENT_NAMES", "MIN_POWER_LAW_POINTS", "tangent_moduli", "write_study"]
 
 #: Fields along which a power law is meaningful (pressure-like: p/k).
 POWER_LAW_FIELDS = ("p0", "material.k")
 #: Prepared-state variables recorded per point.
 STATE_NAMES = ("packing_fraction", "coordination", "coordination_nonrattler", "rattler_fraction")
-#: The isostatic coordination of frictionless disks (2 d).
+#: The isostatic coordination of frictionless disks (2 d) and of frictional ones (d + 1).
 Z_ISOSTATIC = 4.0
+Z_ISOSTATIC_FRICTIONAL = 3.0
+#: Fewest points of a power-law fit (two points fix a line exactly).
+MIN_POWER_LAW_POINTS = 3
+#: Isotropic strain per unit p0/k in pressure studies (module docstring):
+#: the default eps_v = 0.01 at the default p0/k = 100/1e4.
+ISO_STRAIN_PER_P_OVER_K = 1.0
+#: Fraction of the isotropic loading range over which B_initial is taken.
+INITIAL_WINDOW = 0.1
+#: Tangent moduli of the initial window, reported beside the fitted parameters.
+TANGENT_NAMES = ("B_initial", "G_initial")
 
 
 def _field_at(path: str):
@@ -117,10 +145,20 @@ class StudyConfig(BaseModel):
         self.points()  # every point must be a valid experiment
         return self
 
+    @property
+    def scales_amplitudes(self) -> bool:
+        """True when the isotropic strain follows p0/k (module docstring):
+        a pressure-like field is varied and ``base.isotropic.strain`` is null."""
+        return (any(axis.field in POWER_LAW_FIELDS for axis in self.vary) and self.base.isotropic.strain is None
+                and self.base.isotropic.legs is None)
+
     def points(self) -> list[tuple[dict, ExperimentConfig]]:
         """The grid: (values by field, the point's ExperimentConfig), the
-        last varied field fastest."""
+        last varied field fastest; in a pressure study the isotropic strain
+        of each point is ``ISO_STRAIN_PER_P_OVER_K`` p0/k (``scales_amplitudes``)."""
         out = []
+        scaled = self.scales_amplitudes
+        base_leg = self.base.isotropic.resolved_legs()[0]
         for combo in itertools.product(*(axis.values for axis in self.vary)):
             data = self.base.model_dump(mode="json")
             values = {}
@@ -135,6 +173,11 @@ class StudyConfig(BaseModel):
                     if target is None:
                         raise ConfigError(f"vary {axis.field}: {part} is not set in the base config")
                 target[last] = value
+            if scaled:
+                strain = ISO_STRAIN_PER_P_OVER_K * data["p0"] / data["material"]["k"]
+                # the base's strain rate is kept: the duration scales with the strain
+                data["isotropic"]["strain"] = strain
+                data["isotropic"]["duration"] = base_leg.duration * strain / base_leg.d_eps_xx
             try:
                 out.append((values, ExperimentConfig.model_validate(data)))
             except ValueError as exc:
@@ -151,13 +194,15 @@ def point_key(config: ExperimentConfig) -> str:
 def power_law_fit(x, y, yerr=None) -> Optional[dict]:
     """y = c x^a by least squares of log y on log x, weighted by the relative
     errors yerr/y when given; None unless every x, y > 0 and there are at
-    least two points.  Returns the exponent, its standard error (from the
-    weighted fit's covariance scaled by the residual variance when there are
-    more than two points) and the prefactor c."""
+    least ``MIN_POWER_LAW_POINTS`` (3) points with distinct x (through two
+    the line is exact and the exponent has no error).  Returns the exponent,
+    its standard error (from the weighted fit's covariance scaled by the
+    residual variance) and the prefactor c."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
-    if x.size < 2 or np.any(x <= 0) or np.any(y <= 0) or np.ptp(np.log(x)) == 0:
+    if (np.unique(x).size < MIN_POWER_LAW_POINTS or np.any(x <= 0) or np.any(y <= 0)
+            or np.ptp(np.log(x)) == 0):
         return None
     lx, ly = np.log(x), np.log(y)
     if yerr is not None:
@@ -171,11 +216,8 @@ def power_law_fit(x, y, yerr=None) -> Optional[dict]:
     a = (w @ ((lx - mx) * (ly - my))) / sxx
     c = my - a * mx
     resid = ly - (c + a * lx)
-    if x.size > 2:
-        chi2 = (w @ resid ** 2) / (x.size - 2)
-        a_err = math.sqrt(chi2 / sxx)
-    else:
-        a_err = math.nan
+    chi2 = (w @ resid ** 2) / (x.size - 2)
+    a_err = math.sqrt(chi2 / sxx)
     return {"exponent": float(a), "exponent_stderr": float(a_err), "prefactor": float(math.exp(c)),
             "n_points": int(x.size)}
 
@@ -201,7 +243,8 @@ def _point_summary(values: dict, key: str, result_json: dict, wall: float, reuse
     packings = [r.get("packing") or {} for r in (result_json.get("provenance") or {}).get("realizations", [])]
     state = {}
     for name in STATE_NAMES:
-        vals = [p[name] for p in packings if p.get(name) is not None]
+        # None: a value the packing does not have (an empty backbone's coordination)
+        vals = [p[name] for p in packings if p.get(name) is not None and math.isfinite(p[name])]
         state[name] = float(np.mean(vals)) if vals else None
         state[name + "_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
     errors = {name: dict(err) for name, err in (result_json.get("prediction_error") or {}).items()
@@ -210,8 +253,44 @@ def _point_summary(values: dict, key: str, result_json: dict, wall: float, reuse
         if path.get("error") is not None:
             errors[name] = dict(path["error"], within_band=path.get("within_band"))
     return {"values": values, "key": key, "parameters": params, "state": state, "errors": errors,
-            "fit_error": result_json.get("fit_error"), "wall_seconds": wall, "reused": reused,
+            "tangent": tangent_moduli(result_json), "fit_error": result_json.get("fit_error"), "wall_seconds": wall, "reused": reused,
             "failures": len(result_json.get("failures") or [])}
+
+
+def _initial_slope(strain, stress, upto: float) -> Optional[float]:
+    """Least-squares slope of ``stress`` against ``strain`` over
+    strain - strain[0] <= upto (at least 3 points), or None."""
+    x, y = np.asarray(strain, dtype=float), np.asarray(stress, dtype=float)
+    if x.size < 3 or not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        return None
+    idx = np.flatnonzero(x - x[0] <= upto * (1.0 + 1e-12))
+    if idx.size < 3:
+        idx = np.arange(3)
+    dx = x[idx] - x[idx].mean()
+    sxx = float(dx @ dx)
+    return float(dx @ (y[idx] - y[idx].mean())) / sxx if sxx > 0 else None
+
+
+def tangent_moduli(result_json: dict) -> dict:
+    """B_initial and G_initial of a point (module docstring): half the
+    initial slopes of the mean sigma_v against eps_v (first
+    ``INITIAL_WINDOW`` of the isotropic range) and of sigma_dev against
+    gamma (the fit's chosen 2G window); None where a curve is missing."""
+    curves = result_json.get("curves") or {}
+    out = {name: None for name in TANGENT_NAMES}
+    iso, shear = curves.get("isotropic"), curves.get("pure_shear")
+    if iso:
+        eps = iso["mean"]["eps_v"]
+        span = (max(eps) - eps[0]) if eps else 0.0
+        slope = _initial_slope(eps, iso["mean"]["sigma_v"], INITIAL_WINDOW * span)
+        out["B_initial"] = None if slope is None else 0.5 * slope
+    if shear:
+        diagnostics = (result_json.get("fit") or {}).get("diagnostics") or {}
+        window = diagnostics.get("G_window") or (result_json.get("config") or {}).get("fit", {}).get(
+            "shear_initial_window", 0.005)
+        slope = _initial_slope(shear["mean"]["gamma"], shear["mean"]["sigma_dev"], window)
+        out["G_initial"] = None if slope is None else 0.5 * slope
+    return out
 
 
 def _fits(config: StudyConfig, points: list[dict]) -> dict:
@@ -225,7 +304,10 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
     power = first in POWER_LAW_FIELDS
     out = {}
     quantities = [(name, "parameters", name) for name in PARAMETER_NAMES]
+    quantities += [(name, "tangent", name) for name in TANGENT_NAMES]
     quantities += [(name, "state", name) for name in STATE_NAMES]
+    # the state is the prepared packing's, so its isostatic value is the preparation's
+    z_iso = Z_ISOSTATIC_FRICTIONAL if config.base.prepare_material.frictional else Z_ISOSTATIC
     for name, where, key in quantities:
         series = []
         for rest, members in groups.items():
@@ -233,6 +315,9 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
             if where == "parameters":
                 y = [(p["parameters"].get(key) or {}).get("value") for p in members]
                 e = [(p["parameters"].get(key) or {}).get("stderr") for p in members]
+            elif where == "tangent":
+                y = [(p.get("tangent") or {}).get(key) for p in members]
+                e = [None for _ in members]
             else:
                 y = [p["state"].get(key) for p in members]
                 e = [p["state"].get(key + "_std") for p in members]
@@ -241,11 +326,17 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
             entry = {"fixed": dict(rest), "x": x, "y": y, "yerr": e, "power_law": None}
             if power:
                 if name == "coordination_nonrattler":
-                    entry["power_law"] = power_law_fit(x, np.asarray(y) - Z_ISOSTATIC)
+                    entry["power_law"] = power_law_fit(x, np.asarray(y) - z_iso)
                     if entry["power_law"]:
-                        entry["power_law"]["of"] = "coordination_nonrattler - 4 (excess over isostatic)"
+                        entry["power_law"]["of"] = f"coordination_nonrattler - {z_iso:g} (excess over isostatic)"
                 else:
                     entry["power_law"] = power_law_fit(x, y, e)
+                if entry["power_law"] is None:
+                    have = int(np.sum(np.isfinite(np.asarray(y, dtype=float))))
+                    entry["power_law_note"] = (
+                        f"no exponent: {have} point{'s' if have != 1 else ''} with a positive value, a power law "
+                        f"needs at least {MIN_POWER_LAW_POINTS}" if have < MIN_POWER_LAW_POINTS
+                        else "no exponent: a power law needs positive values at distinct x")
             series.append(entry)
         out[name] = {"against": first, "log_axes": power, "series": series}
     return out

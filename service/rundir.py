@@ -57,7 +57,7 @@ def split_result(doc: dict) -> dict[str, dict]:
     each a JSON object (the API answers with it plus the run id)."""
     parts = {
         "curves": ("curves", "failures"),
-        "fit": ("fit", "fit_error", "prediction_error"),
+        "fit": ("fit", "fit_error", "prediction_error", "presentation"),
         "model": ("model",),
         "validation": ("validation",),
         "snapshots": ("snapshots",),

@@ -207,8 +207,13 @@ class FitOut(BaseModel):
 
     run_id: str
     fit: Optional[dict[str, Any]] = None
-    fit_error: Optional[dict[str, Any]] = None
+    fit_error: Optional[dict[str, Any]] = Field(
+        None, description="why the identification failed: error_type, message and advice (what to change)")
     prediction_error: Optional[dict[str, Any]] = None
+    presentation: Optional[dict[str, Any]] = Field(
+        None, description="solver.present: the parameter table, fit notes, identification failure, error table, "
+                          "validation notes and sigma_v diagnosis as the page and the report show them "
+                          "(formatted strings; absent for runs stored before it existed)")
 
 
 class ModelOut(BaseModel):

@@ -24,7 +24,7 @@ from .executors import make_executor
 from .jsonio import clean
 
 __all__ = ["ExperimentResult", "run_experiment", "assemble_experiment", "identify_experiment",
-           "validate_experiment"]
+           "validate_experiment", "keep_unvalidated", "identification_failure"]
 
 
 @dataclass
@@ -60,11 +60,16 @@ class ExperimentResult:
         lists plus ``realization`` and ``record``, the index into that
         realization's curves; None for a test not run or without snapshots),
         validation (per path: legs, curves, model, error, within_band,
-        model_error; or error_type/message when no realization finished).
+        model_error; or error_type/message when no realization finished;
+        without an identified model the ensembles are kept, model_error
+        "NoModel"), presentation (``solver.present.presentation``: the
+        tables and sentences shown by the page and the report).
         ``include_realizations`` adds every realization's curves (large:
         R x 28 x (n_records + 1) numbers).
         """
-        return {
+        from .present import presentation
+
+        doc = {
             "config": self.config.model_dump(mode="json"),
             "curves": {name: (self.curves[name].to_json(include_realizations) if name in self.curves else None)
                        for name in TEST_NAMES},
@@ -79,6 +84,9 @@ class ExperimentResult:
             "validation": {**{name: path.to_json(include_realizations) for name, path in self.validation.items()},
                            **self.validation_errors},
         }
+        # every figure the page and the report show, formatted once (solver.present)
+        doc["presentation"] = presentation(doc)
+        return doc
 
 
 def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask_address: Optional[str] = None,
@@ -184,6 +192,8 @@ def assemble_experiment(config: ExperimentConfig, tasks, results, executor_descr
         identify_experiment(result, cancel=cancel)
         if result.fit is not None:
             validate_experiment(result, validation_curves)
+        else:
+            keep_unvalidated(result, validation_curves)
     result.provenance = {
         "biaxdem_version": __version__,
         "seeds": {"root": config.seed, "realizations": [task.seed for task in tasks]},
@@ -218,7 +228,7 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
     except Cancelled:
         raise
     except BiaxdemError as exc:
-        result.fit_error = {"error_type": type(exc).__name__, "message": str(exc)}
+        result.fit_error = identification_failure(exc)
         return
     result.fit = fit
     model, errors = {}, {}
@@ -248,6 +258,29 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
                                        for key in ("sigma_v", "sigma_dev")}
     result.model = model
     result.prediction_error = errors
+
+
+def identification_failure(exc: BaseException) -> dict:
+    """``fit_error`` of a failed identification: the error type and message,
+    and ``advice``, what the message says to change (its last clause, after
+    "; ", in the fit errors' own wording; the whole message when it has none)."""
+    message = str(exc)
+    cut = message.rfind("; ")
+    advice = message[cut + 2:] if cut >= 0 else message
+    return {"error_type": type(exc).__name__, "message": message, "advice": advice}
+
+
+def keep_unvalidated(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:
+    """Without an identified model, every simulated validation path is still
+    a result: its ensemble is kept with ``model_error`` saying why it has no
+    model curves."""
+    from .validation import PathValidation
+
+    why = {"error_type": "NoModel", "message": "no model prediction: the identification failed ("
+                                               f"{result.fit_error['error_type']}: {result.fit_error['message']})"}
+    for name, ens in curves.items():
+        result.validation[name] = PathValidation(name=name, legs=result.config.test_config(name).resolved_legs(),
+                                                 curves=ens, model_error=dict(why))
 
 
 def validate_experiment(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import html
 import json
-import math
 from pathlib import Path
 from typing import Optional
 
@@ -153,64 +152,45 @@ def _anisotropy_figure(go, shear: dict, model: Optional[dict], fit: Optional[dic
 
 
 def _model_figure(go, make_subplots, curves: dict, model: dict):
+    """Model against simulation, sigma_v and sigma_dev on panels of their
+    own (as the page draws them): on one axis the smaller sigma_dev would be
+    flattened by the scale of sigma_v."""
     tests = [t for t in ("pure_shear", "isotropic") if curves.get(t) and model.get(t)]
     titles = {"pure_shear": "pure shear", "isotropic": "isotropic compression"}
-    fig = make_subplots(rows=1, cols=max(1, len(tests)), subplot_titles=[titles[t] for t in tests],
-                        horizontal_spacing=0.1)
-    for col, test in enumerate(tests, start=1):
+    fig = make_subplots(rows=max(1, len(tests)), cols=2, horizontal_spacing=0.1, vertical_spacing=0.18,
+                        subplot_titles=[f"{titles[t]}: {_LABELS[c]}" for t in tests for c in ("sigma_v", "sigma_dev")])
+    for row, test in enumerate(tests, start=1):
         c = curves[test]
         x = _arr(c["strain"])
-        for curve in ("sigma_v", "sigma_dev"):
-            for trace in _band_traces(go, x, *_curve(c, curve), curve, show_legend=col == 1):
-                fig.add_trace(trace, row=1, col=col)
+        for col, curve in enumerate(("sigma_v", "sigma_dev"), start=1):
+            first = row == 1 and col == 1
+            for trace in _band_traces(go, x, *_curve(c, curve), curve, show_legend=row == 1):
+                fig.add_trace(trace, row=row, col=col)
             fig.add_trace(go.Scatter(x=x, y=_arr(model[test][curve]), mode="lines",
-                                     line={"color": _COLORS["model"], "width": 2,
-                                           "dash": "solid" if curve == "sigma_v" else "dash"},
-                                     name=f"model {_LABELS[curve]}", legendgroup=f"model {curve}",
-                                     showlegend=col == 1), row=1, col=col)
-        fig.update_xaxes(title_text=_LABELS[c["strain_name"]], row=1, col=col)
-        fig.update_yaxes(title_text="stress [N/m]", row=1, col=col)
-    fig.update_layout(title="Model with the identified parameters vs simulation", height=450)
+                                     line={"color": _COLORS["model"], "width": 2, "dash": "dash"},
+                                     name="model", legendgroup="model", showlegend=first), row=row, col=col)
+            fig.update_xaxes(title_text=_LABELS[c["strain_name"]], row=row, col=col)
+            fig.update_yaxes(title_text=f"{_LABELS[curve]} [N/m]", row=row, col=col)
+    fig.update_layout(title="Model with the identified parameters vs simulation", height=380 * max(1, len(tests)))
     return fig
 
 
-def _fmt(x, digits: int = 5) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "–"
-    return f"{x:.{digits}g}"
-
-
 def _parameter_table(results: dict) -> str:
-    fit = results.get("fit")
-    if fit is None:
-        error = results.get("fit_error") or {}
-        return (f"<p class='error'>The identification failed: {html.escape(str(error.get('error_type', '')))}: "
-                f"{html.escape(str(error.get('message', '')))}</p>")
-    units = results.get("parameter_units") or {}
-    rows = []
-    for name, est in fit["parameters"].items():
-        rows.append(f"<tr><td>{html.escape(name)}</td><td>{_fmt(est['value'])}</td><td>{_fmt(est['stderr'], 3)}</td>"
-                    f"<td>{html.escape(units.get(name, ''))}</td><td>{_fmt(est.get('quality'), 4)} "
-                    f"({html.escape(str(est.get('quality_measure', '')))})</td>"
-                    f"<td>{html.escape(_MEANING.get(name, ''))}</td></tr>")
-    diag = fit.get("diagnostics", {})
-    note = (f"Standard errors: {html.escape(str(diag.get('uncertainty')))} "
-            f"({diag.get('n_realizations_isotropic')} isotropic, {diag.get('n_realizations_shear')} pure shear "
-            f"realizations; {diag.get('bootstrap_failures', 0)} bootstrap resamples could not be fitted).")
-    if diag.get("G_windows"):
-        windows = ", ".join(f"{_fmt(two_G, 4)} N/m (γ ≤ {_fmt(w, 3)})" for w, two_G in diag["G_windows"])
-        converged = {True: "halving it changes 2G by less than the tolerance",
-                     False: "no window met the halving tolerance: the least-changing one is used",
-                     None: "fixed window"}[diag.get("G_window_converged")]
-        note += (f" 2G, the initial slope of σ_dev against γ, over the window used and 2x, 4x it: {windows} "
-                 f"({converged}).")
-    if diag.get("A0_slope") is not None:
-        note += (f" A0 two ways: the prepared state's tensor value {_fmt(fit['parameters']['A0']['value'], 4)} N/m "
-                 f"(used), and the initial slope of σ_v against γ in pure shear {_fmt(diag['A0_slope'], 4)} ± "
-                 f"{_fmt(diag.get('A0_slope_stderr'), 2)} N/m (the paper's reading).")
-    return ("<table><thead><tr><th>parameter</th><th>value</th><th>std. error</th><th>unit</th>"
-            "<th>fit quality</th><th>meaning</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>"
-            f"<p class='note'>{note}</p>")
+    # the strings of solver.present, which the page shows too
+    from .present import fit_notes, identification, parameter_table
+
+    failed = identification(results)
+    if failed is not None:
+        return (f"<div class='failed'><p><strong>{html.escape(failed['headline'])}</strong></p>"
+                f"<p>{html.escape(failed['error'])}</p><p><strong>{html.escape(failed['advice'])}</strong></p></div>")
+    table = parameter_table(results, results.get("parameter_units"))
+    if table is None:
+        return "<p>No identification in this experiment.</p>"
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in table["columns"] + ["meaning"])
+    rows = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row)
+                   + f"<td>{html.escape(_MEANING.get(row[0], ''))}</td></tr>" for row in table["rows"])
+    notes = " ".join(html.escape(n) for n in fit_notes(results))
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table><p class='note'>{notes}</p>"
 
 
 def _failure_table(results: dict) -> str:
@@ -232,6 +212,7 @@ table { border-collapse: collapse; margin: 0.5em 0 1em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; font-size: 0.92em; }
 th { background: #f2f2f2; }
 .error { color: #a00; } .note { color: #555; font-size: 0.9em; }
+.failed { border: 2px solid #a00; background: #fff3f3; padding: 0.4em 1em; color: #700; }
 pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
 """
 

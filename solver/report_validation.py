@@ -15,7 +15,6 @@ identified model with the simulation beyond the identification itself:
 from __future__ import annotations
 
 import html
-import math
 
 import numpy as np
 
@@ -29,48 +28,26 @@ def _arr(values) -> np.ndarray:
     return np.array([np.nan if v is None else v for v in values], dtype=float)
 
 
-def _fmt(x, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "–"
-    return f"{x:.{digits}g}"
-
-
-def _pct(x) -> str:
-    return "–" if x is None else f"{100 * x:.0f}%"
-
-
 def error_table(results: dict) -> str:
     """All curve sets: RMS(model - mean)/stress scale of sigma_v, sigma_dev
     (and eps_v/strain scale where an axis is stress-controlled) and the
-    within-band fractions."""
-    rows = []
-    entries = [(name, err, err.get("within_band") or {}) for name, err in (results.get("prediction_error")
-                                                                          or {}).items()]
-    for name, path in (results.get("validation") or {}).items():
-        if path.get("error") is not None:
-            entries.append((name, path["error"], path.get("within_band") or {}))
-        else:
-            problem = path.get("model_error") or path
-            entries.append((name, {"message": f"{problem.get('error_type')}: {problem.get('message')}"}, {}))
-    for name, err, band in entries:
-        label = html.escape(name) + ("" if name in ("isotropic", "pure_shear") else " (validation)")
-        if "message" in err:
-            rows.append(f"<tr><td>{label}</td><td colspan='6'>{html.escape(str(err['message']))}</td></tr>")
-            continue
-        rows.append(
-            f"<tr><td>{label}</td><td>{_fmt(err.get('sigma_v'))}</td><td>{_fmt(err.get('sigma_dev'))}</td>"
-            f"<td>{_fmt(err.get('eps_v'))}</td><td>{_pct(band.get('sigma_v'))}</td>"
-            f"<td>{_pct(band.get('sigma_dev'))}</td><td>{_fmt(err.get('stress_scale'), 4)}</td></tr>")
-    if not rows:
+    within-band fractions, as ``solver.present.error_table`` formats them
+    for the page too."""
+    from .present import error_table as table_of
+
+    table = table_of(results)
+    if table is None:
         return ""
-    return ("<h2>Model prediction error</h2><p>RMS of model − simulated mean over each path, relative to the "
-            "stress scale (the path's mean simulated σ_v); ε_v relative to the path's largest prescribed "
-            "strain (biaxial: the model solves ε_xx to hold σ_xx, as the box does). <i>Inside band</i>: "
-            "fraction of the recorded points where the model lies within mean ± one standard deviation of "
-            "the ensemble. The identification tests are fits, the validation paths predictions.</p>"
-            "<table><thead><tr><th>curve set</th><th>σ_v</th><th>σ_dev</th><th>ε_v</th><th>σ_v inside band</th>"
-            "<th>σ_dev inside band</th><th>stress scale [N/m]</th></tr></thead><tbody>" + "".join(rows)
-            + "</tbody></table>")
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in table["columns"])
+    rows = []
+    for row in table["rows"]:
+        if row["problem"]:
+            rows.append(f"<tr><td>{html.escape(row['cells'][0])}</td><td colspan='{len(table['columns']) - 1}' "
+                        f"class='error'>{html.escape(row['problem'])}</td></tr>")
+        else:
+            rows.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row["cells"]) + "</tr>")
+    return (f"<h2>Model prediction error</h2><p>{html.escape(table['note'])}</p>"
+            f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>")
 
 
 def _panel(go, fig, x, curves: dict, model, curve: str, row: int, col: int, band_traces, legend: bool):
@@ -83,7 +60,9 @@ def _panel(go, fig, x, curves: dict, model, curve: str, row: int, col: int, band
 
 
 def validation_figures(go, make_subplots, results: dict, band_traces) -> list:
-    """(heading, figure, note) per validation path."""
+    """(heading, figure, note) per validation path (the note as the page shows it)."""
+    from .present import path_note
+
     out = []
     for name, path in (results.get("validation") or {}).items():
         curves = path.get("curves")
@@ -100,12 +79,7 @@ def validation_figures(go, make_subplots, results: dict, band_traces) -> list:
             fig.update_xaxes(title_text=xlabel, row=1, col=col)
             fig.update_yaxes(title_text="[-]" if curve == "eps_v" else "stress [N/m]", row=1, col=col)
         fig.update_layout(title=f"Validation path {name} ({curves['n_ok']} realizations)", height=430)
-        err, band = path.get("error") or {}, path.get("within_band") or {}
-        note = (f"RMS error σ_v {_fmt(err.get('sigma_v'))}, σ_dev {_fmt(err.get('sigma_dev'))} of the stress "
-                f"scale; inside the band {_pct(band.get('sigma_v'))} (σ_v), {_pct(band.get('sigma_dev'))} "
-                "(σ_dev).")
-        if path.get("model_error"):
-            note = f"The model could not be integrated: {html.escape(path['model_error']['message'])}"
+        note = html.escape(path_note(path))
         out.append((f"Validation: {name}", fig, note))
     return out
 
@@ -132,22 +106,11 @@ def diagnosis_figure(go, results: dict):
 
 
 def diagnosis_text(results: dict) -> str:
-    """The numbers behind ``diagnosis_figure``, in words."""
-    model = (results.get("model") or {}).get("pure_shear")
-    shear = (results.get("curves") or {}).get("pure_shear")
-    if not model or not shear or "dsigma_v_dgamma_sim" not in model:
+    """The numbers behind ``diagnosis_figure``, in the words of
+    ``solver.present.diagnosis`` (the page shows the same sentences)."""
+    from .present import diagnosis
+
+    found = diagnosis(results)
+    if found is None:
         return ""
-    slope = _arr(model["dsigma_v_dgamma_sim"])
-    A_model, A_c = _arr(model["A"]), _arr(model["A_c_sim"])
-    last = slice(int(0.7 * slope.size), None)
-    sv = _arr(shear["mean"]["sigma_v"])
-    return (f"<p>In pure shear (ε_v = 0) the model's first row reads d σ_v = A d γ: with A growing to "
-            f"{_fmt(float(np.nanmean(A_model[last])), 3)} N/m on the last 30 % of the path, the model raises σ_v "
-            f"by {_fmt(float(_arr(model['sigma_v'])[-1] - _arr(model['sigma_v'])[0]), 3)} N/m. The simulation's "
-            f"σ_v changes by {_fmt(float(sv[-1] - sv[0]), 3)} N/m: its measured d σ_v/d γ averages "
-            f"{_fmt(float(np.nanmean(slope[last])), 3)} N/m there, while the tensor A_c it measures is "
-            f"{_fmt(float(np.nanmean(A_c[last])), 3)} N/m. So the miss is not a fitting error: the model's "
-            "coupling term uses the tensor A, which is the response to a small affine increment of the current "
-            "packing, while along the finite path the frictionless packing shows almost no pressure change. A "
-            "likely reason is non-affine relaxation (contacts opening and rearranging) at constant volume, which "
-            "frictional packings, which want to dilate, resist.</p>")
+    return "<p>" + " ".join(html.escape(sentence) for sentence in found["sentences"]) + "</p>"

@@ -253,7 +253,8 @@ def _point_summary(values: dict, key: str, result_json: dict, wall: float, reuse
         if path.get("error") is not None:
             errors[name] = dict(path["error"], within_band=path.get("within_band"))
     return {"values": values, "key": key, "parameters": params, "state": state, "errors": errors,
-            "tangent": tangent_moduli(result_json), "fit_error": result_json.get("fit_error"), "wall_seconds": wall, "reused": reused,
+            "tangent": tangent_moduli(result_json), "fit_error": result_json.get("fit_error"),
+            "wall_seconds": wall, "reused": reused,
             "failures": len(result_json.get("failures") or [])}
 
 

@@ -135,7 +135,9 @@ def test_report_is_self_contained(reproduced):
     assert not re.search(r"<script[^>]*\bsrc\s*=", page, re.I)
     assert not re.search(r"<link[^>]*\bhref\s*=\s*[\"']?https?:", page, re.I)
     for text in ("Identified parameters", "s_max", "beta_a", "initial slope 2B", "initial slope 2G",
-                 "eq. 21 fit", "model σ_dev", "mean ± std", "one realization"):
+                 "eq. 21 fit", "mean ± std", "one realization",
+                 # model vs simulation: sigma_v and sigma_dev on panels of their own
+                 "pure shear: σ_v", "pure shear: σ_dev"):
         # figure labels sit in plotly's JSON, where non-ASCII is \u-escaped
         assert text in page or json.dumps(text)[1:-1] in page, text
 

@@ -40,7 +40,7 @@ from solver import jsonio
 from . import procs
 from .rundir import RunDir, StudyDir, delete_run
 from .settings import Settings
-from .states import RunStatus
+from .states import RunOutcome, RunStatus, run_outcome
 from .store import RunStore
 from .worker import run_child, run_study_child
 
@@ -253,7 +253,7 @@ class Dispatcher:
                 continue
             limit = self.settings.max_run_seconds
             if limit is not None and not active.timed_out and now - active.started > limit:
-                log.warning("run %s: over the wall-clock limit of %s s, stopping it", active.run_id, limit)
+                log.warning("%s %s: over the wall-clock limit of %s s, stopping it", active.job, active.run_id, limit)
                 active.timed_out = True
                 active.cancel_event.set()
                 active.cancel_sent_at = now
@@ -264,7 +264,7 @@ class Dispatcher:
             beat = self.store.heartbeat_study if active.job == "study" else self.store.heartbeat
             cancel = beat(active.run_id, self.owner, active.progress.value, self.settings.lease_seconds)
             if cancel is None:
-                log.warning("run %s: lease lost, stopping its process", active.run_id)
+                log.warning("%s %s: lease lost, stopping its process", active.job, active.run_id)
                 self._kill(active)
                 active.process.join(5.0)
                 del self._active[active.run_id]
@@ -302,14 +302,34 @@ class Dispatcher:
             points = self._point_outcomes(active.run_id) if active.job == "study" and status == RunStatus.succeeded \
                 else None
             if not self._finish(active.job, active.run_id, status, etype, message, points):
-                log.warning("run %s: finished after losing its lease; outcome dropped", active.run_id)
+                log.warning("%s %s: finished after losing its lease; outcome dropped", active.job, active.run_id)
             else:
-                log.info("run %s: %s", active.run_id, status)
+                self._log_outcome(active.job, active.run_id, status, etype, message, points)
             self._close(active)
             del self._active[active.run_id]
             finished = True
         if finished:
             self.retain()
+
+    @staticmethod
+    def _log_outcome(job: str, job_id: str, status: str, etype: Optional[str], message: Optional[str],
+                     points: Optional[dict]) -> None:
+        """One log line per finished run or study, saying its outcome
+        (``service.states.run_outcome``): a warning unless it fully succeeded."""
+        outcome = run_outcome(status, etype)
+        if job == "study":
+            unidentified = sum(1 for p_status, p_etype, _ in (points or {}).values()
+                               if run_outcome(p_status, p_etype) != RunOutcome.succeeded)
+            if status == RunStatus.succeeded and unidentified:
+                log.warning("study %s: succeeded; %d of %d points without identification", job_id,
+                            unidentified, len(points))
+                return
+        if outcome == RunOutcome.succeeded:
+            log.info("%s %s: succeeded", job, job_id)
+        elif outcome == RunOutcome.identification_failed:
+            log.warning("%s %s: simulations succeeded, identification failed: %s: %s", job, job_id, etype, message)
+        else:
+            log.warning("%s %s: %s: %s: %s", job, job_id, outcome, etype, message)
 
     @staticmethod
     def _sent_error(active: _Active) -> Optional[tuple[str, str]]:
@@ -327,8 +347,10 @@ class Dispatcher:
         written, else failed."""
         out = {}
         for point in self.store.study_runs(study_id):
-            if self.run_dir(point["id"]).complete:
-                out[point["id"]] = (RunStatus.succeeded, None, None)
+            run_dir = self.run_dir(point["id"])
+            if run_dir.complete:
+                found = run_dir.identification_error()
+                out[point["id"]] = (RunStatus.succeeded, *found) if found else (RunStatus.succeeded, None, None)
             else:
                 out[point["id"]] = (RunStatus.failed, "MissingResult",
                                     f"study {study_id} finished without this point's result")
@@ -342,7 +364,10 @@ class Dispatcher:
                     f"the run took longer than this service's wall-clock limit of {limit:g} s per run "
                     f"(BIAXDEM_MAX_RUN_SECONDS) and was stopped; ask for less work or raise the limit")
         if code == 0 and run_dir.complete:
-            return RunStatus.succeeded, None, None
+            # a finished run whose identification failed keeps that error
+            # beside its success: its outcome is identification_failed
+            found = None if active.job == "study" else run_dir.identification_error()
+            return (RunStatus.succeeded, *found) if found else (RunStatus.succeeded, None, None)
         error = self._sent_error(active) or run_dir.read_error()
         if error is not None:
             etype, message = error

@@ -1,6 +1,7 @@
 """The REST routes: thin, one job each; the store and the dispatcher do the work."""
 from __future__ import annotations
 
+import json
 import shutil
 from typing import Annotated, Optional
 
@@ -13,7 +14,8 @@ from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors, study_cap_errors
 from .rundir import RunDir, StudyDir, delete_run
-from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
+from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, ProvenanceOut, Readiness, Run, RunPage,
+                      RunRequest,
                       RunStatus, SnapshotList, SnapshotOut, Study, StudyPage, StudyRequest, ValidationOut, run_out,
                       run_summary, study_out, study_summary)
 from .snapshots import public_entry
@@ -177,6 +179,13 @@ def get_validation(run_id: str, request: Request, store: StoreDep) -> Response:
     if not run_dir.stored("validation"):  # stored before the part existed
         return JSONResponse(ValidationOut(run_id=run_id).model_dump(mode="json"))
     return _with_run_id(run_id, run_dir.read_part("validation"))
+
+
+@router.get("/runs/{run_id}/provenance", response_model=ProvenanceOut, responses=_RESULT)
+def get_provenance(run_id: str, request: Request, store: StoreDep) -> ProvenanceOut:
+    """Version, seeds, executor, reused realizations, and each realization's seed, time and packing."""
+    summary = json.loads(_result_bytes(request, store, run_id, "summary"))
+    return ProvenanceOut(run_id=run_id, provenance=summary.get("provenance"))
 
 
 @router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses=_RESULT)

@@ -146,6 +146,17 @@ class RunDir:
         """The result was written to the end (its manifest exists)."""
         return (self.path / self.MANIFEST).is_file()
 
+    def identification_error(self) -> Optional[tuple[str, str]]:
+        """``(type, message)`` of a complete result whose identification
+        failed (its fit part's ``fit_error``), else None."""
+        try:
+            error = json.loads(self.part_path("fit").read_bytes()).get("fit_error")
+        except (OSError, ValueError, AttributeError):
+            return None
+        if not isinstance(error, dict):
+            return None
+        return str(error.get("error_type", "FitError")), str(error.get("message", ""))
+
     def read_error(self) -> Optional[tuple[str, str]]:
         """``(type, message)`` of the recorded error; None when there is none."""
         path = self.path / self.ERROR

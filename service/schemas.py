@@ -15,10 +15,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from solver.config import ExperimentConfig, StrainName, TestName
 from solver.study import StudyConfig
 
-from .states import RunStatus
+from .states import RunOutcome, RunStatus, run_outcome
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunSummary", "RunError", "RunPage", "CurvesOut", "FitOut",
-           "ModelOut", "ValidationPathOut", "ValidationOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
+           "ModelOut", "ProvenanceOut", "ValidationPathOut", "ValidationOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
            "Readiness", "RunStatus", "run_out", "run_summary", "invalid_text", "StudyConfig", "StudyRequest",
            "StudySummary", "Study", "StudyPoint", "StudyPage", "study_out", "study_summary"]
 
@@ -95,7 +95,11 @@ class RunSummary(BaseModel):
     id: str
     name: str
     kind: str = Field(..., description="the experiment's kind: isotropic, pure_shear or identification")
-    status: RunStatus
+    status: RunStatus = Field(..., description="whether the job finished: succeeded means its results are served")
+    outcome: RunOutcome = Field(
+        ..., description="what the run found: its status, or identification_failed for a run whose simulations "
+                         "succeeded (curves, validation ensembles and snapshots are served) but whose model could "
+                         "not be identified (identification_error says why and what to change)")
     progress: float = Field(..., ge=0, le=1, description="fraction done, 0..1")
     attempts: int = Field(..., ge=0, description="times the run was started (restarts after an interruption count)")
     cancel_requested: bool
@@ -103,7 +107,9 @@ class RunSummary(BaseModel):
     started_at: Optional[datetime] = None
     finished_at: Optional[datetime] = None
     updated_at: datetime
-    error: Optional[RunError] = None
+    error: Optional[RunError] = Field(None, description="why a run failed or was cancelled")
+    identification_error: Optional[RunError] = Field(
+        None, description="outcome identification_failed: why the identification failed, and what to change")
     study_id: Optional[str] = Field(None, description="the study this run is a point of (links.study), if any")
     study_point: Optional[int] = Field(None, ge=0, description="its index in the study's grid")
     links: dict[str, str]
@@ -156,6 +162,8 @@ class StudyPoint(BaseModel):
     values: dict[str, Union[int, float]] = Field(..., description="the varied fields' values at this point")
     run_id: Optional[str] = Field(None, description="the point's run (None if it was deleted)")
     run_status: Optional[RunStatus] = None
+    run_outcome: Optional[RunOutcome] = Field(None, description="the point run's outcome (identification_failed: "
+                                                                "see fit_error)")
     links: dict[str, str] = Field(default_factory=dict)
     key: Optional[str] = Field(None, description="identity of the computed point (config, seeds, version)")
     parameters: Optional[dict[str, Any]] = None
@@ -214,6 +222,16 @@ class FitOut(BaseModel):
         None, description="solver.present: the parameter table, fit notes, identification failure, error table, "
                           "validation notes and sigma_v diagnosis as the page and the report show them "
                           "(formatted strings; absent for runs stored before it existed)")
+
+
+class ProvenanceOut(BaseModel):
+    """Who computed the run, how (``ExperimentResult.provenance``)."""
+
+    run_id: str
+    provenance: Optional[dict[str, Any]] = Field(
+        None, description="biaxdem_version, seeds (root and per realization), wall_seconds, executor, "
+                          "resumed_realizations (realizations reused from an interrupted attempt) and per "
+                          "realization: index, seed, wall_seconds, packing (the prepared state), tests, resumed")
 
 
 class ModelOut(BaseModel):
@@ -342,14 +360,21 @@ def _fields(row: dict, base: str) -> dict:
     error = None
     if row.get("error_type"):
         error = RunError(type=row["error_type"], message=row.get("error_message") or "")
+    outcome = run_outcome(row["status"], row.get("error_type"))
+    # a succeeded run's recorded error is its identification's (service.states)
+    identification_error = error if outcome == RunOutcome.identification_failed else None
+    if identification_error is not None:
+        error = None
     url = f"{base}/{run_id}"
     return dict(
-        id=run_id, name=row["name"], kind=row["kind"], status=row["status"], progress=row["progress"],
+        id=run_id, name=row["name"], kind=row["kind"], status=row["status"], outcome=outcome,
+        identification_error=identification_error, progress=row["progress"],
         attempts=row["attempts"], cancel_requested=row["cancel_requested"],
         created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]),
         finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
         links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
                "model": f"{url}/model", "validation": f"{url}/validation", "snapshots": f"{url}/snapshots",
+               "provenance": f"{url}/provenance",
                **({"study": f"/api/studies/{row['study_id']}"} if row.get("study_id") else {})},
         study_id=row.get("study_id"), study_point=row.get("study_point"),
     )
@@ -395,7 +420,9 @@ def study_out(row: dict, runs: list[dict], result: Optional[dict], base: str = "
         run = by_point.get(k)
         point = dict(summaries[k]) if k < len(summaries) else {}
         point.update(index=k, values=values, run_id=run["id"] if run else None,
-                     run_status=run["status"] if run else None, links=run_links(run["id"]) if run else {})
+                     run_status=run["status"] if run else None,
+                     run_outcome=run_outcome(run["status"], run.get("error_type")) if run else None,
+                     links=run_links(run["id"]) if run else {})
         points.append(StudyPoint(**point))
     return Study(**_study_fields(row, base), config=row["config"], points=points,
                  fits=(result or {}).get("fits"), provenance=(result or {}).get("provenance"))

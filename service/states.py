@@ -11,14 +11,27 @@ happen nowhere::
 
 Terminal statuses have no way out.  Cancelling a cancelled run is not a move
 (it is idempotent); cancelling a succeeded or failed one is a conflict.
+
+A status says whether the job finished and its results are served; the
+``RunOutcome`` says what it found, and is what every view shows.  One
+outcome is not a status of its own: a run whose simulations all finished
+but whose identification failed has status ``succeeded`` (its curves,
+validation ensembles and snapshots are served) and outcome
+``identification_failed``; the store keeps the identification's error type
+and message in the run's error columns, so ``run_outcome`` tells it from a
+complete success without reading the result::
+
+    queued | running | failed | cancelled -> the outcome of the same name
+    succeeded, no error recorded          -> succeeded
+    succeeded, an error recorded          -> identification_failed
 """
 from __future__ import annotations
 
 from enum import Enum
 from typing import Optional
 
-__all__ = ["RunStatus", "TERMINAL", "TRANSITIONS", "Conflict", "InvalidTransition", "check_transition",
-           "sql_check"]
+__all__ = ["RunStatus", "RunOutcome", "TERMINAL", "TRANSITIONS", "Conflict", "InvalidTransition",
+           "check_transition", "run_outcome", "sql_check"]
 
 
 class RunStatus(str, Enum):
@@ -35,6 +48,28 @@ class RunStatus(str, Enum):
 
     def __format__(self, spec: str) -> str:
         return format(self.value, spec)
+
+
+class RunOutcome(str, Enum):
+    """What a run found (module docstring): its status, or for a succeeded
+    run whose identification failed, ``identification_failed``."""
+
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    identification_failed = "identification_failed"
+    failed = "failed"
+    cancelled = "cancelled"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+def run_outcome(status: str, error_type: Optional[str]) -> RunOutcome:
+    """The outcome of a run with ``status`` and recorded ``error_type``."""
+    if RunStatus(status) == RunStatus.succeeded and error_type:
+        return RunOutcome.identification_failed
+    return RunOutcome(RunStatus(status).value)
 
 
 TERMINAL = frozenset({RunStatus.succeeded, RunStatus.failed, RunStatus.cancelled})

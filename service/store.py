@@ -258,7 +258,9 @@ class RunStore(StudyQueue):
 
     def finish(self, run_id: str, owner: str, status: str, error_type: Optional[str] = None,
                error_message: Optional[str] = None) -> bool:
-        """Record the outcome of ``owner``'s attempt; False if it lost the lease."""
+        """Record the outcome of ``owner``'s attempt; False if it lost the lease.
+        With ``succeeded``, an error type and message record a failed
+        identification (outcome ``identification_failed``, ``service.states``)."""
         if RunStatus(status) not in TERMINAL:
             raise InvalidTransition(run_id, RunStatus.running, status, "finish: status must be one of "
                                     f"{sorted(s.value for s in TERMINAL)}, got {str(status)!r}")

@@ -13,8 +13,40 @@ from ..errors import ConfigError
 __all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass"]
 
 
+def _merged(base: dict, changes: dict) -> dict:
+    """``base`` with ``changes`` applied, nested dicts merged key by key."""
+    out = dict(base)
+    for key, value in changes.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 class _Frozen(BaseModel):
+    """Frozen config models, unknown fields refused; a nested model given as
+    a mapping means "that field's default with these fields changed", at
+    every level (``{"isotropic": {"duration": 0.5}}`` keeps the isotropic
+    test's name and its 5 snapshots)."""
+
     model_config = ConfigDict(frozen=True, extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _partial_nested(cls, data):
+        if not isinstance(data, dict):
+            return data
+        out = None
+        for name, info in cls.model_fields.items():
+            value = data.get(name)
+            if not isinstance(value, dict):
+                continue
+            default = info.get_default(call_default_factory=True)
+            if not isinstance(default, BaseModel):
+                continue
+            if out is None:
+                out = dict(data)
+            # the default's own values fill what the mapping leaves out
+            out[name] = _merged(default.model_dump(), value)
+        return data if out is None else out
 
 
 class Material(_Frozen):

@@ -19,14 +19,16 @@ from service.settings import Settings
 #: An identification run of about a second: 60 disks, 1 + 2 realizations, short
 #: tests; the fit options are loosened so that so few disks still identify
 #: (seed 1 does; some seeds give a negative initial shear slope at N = 60).
+#: No snapshots unless a test asks (a partial test object keeps the defaults'
+#: 5 + 11).
 TINY = {
     "kind": "identification",
     "n_particles": 60,
     "iso_realizations": 1,
     "shear_realizations": 2,
     "seed": 1,
-    "isotropic": {"test": "isotropic", "strain": 0.005, "duration": 0.1, "n_records": 20},
-    "pure_shear": {"test": "pure_shear", "strain": 0.15, "duration": 0.5, "n_records": 40},
+    "isotropic": {"test": "isotropic", "strain": 0.005, "duration": 0.1, "n_records": 20, "snapshots": 0},
+    "pure_shear": {"test": "pure_shear", "strain": 0.15, "duration": 0.5, "n_records": 40, "snapshots": 0},
     "fit": {"plateau_tolerance": 100.0, "anisotropy_min_saturation": 0.0, "n_bootstrap": 20,
             "min_window_points": 3, "shear_initial_window": 0.01},
 }

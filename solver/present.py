@@ -215,7 +215,7 @@ def diagnosis(doc: dict) -> Optional[dict]:
     sim, mod = numbers["sim_change"], numbers["model_change"]
     rel = (lambda x: None if x is None or not sv0 else x / sv0)
     numbers["sim_change_relative"], numbers["model_change_relative"] = rel(sim), rel(mod)
-    packing = f"frictional packing (μ = {number(mu)})" if mu > 0 else "frictionless packing"
+    packing = f"frictional packing (μ = {mu:g})" if mu > 0 else "frictionless packing"
 
     def moves(change, modelled: bool) -> str:
         # "the model raises σ_v by ..." / "σ_v falls by ...": the sign in words

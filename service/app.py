@@ -121,7 +121,8 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         summary="Granular packings in a periodic biaxial box: a persistent run queue, ensemble curves "
                 "and the identified Magnanimo-Luding model",
         lifespan=lifespan,
-        docs_url="/docs",
+        # /docs is service.page's, with Swagger UI from a package instead of a CDN; ReDoc has no offline copy
+        docs_url=None, redoc_url=None,
     )
     app.state.settings = settings
     app.state.store = store

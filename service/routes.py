@@ -13,6 +13,7 @@ from solver import jsonio
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors, study_cap_errors
+from .presets import presets
 from .rundir import RunDir, StudyDir, delete_run
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, ProvenanceOut, Readiness, Run, RunPage,
                       RunRequest,
@@ -128,9 +129,13 @@ def list_runs(store: StoreDep,
 
 
 @router.get("/runs/{run_id}", response_model=Run, responses={404: _NOT_FOUND})
-def get_run(run_id: str, store: StoreDep) -> Run:
-    """A run's status, progress, timestamps and error."""
-    return run_out(_run_or_404(store, run_id))
+def get_run(run_id: str, request: Request, store: StoreDep) -> Run:
+    """A run's status, progress (with its stage and time left while running), timestamps and error."""
+    row = _run_or_404(store, run_id)
+    stage = None
+    if row["status"] == RunStatus.running:
+        stage = RunDir(request.app.state.settings.runs_dir, run_id).read_stage()
+    return run_out(row, stage=stage)
 
 
 @router.post("/runs/{run_id}/cancel", response_model=Run, dependencies=[Depends(require_writer)],
@@ -286,6 +291,12 @@ def get_defaults() -> dict:
 def get_schema() -> SchemaOut:
     """Unit, description and range of every experiment field, and the units of curves, parameters, snapshots."""
     return experiment_schema()
+
+
+@router.get("/presets", tags=["experiment"])
+def get_presets(settings: SettingsDep) -> dict:
+    """Experiments to start from (quick, standard, paper) with their estimated work and wall time here."""
+    return presets(settings)
 
 
 @router.get("/limits", tags=["experiment"])

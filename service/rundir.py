@@ -11,6 +11,9 @@
   against it when served, so a damaged or truncated file is reported
   (``DamagedResult``) instead of being answered as if it were valid;
 * ``error.json``: the type and message of a failed or cancelled attempt;
+* ``stage.json``: what the running attempt is doing, in words, and when it
+  said so (written by the worker at most once a second, without fsync: it
+  is a hint for the page, not a result);
 * ``realizations/``: the finished realizations of the attempts so far
   (``solver.resume.RealizationStore``), kept across a crash or a restart so
   that the next attempt computes only the rest; removed once the result is
@@ -30,7 +33,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -77,6 +82,7 @@ class RunDir:
     ERROR = "error.json"
     SNAPSHOTS = "snapshots.ndjson"
     REALIZATIONS = "realizations"
+    STAGE = "stage.json"
 
     def __init__(self, runs_dir, run_id: str):
         self.run_id = run_id
@@ -107,7 +113,7 @@ class RunDir:
         (results, manifest, error, temporaries), keeping its finished
         realizations (``realizations_path``)."""
         self.path.mkdir(parents=True, exist_ok=True)
-        outcome = {self.ERROR, self.MANIFEST} | {self.part_file(part) for part in PARTS}
+        outcome = {self.ERROR, self.MANIFEST, self.STAGE} | {self.part_file(part) for part in PARTS}
         for path in self.path.iterdir():
             if path.name in outcome or path.name.endswith(".tmp"):
                 path.unlink(missing_ok=True)
@@ -134,6 +140,20 @@ class RunDir:
         manifest = {"run_id": self.run_id, "parts": files}
         jsonio.write_json_atomic(self.path / self.MANIFEST, manifest)
         return manifest
+
+    def write_stage(self, text: str) -> None:
+        """Record what the running attempt is doing (a rename, no fsync)."""
+        tmp = self.path / f".{self.STAGE}.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps({"stage": text, "at": time.time()}))
+        os.replace(tmp, self.path / self.STAGE)
+
+    def read_stage(self) -> Optional[dict]:
+        """``{"stage", "at"}`` of the running attempt, or None."""
+        try:
+            found = json.loads((self.path / self.STAGE).read_bytes())
+        except (OSError, ValueError):
+            return None
+        return found if isinstance(found, dict) else None
 
     def write_error(self, error_type: str, message: str, traceback: str = "") -> None:
         """Record why the attempt failed or was cancelled."""

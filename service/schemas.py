@@ -7,12 +7,14 @@ run's name, status (``service.states.RunStatus``) and links.  A study is
 """
 from __future__ import annotations
 
+import time
 from datetime import datetime, timezone
 from typing import Any, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from solver.config import ExperimentConfig, StrainName, TestName
+from solver.present import duration
 from solver.study import StudyConfig
 
 from .states import RunOutcome, RunStatus, run_outcome
@@ -119,6 +121,11 @@ class Run(RunSummary):
     """A run's record: status, progress, timestamps (UTC), its config and links to its results."""
 
     config: dict[str, Any] = Field(..., description="the ExperimentConfig, as submitted and validated")
+    stage: Optional[str] = Field(None, description="while running: what it is doing, in words (realizations done "
+                                                   "and what each running one does, or the identification)")
+    seconds_left: Optional[float] = Field(
+        None, description="while running: estimated seconds left, from the time since it started and its progress")
+    progress_text: Optional[str] = Field(None, description="progress, stage and time left as the page shows them")
 
 
 class RunPage(BaseModel):
@@ -428,9 +435,21 @@ def study_out(row: dict, runs: list[dict], result: Optional[dict], base: str = "
                  fits=(result or {}).get("fits"), provenance=(result or {}).get("provenance"))
 
 
-def run_out(row: dict, base: str = "/api/runs") -> Run:
-    """The API view of a store row."""
-    return Run(**_fields(row, base), config=row["config"])
+def run_out(row: dict, base: str = "/api/runs", stage: Optional[dict] = None) -> Run:
+    """The API view of a store row; ``stage`` (``RunDir.read_stage``) adds,
+    while it runs, what it is doing and the time left."""
+    extra = {}
+    if row["status"] == RunStatus.running:
+        progress = float(row["progress"] or 0.0)
+        elapsed = time.time() - row["started_at"] if row.get("started_at") else None
+        left = elapsed * (1.0 - progress) / progress if elapsed is not None and progress >= 0.02 else None
+        text = (stage or {}).get("stage") if stage and stage.get("at", 0) >= (row.get("started_at") or 0) else None
+        extra = {"stage": text, "seconds_left": left,
+                 "progress_text": f"{round(100 * progress)} %" + (f" · {text}" if text else "")
+                 + (f" · about {duration(left)} left" if left is not None else " · estimating the time left")}
+    elif row["status"] == RunStatus.queued:
+        extra = {"progress_text": "queued: waiting for a free slot"}
+    return Run(**_fields(row, base), config=row["config"], **extra)
 
 
 def run_summary(row: dict, base: str = "/api/runs") -> RunSummary:

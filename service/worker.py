@@ -73,7 +73,8 @@ def run_child(run_id: str, config_json: str, runs_dir: str, progress_value, canc
         run_dir.path.mkdir(parents=True, exist_ok=True)
         config = ExperimentConfig.model_validate_json(config_json)
         result = run_experiment(config, workers=workers, dask_address=dask_address,
-                                progress=progress, cancel=cancel, realization_store=run_dir.realizations_path)
+                                progress=progress, cancel=cancel, realization_store=run_dir.realizations_path,
+                                stage=_stage_writer(run_dir))
         _write(run_dir, result.to_json())
         run_dir.drop_realizations()
 
@@ -106,6 +107,25 @@ def run_study_child(study_id: str, config_json: str, data_dir: str, run_ids: lis
                                               f"{exc.strerror or exc}") from exc
 
     _as_child(study_dir, body, progress_value, cancel_event, ppid, error_conn)
+
+
+def _stage_writer(run_dir: RunDir, period: float = 1.0):
+    """``stage(text)`` recording the run's stage in its directory at most
+    every ``period`` seconds (and always when the text changes kind: the
+    identification after the ensemble)."""
+    last = [-float("inf"), ""]
+
+    def stage(text: str) -> None:
+        now = time.monotonic()
+        if now - last[0] < period and text.split(":")[0] == last[1].split(":")[0]:
+            return
+        last[0], last[1] = now, text
+        try:
+            run_dir.write_stage(text)
+        except OSError:
+            pass  # a hint for the page only
+
+    return stage
 
 
 def _write(run_dir: RunDir, doc: dict) -> None:

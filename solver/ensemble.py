@@ -221,7 +221,8 @@ def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> Rea
 def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
                  progress: Optional[Callable[[float], None]] = None,
                  cancel: Optional[Callable[[], bool]] = None,
-                 poll_interval: float = 0.1, store=None) -> list[RealizationResult]:
+                 poll_interval: float = 0.1, store=None,
+                 stage: Optional[Callable[[str], None]] = None) -> list[RealizationResult]:
     """Run realizations on ``executor`` and return their results in task order.
 
     Parameters
@@ -241,6 +242,10 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         submitted (``resumed`` is True on their results), and each one that
         finishes here is saved in it as soon as it is collected, so that an
         interrupted ensemble resumes with only the rest (``solver.resume``).
+    stage : callable(text) or None
+        with each progress report, what is running in words
+        (``describe_stage``: realizations done, and what each running one
+        is doing: preparing, a test or a validation path).
 
     Returns
     -------
@@ -260,12 +265,15 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
     pending = set(range(len(tasks)))
 
     def report(force: bool = False) -> None:
-        if progress is None:
+        if progress is None and stage is None:
             return
         now = time.monotonic()
         if force or now - last_report[0] >= 0.25:
             last_report[0] = now
-            progress(min(1.0, sum(partial) / total))
+            if progress is not None:
+                progress(min(1.0, sum(partial) / total))
+            if stage is not None:
+                stage(describe_stage(tasks, partial, costs, pending))
 
     def listen(index: int, fraction: float) -> None:
         k = by_index.get(index)
@@ -312,6 +320,33 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         raise
     report(force=True)
     return results
+
+
+_STAGE_WORDS = {"isotropic": "isotropic compression", "pure_shear": "pure shear"}
+
+
+def describe_stage(tasks: Sequence[RealizationTask], partial: Sequence[float], costs: Sequence[float],
+                   pending) -> str:
+    """What an ensemble is doing, in words: "3 of 10 realizations done;
+    running: realization 3 (pure shear), realization 4 (preparing)".  A
+    running realization's step is read from its progress (the fraction of
+    its cost: the preparation, then each test in order)."""
+    running = []
+    for k in sorted(pending):
+        done = partial[k]
+        if done <= 0.0:
+            continue
+        edge, step = _PREPARE_COST, "preparing"
+        if done >= edge:
+            for name, test in tasks[k].tests:
+                step = _STAGE_WORDS.get(name, f"validation path {name}")
+                edge += _test_duration(test)
+                if done < edge:
+                    break
+        running.append(f"realization {tasks[k].index} ({step})")
+    finished = len(tasks) - len(pending)
+    text = f"{finished} of {len(tasks)} realizations done"
+    return text + (f"; running: {', '.join(running[:4])}" + (" ..." if len(running) > 4 else "") if running else "")
 
 
 def _collect(task: RealizationTask, future) -> RealizationResult:

@@ -92,7 +92,7 @@ class ExperimentResult:
 def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask_address: Optional[str] = None,
                    progress: Optional[Callable[[float], None]] = None,
                    cancel: Optional[Callable[[], bool]] = None,
-                   realization_store=None) -> ExperimentResult:
+                   realization_store=None, stage: Optional[Callable[[str], None]] = None) -> ExperimentResult:
     """Run an ensemble experiment (and, for ``kind="identification"``, the
     identification and the model prediction of METHOD.md section 7).
 
@@ -115,6 +115,9 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
         so an interrupted experiment run again with the same store computes
         only the rest, with the same results; ``provenance["resumed_realizations"]``
         counts the reused ones.
+    stage : callable(text) or None
+        what is running, in words: the ensemble's ``describe_stage``, then
+        the identification.
 
     Returns
     -------
@@ -146,8 +149,10 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
     with make_executor(workers, dask_address) as executor:
         described = executor.describe()
         results = run_ensemble(tasks, executor, progress=ensemble_progress, cancel=cancel,
-                               store=realization_store)
+                               store=realization_store, stage=stage)
 
+    if stage is not None and identification:
+        stage(f"identification: fit and {config.fit.n_bootstrap} bootstrap resamples, then the model on every path")
     result = assemble_experiment(config, tasks, results, described, wall, cancel=cancel)
     if progress is not None:
         progress(1.0)

@@ -28,7 +28,7 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["number", "percent", "parameter_table", "fit_notes", "error_table", "path_note", "diagnosis",
+__all__ = ["number", "percent", "duration", "parameter_table", "fit_notes", "error_table", "path_note", "diagnosis",
            "identification", "presentation"]
 
 _SIGNIFICANT = 4
@@ -60,6 +60,18 @@ def number(x, digits: int = _SIGNIFICANT) -> str:
 def percent(x, digits: int = 3) -> str:
     """A fraction as a percentage: 0.00785 -> "0.785 %"."""
     return "–" if not _finite(x) else f"{number(100.0 * float(x), digits)} %"
+
+
+def duration(seconds) -> str:
+    """A wall time in words: "25 s", "3 min 10 s", "1 h 05 min"."""
+    if not _finite(seconds) or seconds < 0:
+        return "–"
+    s = int(round(float(seconds)))
+    if s < 90:
+        return f"{s} s"
+    if s < 90 * 60:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {(s % 3600) // 60:02d} min"
 
 
 def _with_unit(x, unit: str) -> str:

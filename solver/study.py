@@ -330,6 +330,7 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
                     entry["power_law"] = power_law_fit(x, np.asarray(y) - z_iso)
                     if entry["power_law"]:
                         entry["power_law"]["of"] = f"coordination_nonrattler - {z_iso:g} (excess over isostatic)"
+                        entry["power_law"]["offset"] = z_iso
                 else:
                     entry["power_law"] = power_law_fit(x, y, e)
                 if entry["power_law"] is None:

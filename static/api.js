@@ -32,6 +32,9 @@ export const api = {
   /** Units, descriptions and ranges of the fields; units of curves, parameters, snapshots. */
   schema: () => request("/api/schema"),
   limits: () => request("/api/limits"),
+  /** Presets (quick, standard, paper) with their estimated cost on this server. */
+  presets: () => request("/api/presets"),
+  provenance: (id) => request(`${run(id)}/provenance`),
   runs: (limit) => request(`/api/runs?limit=${limit}`),
   run: (id) => request(run(id)),
   curves: (id) => request(`${run(id)}/curves`),

@@ -8,7 +8,7 @@
 // No build step.
 
 import { api } from "./api.js";
-import { initForm } from "./form.js";
+import { initForm, showPresets } from "./form.js";
 import { initOverlay } from "./overlay.js";
 import { initPacking } from "./packing.js";
 import { cancelRun, openRun, refreshRuns } from "./runs.js";
@@ -30,6 +30,10 @@ async function start() {
   initStudies({ schema, openRun: (id) => openRun(id, null, true) });
   document.getElementById("cancel").addEventListener("click", cancelRun);
   document.getElementById("refresh-runs").addEventListener("click", refreshRuns);
+  // the presets' cost needs a short benchmark on the server's first request: not awaited
+  api.presets().then(showPresets).catch((err) => {
+    document.getElementById("preset-cost").textContent = `presets unavailable: ${err.message}`;
+  });
   await Promise.all([refreshRuns(), refreshStudies()]);
   const query = new URLSearchParams(location.search);
   if (query.get("run")) openRun(query.get("run"), null, true);  // a shared link shows the run with its own config

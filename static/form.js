@@ -9,7 +9,7 @@
 // config.validation.<i>.<field> shows beside them.
 
 import { api, ApiError } from "./api.js";
-import { bracket, field } from "./units.js";
+import { bracket, field, fmt } from "./units.js";
 
 const form = document.getElementById("run-form");
 const TOKEN_KEY = "biaxdem-token";
@@ -230,6 +230,29 @@ async function submitRun(event, onSubmitted) {
   } finally {
     button.disabled = false;
   }
+}
+
+/** The preset buttons (GET /api/presets): each fills the form with its
+ * experiment; its estimated cost on this server is shown before running. */
+export function showPresets(answer) {
+  const box = document.getElementById("preset-buttons");
+  const cost = document.getElementById("preset-cost");
+  box.replaceChildren();
+  for (const [name, preset] of Object.entries(answer.presets)) {
+    const button = Object.assign(document.createElement("button"), { type: "button", textContent: name,
+      title: preset.description, disabled: !preset.fits });
+    button.dataset.preset = name;
+    button.addEventListener("click", () => {
+      fillForm(preset.config, "");
+      for (const b of box.querySelectorAll("button")) b.classList.toggle("chosen", b === button);
+      cost.textContent = `${preset.description}: ${preset.estimate.text} at this server's measured `
+        + `${fmt(answer.rate.particle_steps_per_second, 2)} particle-steps/s per core (${answer.rate.cpu}).`;
+    });
+    box.append(button);
+  }
+  const lines = Object.entries(answer.presets).map(([name, p]) => `${name}: ${p.fits ? p.estimate.text
+    : `above this service's caps (${p.cap_errors.join("; ")})`}`);
+  cost.textContent = `Expected cost here: ${lines.join(" · ")}.`;
 }
 
 /** Fill the form from the defaults, label its fields (paths: the built-in

@@ -148,6 +148,13 @@ function fabricOf(snap) {
   };
 }
 
+function rattlerRule(snap) {
+  // the rule follows the contact law (solver/measure.py rattler_min_contacts)
+  if (snap.rattler_min_contacts == null) return "";
+  return snap.rattler_min_contacts === 2 ? ": a frictional disk needs 2 contacts to carry load"
+    : ": a frictionless disk needs d + 1 = 3";
+}
+
 function strainText(info) {
   const name = info.strain_name === "gamma" ? "γ" : "ε_v";
   return `${name} = ${info.strain == null ? "–" : info.strain.toFixed(5)}`;
@@ -217,12 +224,13 @@ function drawRose(snap, info) {
       hoverinfo: "skip" },
   ];
   const layout = {
-    title: { text: `Contact normals n and −n per ${width}° bin: (F_xx − F_yy)/(F_xx + F_yy) = `
+    // two lines: one would be clipped in the half-width figure of a 900 px window
+    title: { text: `Contact normals n and −n per ${width}° bin<br>(F_xx − F_yy)/(F_xx + F_yy) = `
       + `${fabric.ratio.toFixed(4)}`, font: { size: 14 } },
     polar: { angularaxis: { direction: "counterclockwise", rotation: 0, dtick: 45 },
       radialaxis: { angle: 90, tickangle: 90 } },
     legend: { orientation: "h", y: -0.1, font: { size: 11 } },
-    margin: { t: 50, r: 30, b: 60, l: 30 },
+    margin: { t: 75, r: 30, b: 60, l: 30 },
     showlegend: true,
   };
   Object.assign(el.dataset, { normals: String(fabric.angles.length), anisotropy: String(fabric.ratio),
@@ -264,7 +272,8 @@ async function showSnapshot() {
   $("#snap-realization").textContent = String(info.realization);
   const n = snap.radius.length;
   $("#packing-note").textContent = [
-    `${n} disks (${drawn.nRattlers} rattlers, in orange: fewer than 3 contacts, removed iteratively), `
+    `${n} disks (${drawn.nRattlers} rattlers, in orange: fewer than ${snap.rattler_min_contacts ?? 3} contacts, `
+      + `removed iteratively${rattlerRule(snap)}), `
       + `${snap.force.length} contacts, ${drawn.contacts.crossing} of them across the periodic boundary `
       + "(drawn at both sides of the box); line width by the total contact force f/⟨f⟩, "
       + `⟨f⟩ = ${fmt(drawn.contacts.mean)} ${snapshotUnit("force")}`

@@ -6,7 +6,7 @@
 // table of identified parameters, and the marker of the shown snapshot's
 // strain on the stress figures.  Units come from /api/schema (units.js).
 
-import { bracket, curveUnit, fmt, parameterUnit } from "./units.js";
+import { bracket, curveUnit, fmt } from "./units.js";
 
 const STRAIN_LABEL = { eps_v: "volumetric strain eps_v", gamma: "shear strain gamma", eps_yy: "axial strain eps_yy",
   eps_xx: "axial strain eps_xx", path_strain: "path strain ∫|dε|" };
@@ -144,11 +144,15 @@ function drawShearZoom(ens, fit) {
 }
 
 function drawFit(fitOut) {
+  // the table and notes as solver/present.py formats them (the report shows the same strings)
   const panel = $("#fit-panel");
+  const head = $("#fit-table thead tr");
   const body = $("#fit-table tbody");
+  head.replaceChildren();
   body.replaceChildren();
   const note = $("#fit-note");
   note.classList.remove("bad");
+  const shown = fitOut && fitOut.presentation;
   if (!fitOut || (!fitOut.fit && !fitOut.fit_error)) {
     panel.hidden = true;
     return;
@@ -156,32 +160,22 @@ function drawFit(fitOut) {
   panel.hidden = false;
   if (!fitOut.fit) {
     note.classList.add("bad");
-    note.textContent = `identification failed: ${fitOut.fit_error.error_type}: ${fitOut.fit_error.message}`;
+    const failed = shown && shown.identification;
+    note.textContent = failed ? `${failed.error}\n${failed.advice}`
+      : `identification failed: ${fitOut.fit_error.error_type}: ${fitOut.fit_error.message}`;
     return;
   }
-  for (const [name, p] of Object.entries(fitOut.fit.parameters)) {
+  if (!shown || !shown.parameters) {
+    note.textContent = "This run was stored before the page and the report shared one formatting: see its report.";
+    return;
+  }
+  for (const text of shown.parameters.columns) head.append(Object.assign(document.createElement("th"), { textContent: text }));
+  for (const row of shown.parameters.rows) {
     const tr = document.createElement("tr");
-    const quality = p.quality == null ? "–" : `${p.quality_measure} ${fmt(p.quality)}`;
-    for (const text of [name, fmt(p.value), fmt(p.stderr), parameterUnit(name) || "", quality]) {
-      const td = document.createElement("td");
-      td.textContent = text;
-      tr.append(td);
-    }
+    for (const text of row) tr.append(Object.assign(document.createElement("td"), { textContent: text }));
     body.append(tr);
   }
-  const d = fitOut.fit.diagnostics || {};
-  const parts = [`uncertainty: ${d.uncertainty} (${d.n_realizations_isotropic} isotropic, ${d.n_realizations_shear} shear realizations)`];
-  const unit = parameterUnit("G") || "";
-  if (d.G_windows && d.G_windows.length) {
-    const windows = d.G_windows.map(([w, twoG]) => `${fmt(twoG)} ${unit} (γ ≤ ${fmt(w)})`).join(", ");
-    parts.push(`2G, the initial slope of sigma_dev against γ, over the window used and 2x, 4x it: ${windows}`);
-  }
-  if (d.A0_slope != null) {
-    const a0Unit = parameterUnit("A0") || "";
-    parts.push(`A0 two ways: the prepared state's tensor value ${fmt(fitOut.fit.parameters.A0.value)} ${a0Unit} (used), `
-      + `and the initial slope of sigma_v against γ in pure shear ${fmt(d.A0_slope)} ± ${fmt(d.A0_slope_stderr)} ${a0Unit}`);
-  }
-  note.textContent = parts.join("\n");
+  note.textContent = shown.fit_notes.join("\n");
 }
 
 /** Draw a finished run's figures and fit table (resolves once plotly has drawn them). */

@@ -41,8 +41,9 @@ export async function refreshRuns() {
     if (run.id === state.runId) li.classList.add("current");
     const title = document.createElement("div");
     const badge = document.createElement("span");
-    badge.className = `state ${run.status}`;
-    badge.textContent = run.status === "running" ? `running ${Math.round(100 * run.progress)}%` : run.status;
+    badge.className = `state ${outcomeOf(run)}`;
+    badge.textContent = run.status === "running" ? `running ${Math.round(100 * run.progress)}%` : outcomeText(run);
+    if (run.identification_error) badge.title = `${run.identification_error.type}: ${run.identification_error.message}`;
     const box = document.createElement("input");
     Object.assign(box, { type: "checkbox", className: "overlay-pick", title: "select for the overlay",
       checked: isPicked(run.id) });
@@ -59,27 +60,61 @@ export async function refreshRuns() {
   }
 }
 
+// what a run found (its outcome, service/states.py): a succeeded run whose
+// identification failed is never shown as a plain success
+const outcomeOf = (run) => run.outcome || run.status;
+const outcomeText = (run) => outcomeOf(run).replace("_", " ");
+
+/** Progress beside the Run button, where the user looks after clicking it. */
+function showNearProgress(run) {
+  const near = $("#submit-progress");
+  const active = run.status === "queued" || run.status === "running";
+  near.hidden = !active && near.dataset.run !== run.id;
+  near.dataset.run = run.id;
+  $("#submit-progress-bar").value = run.status === "succeeded" ? 1 : run.progress;
+  $("#submit-progress-text").textContent = active
+    ? `${run.name || `run ${run.id.slice(0, 8)}`}: ${run.progress_text || `${Math.round(100 * run.progress)} %`}`
+    : `${run.name || `run ${run.id.slice(0, 8)}`}: ${outcomeText(run)}`;
+  $("#submit-progress").classList.toggle("bad", run.status === "failed" || outcomeOf(run) === "identification_failed");
+}
+
 function showStatus(run) {
   $("#run-status").hidden = false;
   $("#placeholder").hidden = true;
   $("#run-title").textContent = run.name || `run ${run.id.slice(0, 8)}`;
   const badge = $("#run-state");
-  badge.className = `state ${run.status}`;
-  badge.textContent = run.status + (run.attempts > 1 ? ` (attempt ${run.attempts})` : "");
+  badge.className = `state ${outcomeOf(run)}`;
+  badge.textContent = outcomeText(run) + (run.attempts > 1 ? ` (attempt ${run.attempts})` : "");
   $("#run-progress").value = run.status === "succeeded" ? 1 : run.progress;
   $("#cancel").hidden = !(run.status === "queued" || run.status === "running") || run.cancel_requested;
+  showNearProgress(run);
   const msg = $("#run-message");
-  msg.classList.toggle("bad", run.status === "failed");
+  msg.classList.toggle("bad", run.status === "failed" || outcomeOf(run) === "identification_failed");
   if (run.error) {
     msg.textContent = `${run.error.type}: ${run.error.message}`;
+  } else if (run.identification_error) {
+    msg.textContent = `The simulations finished, the identification failed: ${run.identification_error.type}: `
+      + `${run.identification_error.message}`;
   } else if (run.status === "running" || run.status === "queued") {
-    msg.textContent = `${describe(run)}${run.cancel_requested ? " · cancelling" : ""}`;
+    msg.textContent = `${run.progress_text ? `${run.progress_text}\n` : ""}${describe(run)}`
+      + `${run.cancel_requested ? " · cancelling" : ""}`;
   } else {
     msg.textContent = describe(run);
   }
 }
 
+/** The banner of a failed identification, in the words of solver/present.py. */
+function showOutcome(fitOut) {
+  const failed = fitOut && fitOut.presentation && fitOut.presentation.identification;
+  $("#outcome-banner").hidden = !failed;
+  if (!failed) return;
+  $("#outcome-headline").textContent = failed.headline;
+  $("#outcome-error").textContent = failed.error;
+  $("#outcome-advice").textContent = failed.advice;
+}
+
 function hideResults() {
+  $("#outcome-banner").hidden = true;
   clearPlots();
   clearValidation();
   clearPacking();
@@ -91,6 +126,8 @@ export function openRun(id, run, intoForm) {
   if (state.pollTimer) clearTimeout(state.pollTimer);
   document.dispatchEvent(new CustomEvent("biaxdem:open", { detail: "run" }));
   state.runId = id;
+  // the address bar names the open run, so that it can be shared or reloaded
+  if (new URLSearchParams(location.search).get("run") !== id) history.replaceState(null, "", `?run=${encodeURIComponent(id)}`);
   hideResults();
   for (const li of document.querySelectorAll("#runs li")) li.classList.toggle("current", li.dataset.id === id);
   if (intoForm && run && run.config) fillForm(run.config, run.name);
@@ -132,6 +169,7 @@ async function poll(fillFromRecord = false) {
           + `failed and left out of the statistics; first: realization ${first.index} (${first.test}, ${first.stage}): `
           + `${first.error_type}: ${first.message}`;
       }
+      showOutcome(fit);
       await drawResults(curves.curves, model.model, fit);
       await drawValidation(curves.curves, model.model, fit, validation.validation);
       if (id === state.runId) document.body.dataset.drawn = id;

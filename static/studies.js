@@ -15,7 +15,8 @@ const state = { studyId: null, pollTimer: null, openRun: null, fields: [], drawn
 const $ = (sel) => document.querySelector(sel);
 const SERIES_COLORS = ["#1f5fa8", "#d1495b", "#2a9d8f", "#e9a03b", "#6a4c93", "#8a8f96"];
 const STATE_LABEL = { packing_fraction: "packing fraction", coordination: "coordination z",
-  coordination_nonrattler: "non-rattler coordination z", rattler_fraction: "rattler fraction" };
+  coordination_nonrattler: "non-rattler coordination z", rattler_fraction: "rattler fraction",
+  B_initial: "B_initial (tangent, initial window) [N/m]", G_initial: "G_initial (tangent, initial window) [N/m]" };
 
 function fieldOptions(select, allowNone) {
   select.replaceChildren();
@@ -137,6 +138,7 @@ export function openStudy(id, study) {
   closeStudy();
   document.dispatchEvent(new CustomEvent("biaxdem:open", { detail: "study" }));
   state.studyId = id;
+  if (new URLSearchParams(location.search).get("study") !== id) history.replaceState(null, "", `?study=${encodeURIComponent(id)}`);
   for (const li of document.querySelectorAll("#studies li")) li.classList.toggle("current", li.dataset.id === id);
   $("#study-panel").hidden = false;
   if (study) showStudy(study);
@@ -160,7 +162,8 @@ function showStudy(study) {
 function drawPointTable(study) {
   const fields = study.vary.map((a) => a.field);
   const head = $("#study-points thead tr");
-  head.replaceChildren(...[...fields, "run", "B", "G", "z (non-rattler)", "reused", "wall [s]"].map((t) => {
+  head.replaceChildren(...[...fields, "run", "B [N/m]", "B_initial [N/m]", "G [N/m]", "G_initial [N/m]",
+    "z (non-rattler)", "reused", "wall [s]"].map((t) => {
     const th = document.createElement("th");
     th.textContent = t;
     return th;
@@ -177,7 +180,7 @@ function drawPointTable(study) {
       const a = document.createElement("a");
       a.href = `/?run=${encodeURIComponent(point.run_id)}`;
       a.className = "point-run";
-      a.textContent = `${point.run_id.slice(0, 8)} (${point.run_status})`;
+      a.textContent = `${point.run_id.slice(0, 8)} (${(point.run_outcome || point.run_status || "").replace("_", " ")})`;
       a.addEventListener("click", (event) => {
         event.preventDefault();
         if (state.openRun) state.openRun(point.run_id);
@@ -189,9 +192,21 @@ function drawPointTable(study) {
     tr.append(link);
     const p = point.parameters || {};
     const s = point.state || {};
-    for (const text of [p.B ? fmt(p.B.value) : "–", p.G ? fmt(p.G.value) : "–", fmt(s.coordination_nonrattler),
-      point.reused == null ? "–" : point.reused ? "yes" : "no", fmt(point.wall_seconds)]) {
-      tr.append(Object.assign(document.createElement("td"), { textContent: text }));
+    const t = point.tangent || {};
+    const tail = [s.coordination_nonrattler, point.reused == null ? "–" : point.reused ? "yes" : "no", point.wall_seconds];
+    if (point.fit_error) {
+      // a failed point says why, in the error's words, instead of a bare "–"
+      tr.classList.add("failed-point");
+      const why = Object.assign(document.createElement("td"), { className: "bad", colSpan: 4,
+        textContent: `identification failed: ${point.fit_error.error_type}: ${point.fit_error.message}` });
+      tr.append(why);
+    } else {
+      for (const x of [p.B && p.B.value, t.B_initial, p.G && p.G.value, t.G_initial]) {
+        tr.append(Object.assign(document.createElement("td"), { textContent: fmt(x) }));
+      }
+    }
+    for (const x of tail) {
+      tr.append(Object.assign(document.createElement("td"), { textContent: typeof x === "string" ? x : fmt(x) }));
     }
     body.append(tr);
   }
@@ -238,8 +253,10 @@ function drawFits(study) {
     div.id = `fig-study-${name}`;
     div.className = "figure study";
     div.dataset.quantity = name;
+    div.dataset.exponents = String(fit.series.filter((series) => series.power_law).length);
     box.append(div);
     const traces = [];
+    const notes = [];
     fit.series.forEach((series, k) => {
       const color = SERIES_COLORS[k % SERIES_COLORS.length];
       const fixed = Object.entries(series.fixed).map(([f, v]) => `${f} = ${fmt(v)}`).join(", ");
@@ -259,13 +276,16 @@ function drawFits(study) {
         const xs = series.x.filter((x) => x > 0);
         const lo = Math.min(...xs), hi = Math.max(...xs);
         const grid = Array.from({ length: 30 }, (_, i) => lo * (hi / lo) ** (i / 29));
-        const excess = name === "coordination_nonrattler" ? 4 : 0; // fitted as z - 4
-        const err = Number.isFinite(law.exponent_stderr) ? ` ± ${law.exponent_stderr.toPrecision(2)}` : "";
+        const excess = law.offset || 0; // z is fitted as its excess over the isostatic value
+        // fitted through at least 3 points (solver/study.py), so the exponent has a standard error
         traces.push({
           x: grid, y: grid.map((x) => excess + law.prefactor * x ** law.exponent), mode: "lines", meta: "power-law",
-          name: `${fixed ? `${fixed}: ` : ""}${excess ? "z − 4" : "y"} ∝ ${against}^${law.exponent.toPrecision(3)}${err}`,
+          name: `${fixed ? `${fixed}: ` : ""}${excess ? `z − ${excess}` : "y"} ∝ ${against}^${fmt(law.exponent, 3)}`
+            + ` ± ${fmt(law.exponent_stderr, 2)} (${law.n_points} points)`,
           line: { color, dash: "dash", width: 1.5 },
         });
+      } else if (series.power_law_note) {
+        notes.push(`${fixed ? `${fixed}: ` : ""}${series.power_law_note}`);
       }
     });
     const type = fit.log_axes ? "log" : "linear";
@@ -273,7 +293,8 @@ function drawFits(study) {
     const positive = fit.series.every((series) => series.y.every((y) => y == null || y > 0));
     const yType = fit.log_axes && positive && name !== "coordination_nonrattler" ? "log" : "linear";
     const layout = {
-      title: { text: `${quantityLabel(name)} against ${against}`, font: { size: 14 } },
+      title: { text: `${quantityLabel(name)} against ${against}${notes.length ? `<br><sub>${notes.join("; ")}</sub>` : ""}`,
+        font: { size: 14 } },
       margin: { l: 70, r: 20, t: 40, b: 50 },
       xaxis: { title: { text: `${against}${bracket(field(against).unit)}` }, type },
       yaxis: { title: { text: quantityLabel(name) }, type: yType },

@@ -33,8 +33,13 @@ export function bracket(unit) {
   return text ? ` [${text}]` : "";
 }
 
-export function fmt(x) {
-  if (x == null) return "–";
+/** A number as solver/present.py's number() writes it (the page and the
+ * report print every figure alike): `digits` significant digits, fixed
+ * notation for 1e-3 <= |x| < 1e5, else "1.235e5"; "–" when missing. */
+export function fmt(x, digits = 4) {
+  if (x == null || typeof x !== "number" || !Number.isFinite(x)) return "–";
+  if (x === 0) return "0";
   const a = Math.abs(x);
-  return a !== 0 && (a < 1e-3 || a >= 1e5) ? x.toExponential(3) : x.toPrecision(4);
+  if (a >= 1e-3 && a < 1e5) return x.toFixed(Math.max(0, digits - 1 - Math.floor(Math.log10(a))));
+  return x.toExponential(digits - 1).replace("e+", "e");
 }

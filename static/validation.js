@@ -4,30 +4,22 @@
 // stress of the strained axis and eps_v against its strain), the table of the
 // error figures of every curve set (the identification tests, then each path)
 // and the diagnosis of the pure-shear sigma_v prediction: the measured
-// d sigma_v/d gamma beside the tensor A_c and the model's A, and the numbers in
-// words (the wording of diagnosis_text in solver/report_validation.py).
+// d sigma_v/d gamma beside the tensor A_c and the model's A.  Every table and
+// sentence is solver/present.py's (served in /fit's presentation), so the
+// page and the report print the same figures.
 
 import { COLORS, PLOT_CONFIG, stressTraces, strainLabel } from "./plots.js";
-import { bracket, builtinPath, curveUnit, fmt } from "./units.js";
+import { bracket, builtinPath, curveUnit } from "./units.js";
 
 const $ = (sel) => document.querySelector(sel);
-// the curve sets the model was fitted to (the keys of the fit's prediction_error)
-const IDENTIFICATION = ["isotropic", "pure_shear"];
 const LABEL = { sigma_v: "sigma_v", sigma_dev: "sigma_dev", sigma_xx: "sigma_xx", sigma_yy: "sigma_yy", eps_v: "eps_v" };
-
-const finite = (values) => (values || []).filter((v) => v != null && Number.isFinite(v));
-const mean = (values) => {
-  const v = finite(values);
-  return v.length ? v.reduce((a, b) => a + b, 0) / v.length : null;
-};
-const percent = (x) => (x == null ? "–" : `${(100 * x).toPrecision(3)}%`);
-const g3 = (x) => (x == null ? "–" : String(Number(x.toPrecision(3))));
 
 /** The curves shown for a path: sigma_v, sigma_dev and, with a stress-held
  * axis (eps_v in its error figures), the strained axis' stress and eps_v. */
 function panelsOf(path) {
   const panels = ["sigma_v", "sigma_dev"];
-  if (path.error && path.error.eps_v != null) {
+  const held = (path.legs || []).some((leg) => leg.sigma_xx != null || leg.sigma_yy != null);
+  if (held || (path.error && path.error.eps_v != null)) {
     const axis = { eps_yy: "sigma_yy", eps_xx: "sigma_xx" }[path.curves.strain_name];
     if (axis) panels.push(axis);
     panels.push("eps_v");
@@ -35,7 +27,7 @@ function panelsOf(path) {
   return panels;
 }
 
-function drawPath(name, path, box) {
+function drawPath(name, path, box, noteText) {
   const wrap = document.createElement("div");
   wrap.className = "validation-path";
   wrap.dataset.path = name;
@@ -65,15 +57,9 @@ function drawPath(name, path, box) {
   const about = builtinPath(name);
   layout.title = { text: `Validation: ${name}${about ? ` (${about.description})` : ""}, ${ens.n_ok} `
     + `realization${ens.n_ok === 1 ? "" : "s"}` };
-  const err = path.error || {};
-  const band = path.within_band || {};
-  note.textContent = path.model_error
-    ? `The model could not be integrated: ${path.model_error.error_type}: ${path.model_error.message}`
-    : `RMS error sigma_v ${percent(err.sigma_v)}, sigma_dev ${percent(err.sigma_dev)} of the stress scale `
-      + `${fmt(err.stress_scale)} ${curveUnit("sigma_v") || ""}`
-      + (err.eps_v != null ? `, eps_v ${percent(err.eps_v)} of the strain scale ${fmt(err.strain_scale)}` : "")
-      + `; inside the band ${percent(band.sigma_v)} (sigma_v), ${percent(band.sigma_dev)} (sigma_dev)`
-      + (band.eps_v != null ? `, ${percent(band.eps_v)} (eps_v)` : "") + ".";
+  // the sentence of solver/present.py's path_note (the report's too)
+  note.textContent = noteText || "";
+  if (path.model_error) note.classList.add("bad");
   return Plotly.newPlot(el, traces, layout, PLOT_CONFIG);
 }
 
@@ -84,57 +70,31 @@ function cell(tr, text, attrs = {}) {
   tr.append(td);
 }
 
-function drawErrorTable(predictionError, validation) {
-  const entries = IDENTIFICATION.filter((t) => predictionError && predictionError[t])
-    .map((t) => [t, predictionError[t]]);
-  for (const [name, path] of Object.entries(validation || {})) entries.push([name, path]);
+function drawErrorTable(table) {
+  // rows, columns (with units) and note as solver/present.py formats them
+  const head = $("#error-table thead tr");
   const body = $("#error-table tbody");
+  head.replaceChildren();
   body.replaceChildren();
-  $("#error-panel").hidden = entries.length === 0;
-  const unit = curveUnit("sigma_v") || "";
-  for (const [name, entry] of entries) {
+  $("#error-panel").hidden = !table;
+  if (!table) return;
+  for (const text of table.columns) head.append(Object.assign(document.createElement("th"), { textContent: text }));
+  for (const row of table.rows) {
     const tr = document.createElement("tr");
-    tr.dataset.set = name;
-    const validationPath = !IDENTIFICATION.includes(name);
-    cell(tr, validationPath ? `${name} (validation)` : name);
-    // an identification test's entry is the error itself; a path's holds it
-    const err = validationPath ? entry.error : entry;
-    const band = entry.within_band || {};
-    const problem = validationPath ? (entry.model_error || (entry.error_type ? entry : null)) : (entry.message ? entry : null);
-    if (!err || err.sigma_v === undefined) {
+    tr.dataset.set = row.set;
+    if (row.problem) {
       tr.classList.add("bad");
-      cell(tr, problem ? `${problem.error_type}: ${problem.message}` : "no error figures", { colSpan: 7 });
+      cell(tr, row.cells[0]);
+      cell(tr, row.problem, { colSpan: table.columns.length - 1 });
     } else {
-      for (const x of [err.sigma_v, err.sigma_dev, err.eps_v]) cell(tr, percent(x));
-      for (const x of [band.sigma_v, band.sigma_dev, band.eps_v]) cell(tr, percent(x));
-      cell(tr, `${fmt(err.stress_scale)} ${unit}`);
+      for (const text of row.cells) cell(tr, text);
     }
     body.append(tr);
   }
-  $("#error-note").textContent = "RMS of model − simulated mean over each path, relative to the stress scale (the "
-    + "path's mean simulated sigma_v); eps_v relative to the path's largest prescribed strain (biaxial: the model "
-    + "solves eps_xx to hold sigma_xx, as the box does). In band: fraction of the recorded points where the model "
-    + "lies within mean ± one standard deviation of the ensemble. The identification tests are fits, the "
-    + "validation paths predictions.";
+  $("#error-note").textContent = table.note;
 }
 
-/** The diagnosis of the pure-shear sigma_v miss in words (diagnosis_text's wording). */
-export function diagnosisText(shear, model) {
-  const tail = (values) => values.slice(Math.floor(0.7 * values.length));
-  const unit = curveUnit("sigma_v") || "";
-  const change = (values) => (values.length ? values[values.length - 1] - values[0] : null);
-  return `In pure shear (ε_v = 0) the model's first row reads d σ_v = A d γ: with A growing to `
-    + `${g3(mean(tail(model.A)))} ${unit} on the last 30 % of the path, the model raises σ_v by `
-    + `${g3(change(model.sigma_v))} ${unit}. The simulation's σ_v changes by ${g3(change(shear.mean.sigma_v))} ${unit}: `
-    + `its measured d σ_v/d γ averages ${g3(mean(tail(model.dsigma_v_dgamma_sim)))} ${unit} there, while the tensor `
-    + `A_c it measures is ${g3(mean(tail(model.A_c_sim)))} ${unit}. So the miss is not a fitting error: the model's `
-    + "coupling term uses the tensor A, which is the response to a small affine increment of the current packing, "
-    + "while along the finite path the frictionless packing shows almost no pressure change. A likely reason is "
-    + "non-affine relaxation (contacts opening and rearranging) at constant volume, which frictional packings, "
-    + "which want to dilate, resist.";
-}
-
-function drawDiagnosis(shear, model) {
+function drawDiagnosis(shear, model, found) {
   const panel = $("#diagnosis-panel");
   if (!shear || !model || !model.dsigma_v_dgamma_sim) {
     panel.hidden = true;
@@ -156,7 +116,8 @@ function drawDiagnosis(shear, model) {
     xaxis: { title: { text: strainLabel("gamma") } }, yaxis: { title: { text: `d σ_v / d γ, A${bracket(unit)}` } },
     legend: { orientation: "h", y: -0.25 }, margin: { t: 50, r: 20, b: 90, l: 70 },
   };
-  $("#diagnosis-note").textContent = diagnosisText(shear, model);
+  // every sentence computed from the run's numbers by solver/present.py
+  $("#diagnosis-note").textContent = found ? found.sentences.join(" ") : "";
   return Plotly.newPlot($("#fig-diagnosis"), traces, layout, PLOT_CONFIG);
 }
 
@@ -166,11 +127,12 @@ function drawDiagnosis(shear, model) {
  * it existed). */
 export async function drawValidation(curves, model, fitOut, validation) {
   clearValidation();
-  const pending = [drawDiagnosis(curves.pure_shear, model ? model.pure_shear : null)];
-  drawErrorTable(fitOut ? fitOut.prediction_error : null, validation);
+  const shown = (fitOut && fitOut.presentation) || {};
+  const pending = [drawDiagnosis(curves.pure_shear, model ? model.pure_shear : null, shown.diagnosis)];
+  drawErrorTable(shown.errors || null);
   const box = $("#validation-figures");
   for (const [name, path] of Object.entries(validation || {})) {
-    if (path.curves) pending.push(drawPath(name, path, box));
+    if (path.curves) pending.push(drawPath(name, path, box, (shown.validation_notes || {})[name]));
   }
   await Promise.all(pending.filter(Boolean));
 }

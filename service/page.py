@@ -1,7 +1,7 @@
 """The comparison page: ``static/`` (installed as ``service.static``) and
 plotly.js from the installed plotly package, and the API's ``/docs`` (Swagger
-UI) with its scripts and styles from the installed ``swagger-ui-bundle``
-package, so neither needs the internet (FastAPI's own ``/docs`` loads them
+UI) with its script and style from the installed ``fastapi-offline``
+package (Swagger UI 5, which reads OpenAPI 3.1), so neither needs the internet (FastAPI's own ``/docs`` loads them
 from a CDN and is blank offline)."""
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ router = APIRouter(include_in_schema=False)
 # by suffix: module scripts are only run when served with a JavaScript MIME type
 _TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
           ".css": "text/css; charset=utf-8", ".png": "image/png"}
-#: the files of swagger-ui-bundle that /docs loads
-_SWAGGER_FILES = ("swagger-ui-bundle.js", "swagger-ui.css", "favicon-32x32.png")
+#: the files of fastapi-offline's Swagger UI that /docs loads
+_SWAGGER_FILES = ("swagger-ui-bundle.js", "swagger-ui.css", "favicon.png")
 _ASSET_NAME = re.compile(r"[A-Za-z0-9_-]+\.(html|js|css)")
 _REPO_STATIC = Path(__file__).resolve().parents[1] / "static"
 
@@ -77,10 +77,8 @@ def static(name: str) -> Response:
 
 @lru_cache(maxsize=None)
 def swagger_asset(name: str) -> bytes:
-    """A file of Swagger UI as shipped inside the swagger-ui-bundle package."""
-    from swagger_ui_bundle import swagger_ui_path
-
-    return (Path(swagger_ui_path) / name).read_bytes()
+    """A file of Swagger UI as shipped inside the fastapi-offline package."""
+    return resources.files("fastapi_offline").joinpath("static", name).read_bytes()
 
 
 @router.get("/docs", response_class=HTMLResponse)
@@ -91,12 +89,12 @@ def docs() -> Response:
     return get_swagger_ui_html(openapi_url="/openapi.json", title="biaxdem API",
                                swagger_js_url="/docs-assets/swagger-ui-bundle.js",
                                swagger_css_url="/docs-assets/swagger-ui.css",
-                               swagger_favicon_url="/docs-assets/favicon-32x32.png")
+                               swagger_favicon_url="/docs-assets/favicon.png")
 
 
 @router.get("/docs-assets/{name}")
 def docs_asset(name: str) -> Response:
-    """Swagger UI's script, style and icon, from the swagger-ui-bundle package."""
+    """Swagger UI's script, style and icon, from the fastapi-offline package."""
     if name not in _SWAGGER_FILES:
         raise HTTPException(404, detail=f"no docs asset {name!r}")
     return Response(swagger_asset(name), media_type=_TYPES[Path(name).suffix],

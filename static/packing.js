@@ -183,15 +183,15 @@ function drawPackingFigure(snap, info) {
       hoverinfo: "skip", meta: "sliding", line: { color: SLIDING_COLOR, width: 1.6, dash: "dot" } });
   }
   const layout = {
-    title: { text: `${TEST_LABEL[info.test]} at ${strainText(info)} (record ${info.record}, t = ${fmt(info.time)} ${snapshotUnit("time")})`,
-      font: { size: 14 } },
+    title: { text: `${TEST_LABEL[info.test]} at ${strainText(info)}<br>record ${info.record}, t = ${fmt(info.time)} `
+      + `${snapshotUnit("time")}`, font: { size: 14 } },
     xaxis: { range: [0, snap.Lx], title: { text: `x${bracket(snapshotUnit("pos"))}` }, showgrid: false, zeroline: false, constrain: "domain" },
     yaxis: { range: [0, snap.Ly], title: { text: `y${bracket(snapshotUnit("pos"))}` }, showgrid: false, zeroline: false,
       scaleanchor: "x", scaleratio: 1, constrain: "domain" },
     shapes: [{ type: "rect", xref: "x", yref: "y", x0: 0, y0: 0, x1: snap.Lx, y1: snap.Ly,
       line: { color: "#1d232a", width: 1 } }],
     legend: { font: { size: 11 } },
-    margin: { t: 40, r: 10, b: 50, l: 60 },
+    margin: { t: 65, r: 10, b: 50, l: 60 },
     plot_bgcolor: "white",
   };
   const nRattlers = snap.rattler.filter(Boolean).length;
@@ -347,6 +347,12 @@ export function clearPacking() {
 
 /** Wire the strain slider and the test selector. */
 export function initPacking() {
+  // plotly lays a figure out at the width its cell had when it was drawn (at 900 px the two figures were
+  // drawn 775 px wide in 430 px cells, clipping titles and the rose): follow the cell's size
+  const fit = new ResizeObserver((entries) => {
+    for (const entry of entries) if (entry.target.data) Plotly.Plots.resize(entry.target);
+  });
+  for (const id of ["fig-packing", "fig-rose"]) fit.observe(document.getElementById(id));
   $("#snap-slider").addEventListener("input", onSlider);
   $("#snap-test").addEventListener("change", () => selectTest().catch(noteError));
 }

@@ -1,7 +1,8 @@
 """The study view and the overlay in headless Chromium (the fixtures of
-test_browser.py): a tiny two-point pressure study submitted from the page,
+test_browser.py): a tiny three-point pressure study submitted from the page,
 one figure per quantity with error bars, log axes and the power law the API
-fitted, each point linking to its run, then the two point runs overlaid
+fitted (with its standard error), each point linking to its run, then two
+point runs overlaid
 (sigma_dev against gamma) from the runs list; no console error."""
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import json
 
 import httpx
 
+from solver.present import number
 from test_browser import CHROMIUM, browser_page  # noqa: F401 - the fixture
 from test_studies import BASE
 
@@ -33,7 +35,7 @@ def test_page_runs_a_tiny_study_and_overlays_its_runs(server_factory, browser_pa
     page.fill("#study-values-0", "50, x")
     page.click("#submit-study")
     assert "not a list of numbers" in page.text_content("[data-error-for='vary.0']")
-    page.fill("#study-values-0", "50, 100")
+    page.fill("#study-values-0", "50, 100, 200")  # a power law needs three points
     page.fill("#study-name", "pressure")
     page.click("#submit-study")
     page.wait_for_selector("body[data-study]", timeout=90_000)
@@ -55,7 +57,8 @@ def test_page_runs_a_tiny_study_and_overlays_its_runs(server_factory, browser_pa
     assert drawn["metas"] == ["points", "power-law"] and drawn["x"] == series["x"] and drawn["y"] == series["y"]
     assert drawn["err"] == series["yerr"] and drawn["xtype"] == drawn["ytype"] == "log"
     assert drawn["runs"] == [p["run_id"] for p in study["points"]]
-    assert f"p0^{series['power_law']['exponent']:.3g}" in drawn["law"]
+    law = series["power_law"]
+    assert f"p0^{number(law['exponent'], 3)} ± {number(law['exponent_stderr'], 2)} (3 points)" in drawn["law"]
     # the point table links each point to its run, which opens like any run
     links = page.eval_on_selector_all("#study-points a.point-run", "els => els.map(el => el.getAttribute('href'))")
     assert links == [f"/?run={p['run_id']}" for p in study["points"]]
@@ -70,7 +73,7 @@ def test_page_runs_a_tiny_study_and_overlays_its_runs(server_factory, browser_pa
     assert float(page.input_value("[name='config.p0']")) == 50.0
 
     # the overlay: both point runs, selected in the runs list, on one plot
-    page.wait_for_function("document.querySelectorAll('#runs li').length === 2", timeout=20_000)
+    page.wait_for_function("document.querySelectorAll('#runs li').length === 3", timeout=20_000)
     for k in range(2):
         page.check(f"#runs li >> nth={k} >> input.overlay-pick")
     assert page.input_value("#overlay-x") == "gamma" and page.input_value("#overlay-y") == "sigma_dev"
@@ -79,7 +82,8 @@ def test_page_runs_a_tiny_study_and_overlays_its_runs(server_factory, browser_pa
     assert page.is_hidden("#run-status") and page.is_visible("#overlay-panel")
     means = page.evaluate("""() => document.getElementById('fig-overlay').data
         .filter(t => t.meta === 'mean').map(t => ({run: t.customdata[0], x: t.x, y: t.y}))""")
-    assert {m["run"] for m in means} == {p["run_id"] for p in study["points"]}
+    runs_listed = page.eval_on_selector_all("#runs li", "els => els.slice(0, 2).map(el => el.dataset.id)")
+    assert {m["run"] for m in means} == set(runs_listed)
     for mean in means:
         curves = httpx.get(f"{server.url}/api/runs/{mean['run']}/curves", timeout=10).json()["curves"]["pure_shear"]
         assert mean["x"] == curves["mean"]["gamma"] and mean["y"] == curves["mean"]["sigma_dev"]

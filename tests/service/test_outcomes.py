@@ -11,7 +11,7 @@ from solver.config import DEFAULT_SNAPSHOTS
 from svc_helpers import TINY, tiny, wait_for
 
 #: a tiny identification whose eq. 21 fit cannot pass its saturation check
-UNIDENTIFIABLE = tiny(fit={**TINY["fit"], "anisotropy_min_saturation": 50.0},
+UNIDENTIFIABLE = tiny(fit={**TINY["fit"], "anisotropy_min_saturation": 1e6},
                       validation=[{"name": "shear_reversal", "n_records": 20}], validation_realizations=1,
                       validation_time_scale=0.1)
 

@@ -193,6 +193,8 @@ MATERIAL_OPTIONS = ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max") + FRICTI
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .outputs import QUICK, QUICK_WALL_SECONDS
+
     p = argparse.ArgumentParser(prog="biaxdem", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"biaxdem {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -231,13 +233,18 @@ def _parser() -> argparse.ArgumentParser:
     pb.set_defaults(func=_cmd_bench)
 
     px = sub.add_parser("reproduce", help="the paper's whole experiment, with report")
-    px.add_argument("--out", type=Path, required=True)
+    px.add_argument("--out", type=Path, required=True, metavar="DIR",
+                    help="output directory: results.json, the CSV files, realizations.npz and report.html")
     px.add_argument("--particles", type=int, default=None, help="disks per realization (default 1000; --quick 500)")
     px.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
     px.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
-    px.add_argument("--workers", type=int, default=None)
+    px.add_argument("--workers", type=int, default=None, metavar="W",
+                    help="local worker processes for the realizations (default: one per core; 0: in this process)")
     px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
-    px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
+    px.add_argument("--quick", action="store_true",
+                    help=f"small version: {QUICK['particles']} disks, {QUICK['iso_realizations']} + "
+                         f"{QUICK['shear_realizations']} realizations, tests at twice the rate "
+                         f"(measured {QUICK_WALL_SECONDS} s on an idle 2-core machine)")
     px.add_argument("--validate", default=None, metavar="NAMES",
                     help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
     _model_options(px, Material, FRICTION_OPTIONS)
@@ -254,7 +261,8 @@ def _parser() -> argparse.ArgumentParser:
     ps.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
     ps.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
     ps.add_argument("--validate", default=None, metavar="NAMES", help="validation paths at every point")
-    ps.add_argument("--workers", type=int, default=None)
+    ps.add_argument("--workers", type=int, default=None, metavar="W",
+                    help="local worker processes for all points' realizations (default: one per core)")
     ps.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     ps.add_argument("--quick", action="store_true", help="the quick experiment at every point")
     ps.add_argument("--out", type=Path, required=True, help="study directory (computed points are cached here)")

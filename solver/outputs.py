@@ -40,6 +40,7 @@ __all__ = [
     "write_outputs",
     "MAIN_CURVES",
     "QUICK",
+    "QUICK_WALL_SECONDS",
     "FULL",
 ]
 
@@ -58,8 +59,13 @@ VALIDATION_CURVES = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy
 #: 10 realizations each.
 FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100, "validation_realizations": 10}
 
-#: The ``quick`` experiment: well under two minutes on two cores (measured
-#: 20-30 s end to end on the project's 2-core machine, 2 worker processes).  500 disks, 2 + 8 realizations, each
+#: Wall time of ``biaxdem reproduce --quick`` [s], the one figure the CLI's
+#: help and the docs quote: measured end to end on the project's 2-core
+#: machine (AMD EPYC, 2 worker processes) while it was otherwise idle
+#: (``time biaxdem reproduce --quick --out DIR``); a loaded machine takes longer.
+QUICK_WALL_SECONDS = 18
+
+#: The ``quick`` experiment (``QUICK_WALL_SECONDS``).  500 disks, 2 + 8 realizations, each
 #: test at twice the default rate (isotropic eps_v to 0.01 in 0.5 s, pure shear
 #: gamma to 0.1 in 2.5 s: peak inertial number 3.2e-4, still quasi-static).
 #: The default fit options apply.
@@ -133,7 +139,7 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
     dask_address : str, optional
         scheduler address of an existing Dask distributed cluster.
     quick : bool
-        the small experiment of ``QUICK`` (about a minute on two cores).
+        the small experiment of ``QUICK`` (``QUICK_WALL_SECONDS`` on two idle cores).
     progress : bool or callable(fraction)
         True: a tqdm bar on stderr; a callable receives the overall fraction.
     config : ExperimentConfig, optional

@@ -254,7 +254,9 @@ function drawFits(study) {
     div.className = "figure study";
     div.dataset.quantity = name;
     div.dataset.exponents = String(fit.series.filter((series) => series.power_law).length);
-    box.append(div);
+    const cell = document.createElement("div");
+    cell.append(div);
+    box.append(cell);
     const traces = [];
     const notes = [];
     fit.series.forEach((series, k) => {
@@ -292,9 +294,13 @@ function drawFits(study) {
     // a log y axis only where every value is positive (A0 may be negative; z is fitted as z - 4)
     const positive = fit.series.every((series) => series.y.every((y) => y == null || y > 0));
     const yType = fit.log_axes && positive && name !== "coordination_nonrattler" ? "log" : "linear";
+    if (notes.length) {
+      // why a series has no exponent, under its figure
+      cell.append(Object.assign(document.createElement("p"), { className: "note", textContent: notes.join("; ") }));
+      div.dataset.note = notes.join("; ");
+    }
     const layout = {
-      title: { text: `${quantityLabel(name)} against ${against}${notes.length ? `<br><sub>${notes.join("; ")}</sub>` : ""}`,
-        font: { size: 14 } },
+      title: { text: `${quantityLabel(name)} against ${against}`, font: { size: 14 } },
       margin: { l: 70, r: 20, t: 40, b: 50 },
       xaxis: { title: { text: `${against}${bracket(field(against).unit)}` }, type },
       yaxis: { title: { text: quantityLabel(name) }, type: yType },

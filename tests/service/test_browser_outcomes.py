@@ -102,6 +102,7 @@ def test_presets_progress_and_a_failed_identification(server_factory, browser_pa
     traces = page.evaluate("""() => document.getElementById('fig-validation-shear_reversal').data.map(t => t.meta)""")
     assert "mean" in traces and "model" not in traces
     assert "No model curves" in page.text_content(".validation-path[data-path='shear_reversal'] .note")
+    page.evaluate("window.scrollTo(0, 0)")
     page.screenshot(path=str(screens / "identification_failed.png"), full_page=False)
     assert console == [], console
 
@@ -152,9 +153,9 @@ def test_study_view_says_why_points_failed_and_fits_no_exponent_through_two(serv
                        for p in failed]
     # two pressures: no exponent, and the figure says why
     B = page.evaluate("""() => { const el = document.getElementById('fig-study-B');
-        return {laws: el.data.filter(t => t.meta === 'power-law').length, title: el.layout.title.text,
+        return {laws: el.data.filter(t => t.meta === 'power-law').length, note: el.dataset.note,
                 exponents: +el.dataset.exponents}; }""")
-    assert B["laws"] == B["exponents"] == 0 and "needs at least 3" in B["title"]
+    assert B["laws"] == B["exponents"] == 0 and "needs at least 3" in B["note"]
     page.screenshot(path=str(screens / "study_failed_points.png"), full_page=True)
     assert console == [], console
 

@@ -190,7 +190,8 @@ function drawPackingFigure(snap, info) {
       scaleanchor: "x", scaleratio: 1, constrain: "domain" },
     shapes: [{ type: "rect", xref: "x", yref: "y", x0: 0, y0: 0, x1: snap.Lx, y1: snap.Ly,
       line: { color: "#1d232a", width: 1 } }],
-    legend: { font: { size: 11 } },
+    // legend below: beside the box it takes half of a narrow cell
+    legend: { font: { size: 11 }, orientation: "h", y: -0.12 },
     margin: { t: 65, r: 10, b: 50, l: 60 },
     plot_bgcolor: "white",
   };

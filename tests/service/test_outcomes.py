@@ -108,3 +108,23 @@ def test_partial_nested_study_body(client):
     base = r.json()["config"]["base"]
     assert base["pure_shear"]["test"] == "pure_shear" and base["pure_shear"]["snapshots"] == 11
     client.post(f"/api/studies/{r.json()['id']}/cancel")
+
+
+def test_documented_example_bodies_are_valid_requests():
+    """The complete run and study bodies of the docs (examples/rest/) are
+    accepted as written, each nested object the defaults with its fields changed."""
+    import json
+    from pathlib import Path
+
+    from service.schemas import RunRequest, StudyRequest
+
+    root = Path(__file__).resolve().parents[2] / "examples" / "rest"
+    run = RunRequest.model_validate(json.loads((root / "run.json").read_text()))
+    assert run.config.material.mu == 0.5 and run.config.isotropic.test == "isotropic"
+    assert run.config.pure_shear.snapshots == 11 and [p.name for p in run.config.validation] == [
+        "shear_reversal", "biaxial"]
+    study = StudyRequest.model_validate(json.loads((root / "study.json").read_text()))
+    points = study.config.points()
+    assert [values["p0"] for values, _ in points] == [10, 30, 100, 300, 1000]
+    # a pressure study: the isotropic strain follows p0/k (eps_v = p0/k by default)
+    assert [p.isotropic.strain for _, p in points] == [p.p0 / p.material.k for _, p in points]

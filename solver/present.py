@@ -90,7 +90,8 @@ def parameter_table(doc: dict, units: Optional[dict] = None) -> Optional[dict]:
     rows = []
     for name, est in fit["parameters"].items():
         quality = est.get("quality")
-        rows.append([name, number(est.get("value")), number(est.get("stderr")), units.get(name, ""),
+        unit = units.get(name, "")
+        rows.append([name, number(est.get("value")), number(est.get("stderr")), "-" if unit == "1" else unit,
                      "–" if quality is None else f"{est.get('quality_measure', '')} {number(quality)}".strip()])
     return {"columns": ["parameter", "value", "std. error", "unit", "fit quality"], "rows": rows}
 

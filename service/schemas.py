@@ -20,7 +20,8 @@ from solver.study import StudyConfig
 from .states import RunOutcome, RunStatus, run_outcome
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunSummary", "RunError", "RunPage", "CurvesOut", "FitOut",
-           "ModelOut", "ProvenanceOut", "ValidationPathOut", "ValidationOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
+           "ModelOut", "ProvenanceOut", "ValidationPathOut", "ValidationOut", "SnapshotInfo", "SnapshotList",
+           "SnapshotOut", "Health",
            "Readiness", "RunStatus", "run_out", "run_summary", "invalid_text", "StudyConfig", "StudyRequest",
            "StudySummary", "Study", "StudyPoint", "StudyPage", "study_out", "study_summary"]
 
@@ -329,7 +330,11 @@ class SnapshotOut(BaseModel):
     pos: list[list[float]] = Field(..., description="(n, 2) positions wrapped into [0, Lx) x [0, Ly) [m]")
     radius: list[float] = Field(..., description="(n,) [m]")
     contacts_per_particle: list[int] = Field(..., description="(n,)")
-    rattler: list[bool] = Field(..., description="(n,) not in the non-rattler backbone (fewer than 3 contacts, iteratively)")
+    rattler: list[bool] = Field(..., description="(n,) not in the non-rattler backbone: fewer than "
+                                                 "rattler_min_contacts contacts, removed iteratively")
+    rattler_min_contacts: Optional[int] = Field(
+        None, description="the rattler rule of the contact law: 3 (d + 1) frictionless, 2 frictional "
+                          "(absent in runs stored before it)")
     pressure: list[Optional[float]] = Field(..., description="(n,) particle pressure [N/m]")
     contact_i: list[int] = Field(..., description="(m,) particle id i of each contact")
     contact_j: list[int] = Field(..., description="(m,) particle id j")

@@ -100,8 +100,8 @@ def diagnosis_figure(go, results: dict):
         go.Scatter(x=x, y=_arr(model["A"]), mode="lines", line={"color": "#000", "width": 2, "dash": "dash"},
                    name="model: A (eq. 21), = d σ_v / d γ of the model"),
     ])
-    fig.update_layout(title="Why the pure-shear σ_v prediction misses: d σ_v = A d γ at constant volume",
-                      xaxis_title="γ", yaxis_title="[N/m]", height=430)
+    fig.update_layout(title="The pure-shear σ_v prediction, d σ_v = A d γ at constant volume, against the "
+                            "simulation", xaxis_title="γ", yaxis_title="[N/m]", height=430)
     return fig
 
 

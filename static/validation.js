@@ -112,7 +112,7 @@ function drawDiagnosis(shear, model, found) {
       line: { color: COLORS.model, width: 2, dash: "dash" }, meta: "model" },
   ];
   const layout = {
-    title: { text: "Why the pure-shear σ_v prediction misses: d σ_v = A d γ at constant volume" },
+    title: { text: "The pure-shear σ_v prediction: d σ_v = A d γ at constant volume, against the simulation" },
     xaxis: { title: { text: strainLabel("gamma") } }, yaxis: { title: { text: `d σ_v / d γ, A${bracket(unit)}` } },
     legend: { orientation: "h", y: -0.25 }, margin: { t: 50, r: 20, b: 90, l: 70 },
   };

@@ -6,7 +6,7 @@ parts (``solver.model``, ``solver.fit``) import without the compiled kernel.
 """
 from importlib import import_module
 
-__version__ = "0.1.0"
+__version__ = "0.1.0"  # the one declaration (pyproject.toml reads it: dynamic version)
 
 _EXPORTS = {
     # parameter models (one source of truth for API, CLI, REST, page)

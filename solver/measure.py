@@ -226,7 +226,7 @@ def measure_with_snapshot(state: State, material: Material, L0, time: float, sna
 
 
 def stress_tensor(state: State, material: Material) -> np.ndarray:
-    """Full contact stress tensor [[s_xx, s_xy], [s_yx, s_yy]] [N/m]."""
+    """Full contact stress tensor ``[[s_xx, s_xy], [s_yx, s_yy]]`` [N/m]."""
     s = contact_sums(state, material, with_contacts=False).sums
     V = state.Lx * state.Ly
     return np.array([[s[S_FX_LX], s[S_FX_LY]], [s[S_FY_LX], s[S_FY_LY]]]) / V

@@ -1,4 +1,4 @@
-"""Ensembles of realizations with independent seeds (METHOD.md section 7).
+"""Ensembles of realizations with independent seeds (docs/physics.md section 9).
 
 One job: turn an ``ExperimentConfig`` into realization tasks (seeds, the
 packing each prepares, the tests it runs), run them on an executor

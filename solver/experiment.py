@@ -1,5 +1,5 @@
 """One experiment: ensembles, then the identification and the model
-prediction (METHOD.md sections 6-7).
+prediction (docs/physics.md sections 7-9).
 
 One job: run the realizations of an ``ExperimentConfig`` (``solver.ensemble``
 on an executor of ``solver.executors``), fit the constitutive model to the
@@ -86,7 +86,7 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
                    cancel: Optional[Callable[[], bool]] = None,
                    realization_store=None) -> ExperimentResult:
     """Run an ensemble experiment (and, for ``kind="identification"``, the
-    identification and the model prediction of METHOD.md section 7).
+    identification and the model prediction of docs/physics.md sections 8-9).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Parameter identification with uncertainties (METHOD.md section 7).
+"""Parameter identification with uncertainties (docs/physics.md section 8).
 
 One job: turn ensemble curves of an isotropic compression and a pure shear test
 into the parameters of the constitutive model (``solver.model``), each with a
@@ -21,7 +21,7 @@ model's own curves is stated on the function that does it):
   still-rising sigma_v (A != 0) drives, without which the plateau ratio is
   s_max/(1 + A_max s_max/(2G)).
 * A_max, beta_a: nonlinear least-squares fit of eq. 21 to A/(2B) measured with
-  the stiffness tensor (eq. 24); A0 from the prepared state (the tensor
+  the stiffness tensor (docs/physics.md, eqs. (24)-(25)); A0 from the prepared state (the tensor
   value), and beside it (``FitResult.A0_slope``) the paper's reading, the
   initial slope of sigma_v against gamma in pure shear.
 
@@ -249,7 +249,7 @@ def _json_float(x: float) -> Optional[float]:
 
 def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = FitOptions(),
              cancel: Optional[Callable[[], bool]] = None) -> FitResult:
-    """Identify B, G, s_max, A_max, beta_a and A0 (METHOD.md section 7).
+    """Identify B, G, s_max, A_max, beta_a and A0 (docs/physics.md section 8).
 
     Parameters
     ----------
@@ -378,7 +378,7 @@ def prediction_error(pred: dict, sim_mean_sigma_v, sim_mean_sigma_dev,
     """RMS differences between model and simulation, relative to a stress scale.
 
     err_x = sqrt(mean((x_model - x_sim)^2)) / stress_scale for x = sigma_v,
-    sigma_dev (the paper's final comparison, METHOD.md section 7).
+    sigma_dev (the paper's final comparison, docs/physics.md eq. (26)).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The three identification steps on mean curves (METHOD.md section 7) and
+"""The three identification steps on mean curves (docs/physics.md section 8) and
 their least-squares tools, with typed results.
 
 * ``fit_B``: B from the isotropic slope 2B;
@@ -211,7 +211,7 @@ def fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, opt
     (fourth order in the point spacing).
 
     ``"initial_slope"`` method (default, the paper's definition of G,
-    METHOD.md section 7): 2G is the slope of a straight line through
+    docs/physics.md section 8): 2G is the slope of a straight line through
     sigma_dev against gamma over the largest initial window whose halving
     changes that slope by less than ``G_window_rtol`` (``_initial_window``),
     s_max the plain plateau mean of s.  The slopes of 2x and 4x that window

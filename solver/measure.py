@@ -1,6 +1,6 @@
 """Measurements on a state: stress, fabric, stiffness, coordination, energies
-(METHOD.md section 4, eqs. 22-24) and their volumetric/deviatoric split
-(section 5, eqs. 12-17).
+(docs/physics.md section 6, eqs. (22)-(25)) and their volumetric/deviatoric
+split (section 5, eqs. (12)-(13), and (15)-(17)).
 
 Conventions
 -----------
@@ -11,8 +11,8 @@ Conventions
   the velocities at the measurement time; the kinetic (streaming) part is not
   included (it is below 1e-3 of p in quasi-static runs; ``kinetic_energy`` is
   recorded to check this).
-* The stiffness length is the branch length |l^c| (METHOD.md allows
-  r_p + r_q; the two differ by the overlap):
+* The stiffness length is the branch length |l^c| (the paper writes
+  r_p + r_q, docs/physics.md eq. (24); the two differ by the overlap):
   C_ijkl = (k/V) sum_c |l^c|^2 n_i n_j n_k n_l.
 * Fabric: F_ij = (1/V) sum_p V_p sum_{c in p} n_i n_j, V_p = pi r_p^2.
 * Rattlers: particles with fewer than 3 contacts (d + 1 in 2D, frictionless),

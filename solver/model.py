@@ -2,9 +2,9 @@
 
 One job: given model parameters and a path (eps_v, gamma) sampled at points,
 return the model's sigma_v, sigma_dev, anisotropy A and stress isotropy S at
-those points (METHOD.md section 6).  Pure numpy; no compiled code.
+those points (docs/physics.md section 7).  Pure numpy; no compiled code.
 
-Conventions (METHOD.md section 5): 2D, SI, compression positive,
+Conventions (docs/physics.md section 5): 2D, SI, compression positive,
 eps_v = (eps_xx + eps_yy)/2, gamma = (eps_xx - eps_yy)/2,
 sigma_v = (sigma_xx + sigma_yy)/2, sigma_dev = (sigma_xx - sigma_yy)/2.
 Stresses and moduli are in N/m (force per unit length).
@@ -33,7 +33,7 @@ class ModelError(BiaxdemError, ValueError):
 
 
 class ModelParameters(BaseModel):
-    """Parameters of the incremental model (METHOD.md section 6, eqs. 14-21).
+    """Parameters of the incremental model (docs/physics.md section 7, eqs. (14)-(21)).
 
     The anisotropy evolution is dA/d|gamma| = f beta_a (sign(d gamma) A_max - A);
     ``anisotropy_rate_factor`` selects f: ``"one"`` (f = 1, the paper's choice
@@ -56,7 +56,7 @@ class ModelParameters(BaseModel):
 
 
 def anisotropy_closed_form(gamma, A_max: float, beta_a: float, A0: float = 0.0) -> np.ndarray:
-    """Anisotropy along one monotonic shear leg from gamma = 0 (METHOD.md eq. 21).
+    """Anisotropy along one monotonic shear leg from gamma = 0 (docs/physics.md, eq. (21)).
 
     A(gamma) = sign(gamma) A_max (1 - exp(-beta_a |gamma|)) + A0 exp(-beta_a |gamma|)
 
@@ -106,7 +106,7 @@ def _as_path(name: str, values) -> np.ndarray:
 
 def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0: float,
               substeps: int = 1) -> dict[str, np.ndarray]:
-    """Integrate the model along a diagonal strain path (METHOD.md eqs. 14, 18-21).
+    """Integrate the model along a diagonal strain path (docs/physics.md, eqs. (14), (18)-(21)).
 
     The rate form, with s = sigma_dev/sigma_v:
 

@@ -1,5 +1,5 @@
 """The outputs of an experiment on disk, and the paper's whole experiment in
-one call (METHOD.md section 7).
+one call (docs/physics.md section 9).
 
 One job: write an ``ExperimentResult`` (``solver.experiment``) to a directory,
 and ``reproduce``, which runs the paper's experiment and writes it:
@@ -54,7 +54,7 @@ MAIN_CURVES = (
 VALIDATION_CURVES = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy", "sigma_v", "sigma_dev",
                      "A_over_2B", "A_c", "coordination", "packing_fraction")
 
-#: The paper's experiment sizes (METHOD.md section 7); validation paths get
+#: The paper's experiment sizes (docs/physics.md section 9); validation paths get
 #: 10 realizations each.
 FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100, "validation_realizations": 10}
 

@@ -1,5 +1,5 @@
-"""Protocols: preparation under stress control (METHOD.md 3.1) and
-strain-controlled element tests (3.2).  They drive the box; the kernel moves
+"""Protocols: preparation under stress control (docs/physics.md section 4.2)
+and strain-controlled element tests (section 4.3).  They drive the box; the kernel moves
 the particles.
 """
 from __future__ import annotations

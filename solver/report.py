@@ -6,7 +6,7 @@ with the equivalents of the paper's figures and the parameter table.
 plotly.js is inlined from the installed plotly package
 (``plotly.offline.get_plotlyjs()``): the page loads nothing from the network.
 
-Figures (compression positive, METHOD.md section 5):
+Figures (compression positive, docs/physics.md section 5):
 
 1. isotropic compression: sigma_v and sigma_dev against eps_v;
 2. pure shear: sigma_v and sigma_dev against gamma;

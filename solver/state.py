@@ -25,7 +25,7 @@ from .jsonio import write_bytes_atomic
 
 __all__ = ["State", "Packing", "load_packing", "FORMAT_VERSION"]
 
-#: Version 2 (friction, issue 10) adds ``omega``, ``alpha``, ``pair_xi``,
+#: Version 2 (frictional disks) adds ``omega``, ``alpha``, ``pair_xi``,
 #: ``pair_slip`` and the counter I_STASHED; version-1 files still load, as
 #: frictionless states without rotation or spring history.
 FORMAT_VERSION = 2

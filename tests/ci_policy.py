@@ -1,4 +1,4 @@
-"""Under CI, a test cannot pass by skipping (issue 11, tests 1).
+"""Under CI, a test cannot pass by skipping.
 
 With ``CI=true`` in the environment (CI sets it), every skip is reported as a
 failure: a missing Chromium, Playwright, VTK, Dask or golden file means the

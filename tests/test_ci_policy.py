@@ -1,4 +1,4 @@
-"""The CI policy of ``tests/ci_policy.py`` (issue 11, tests 1): with CI=true a
+"""The CI policy of ``tests/ci_policy.py``: with CI=true a
 skip (at run time, by a ``skipif`` mark, or by a module-level
 ``importorskip``) is a failure; without CI it stays a skip.  Checked on a
 tiny suite in a subprocess that loads the real hooks."""
@@ -97,7 +97,7 @@ def test_ci_run_fails_when_chromium_cannot_be_installed(tmp_path):
 
 
 def test_ci_run_runs_readme_test_command_then_the_validate_tier():
-    """Issue 11, tests 6: ``.ci/run`` runs README's test command, then the
+    """``.ci/run`` runs README's test command, then the
     validate tier, and README's Tests section says so."""
     readme = (TESTS.parent / "README.md").read_text()
     test_command = "pip install -e '.[test]' && python -m pytest -q -p no:cacheprovider"

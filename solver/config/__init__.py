@@ -5,7 +5,7 @@ defaults.  Every model is a frozen pydantic model with ``extra="forbid"``;
 units are in the field descriptions; physical cross-checks (time step against
 the contact time, overdamping, radius order) live in model validators.
 
-Defaults are the paper's Table 1 (METHOD.md section 2).  Choices the paper
+Defaults are the paper's Table 1 (docs/physics.md section 3).  Choices the paper
 leaves open are documented on the field that makes them.
 
 The models live in ``material`` (particles, contact law, numerics,

@@ -96,7 +96,7 @@ DEFAULT_SNAPSHOTS = {"isotropic": 5, "pure_shear": 11}
 
 class ExperimentConfig(_Frozen):
     """An ensemble experiment: packings, element tests and (optionally) the
-    identification of the constitutive model (METHOD.md sections 3, 7).
+    identification of the constitutive model (docs/physics.md sections 4, 8).
 
     Realization r prepares packing r (seed derived from ``seed``, see the
     module docstring) and runs the isotropic test on it if

@@ -1,5 +1,5 @@
-"""Particles, contact law, numerics and the preparation (METHOD.md sections
-1-3.1, 5): ``Material``, ``Numerics``, ``PrepareConfig`` and the defaults
+"""Particles, contact law, numerics and the preparation (docs/physics.md
+sections 1-4.2): ``Material``, ``Numerics``, ``PrepareConfig`` and the defaults
 derived from them (contact time, time step, box mass)."""
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ class _Frozen(BaseModel):
 
 
 class Material(_Frozen):
-    """Particles and the normal contact law (METHOD.md sections 1-2, eq. 5)."""
+    """Particles and the normal contact law (docs/physics.md sections 1-3, eq. (5))."""
 
     k: float = Field(1.0e4, gt=0, le=1e12, description="normal contact stiffness k [N/m]")
     gamma_p: float = Field(0.2938, ge=0, le=1e6, description="normal (inter-particle) contact damping gamma_p [N s/m]")
@@ -144,7 +144,7 @@ class Numerics(_Frozen):
 
 
 class PrepareConfig(_Frozen):
-    """Preparation of an isotropic packing at pressure p0 (METHOD.md 3.1).
+    """Preparation of an isotropic packing at pressure p0 (docs/physics.md section 4.2).
 
     A random, overlap-free gas at ``gas_packing_fraction`` is compressed by the
     stress-controlled box of eqs. 7-8, its rate |Ldot|/L capped at

@@ -38,8 +38,8 @@ class StrainLeg(_Frozen):
         return self
 
 
-#: The element tests (METHOD.md 3.2) and the strain each is plotted and
-#: fitted against (METHOD.md section 5).  ``TestName`` is their type.
+#: The element tests (docs/physics.md section 4.3) and the strain each is plotted and
+#: fitted against (docs/physics.md section 5).  ``TestName`` is their type.
 TEST_NAMES = ("isotropic", "pure_shear")
 TestName = Literal["isotropic", "pure_shear"]
 STRAIN_NAMES = {"isotropic": "eps_v", "pure_shear": "gamma"}
@@ -113,7 +113,7 @@ class ValidationPath(_Frozen):
 
 
 class TestConfig(_Frozen):
-    """A strain-controlled element test from a prepared packing (METHOD.md 3.2).
+    """A strain-controlled element test from a prepared packing (docs/physics.md section 4.3).
 
     ``isotropic``: eps_xx = eps_yy = eps_v(t); ``pure_shear``: eps_xx = -eps_yy
     = gamma(t) (horizontal compression, gamma > 0, constant area).  ``legs``,

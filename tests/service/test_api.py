@@ -73,7 +73,7 @@ def test_single_test_kinds_have_no_fit_or_model(client):
 
 
 def test_validation_paths_are_served(client):
-    """Issue 9: the validation paths of an identification, as ensembles with
+    """The validation paths of an identification, as ensembles with
     the model on the same grid and the error figures, at /validation."""
     paths = [{"name": "shear_reversal", "n_records": 30}, {"name": "biaxial", "n_records": 24}]
     config = tiny(validation=paths, validation_realizations=2, validation_time_scale=0.1)

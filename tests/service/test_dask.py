@@ -23,7 +23,7 @@ def dask_address():
 
 
 def test_run_on_a_dask_scheduler(make_client, dask_address):
-    """Issue 11, tests 3: the Dask executor ran the realizations (the run's
+    """The Dask executor ran the realizations (the run's
     provenance says so) and its curves equal a local run's, bit for bit."""
     from service.rundir import RunDir
     from solver.config import ExperimentConfig

@@ -5,8 +5,8 @@ The app runs with its dispatcher off and small caps, so whatever the fuzzer
 manages to queue is never executed (and a full queue answers 429).  Its data
 directory holds one run that succeeded (a tiny identification with snapshots,
 run before the fuzzed app starts), and a second fuzz sends every read of a
-run to it, so that success answers are checked against their schemas too
-(issue 11, tests 5).  A third property puts lone surrogates in every kind of
+run to it, so that success answers are checked against their schemas too.
+A third property puts lone surrogates in every kind of
 place of a run request.
 """
 from __future__ import annotations
@@ -94,7 +94,7 @@ _PLACES = [("name",), ("config", "kind"), ("config", "material", "k"), ("config"
 @given(bad=_SURROGATES, place=st.sampled_from(_PLACES), as_key=st.booleans(), text=st.text(max_size=5))
 @settings(max_examples=60, deadline=None, derandomize=True)
 def test_invalid_text_anywhere_is_422(bad, place, as_key, text):
-    """Issue 11, security 5: a lone surrogate in any value or key of a request is a 422."""
+    """A lone surrogate in any value or key of a request is a 422."""
     body = {"name": "fuzz", "config": {"kind": "identification", "material": {}, "pure_shear": {}, "fit": {},
                                        "numerics": {}}}
     parent = body

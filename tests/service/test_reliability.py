@@ -1,4 +1,4 @@
-"""Issue 11, reliability (service): wall-clock limit and bootstrap cap, DELETE
+"""Reliability (service): wall-clock limit and bootstrap cap, DELETE
 and retention, free-space threshold, failed writes as the run's error, result
 files checked when served, orphaned workers reaped, list summaries."""
 from __future__ import annotations

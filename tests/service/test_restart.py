@@ -1,7 +1,7 @@
 """Restart survival with a real server: SIGKILL during a run, start again on the
 same data directory, and the interrupted run completes with the same curves as
 an uninterrupted run of the same experiment, computing again only the
-realizations that had not finished (issue 11, reliability 1)."""
+realizations that had not finished."""
 from __future__ import annotations
 
 import json

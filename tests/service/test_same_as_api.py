@@ -1,4 +1,4 @@
-"""The service gives what the Python API gives (issue 11, tests 5): for the
+"""The service gives what the Python API gives: for the
 same config, the served curves, fit and model equal ``run_experiment``'s
 result document, number for number (runs are deterministic for a seed),
 and so do the snapshots of realization 0."""

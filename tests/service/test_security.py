@@ -1,4 +1,4 @@
-"""Issue 11, security: per-request write protection, trusted hosts, cross-site
+"""Security: per-request write protection, trusted hosts, cross-site
 writes, token strength and throttling, invalid text, security headers and
 tokens for reads."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue 8, one source for each fact (service): run states, the run directory,
+"""One source for each fact (service): run states, the run directory,
 the test and strain names."""
 from __future__ import annotations
 

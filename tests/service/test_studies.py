@@ -1,4 +1,4 @@
-"""Parameter studies through the REST API (issue 12): a study is one job whose
+"""Parameter studies through the REST API: a study is one job whose
 points are ordinary runs, linked both ways; its result is
 ``solver.study.run_study``'s; caps count over the whole study; cancelling it
 cancels its runs; a queued study survives a restart; a computed point is

@@ -18,7 +18,7 @@ def true_params(**overrides) -> ModelParameters:
 
 
 def half_cosine(amplitude, m):
-    """The strain profile of METHOD.md 3.2 sampled at equal times (dense at both ends)."""
+    """The strain profile of docs/physics.md eq. (8b) sampled at equal times (dense at both ends)."""
     return amplitude * (1.0 - np.cos(np.pi * np.linspace(0.0, 1.0, m))) / 2.0
 
 

@@ -21,7 +21,7 @@ def brute_force_pairs(pos: np.ndarray, radius: np.ndarray, Lx: float, Ly: float,
 # ----------------------------------------------------------------------------- from snapshot contacts
 # Each takes a snapshot dict of ``solver.measure.measure_with_snapshot`` (branch
 # l = x_i - x_j, force, contact_i/j as original ids, radius by id, Lx, Ly) and
-# recomputes a recorded quantity from the contact list alone (METHOD.md 4).
+# recomputes a recorded quantity from the contact list alone (docs/physics.md section 6).
 
 def _normals(snap):
     branch = np.asarray(snap["branch"], dtype=float)
@@ -30,8 +30,8 @@ def _normals(snap):
 
 
 def stiffness_from_contacts(snap, k: float) -> dict:
-    """C_ijkl = (k/V) sum_c |l|^2 n_i n_j n_k n_l (eq. 23) as the full 2x2x2x2
-    tensor, its components C1111, C2222, C1122 and eqs. 15-17 and 24:
+    """C_ijkl = (k/V) sum_c |l|^2 n_i n_j n_k n_l (docs/physics.md eq. (24)) as the full 2x2x2x2
+    tensor, its components C1111, C2222, C1122 and eqs. (15)-(17) and (25):
     B_c = (C1111 + C2222 + 2 C1122)/4, G_c = (C1111 + C2222 - 2 C1122)/4,
     A_c = (C1111 - C2222)/2, A_over_2B = A_c/(2 B_c)."""
     n, length = _normals(snap)
@@ -45,7 +45,7 @@ def stiffness_from_contacts(snap, k: float) -> dict:
 
 
 def fabric_from_contacts(snap) -> dict:
-    """F_ij = (1/V) sum_p V_p sum_{c in p} n_i n_j (eq. 22), particle by
+    """F_ij = (1/V) sum_p V_p sum_{c in p} n_i n_j (docs/physics.md eq. (23)), particle by
     particle: each contact counts once for each of its two particles, with
     that particle's area V_p = pi r_p^2."""
     n, _ = _normals(snap)

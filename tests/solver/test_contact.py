@@ -59,7 +59,7 @@ def test_default_dt_is_t_c_over_50_and_e_is_0_8():
 
 
 def test_force_law_matches_lammps_pairtest():
-    """shared/bench/lammps/pairtest.in: delta = 1e-4 m, approach 0.2 m/s
+    """tests/benchmarks/lammps/pairtest.in: delta = 1e-4 m, approach 0.2 m/s
     gives |F| = k delta + gamma_p ddelta/dt = 1.05876 N."""
     m = Material(rho=20.0, r_min=0.005, r_max=0.005, gamma_b=0.0)
     st = State.new([[0.05, 0.05], [0.0599, 0.05]], [0.005, 0.005], [1.0, 1.0], 0.1, 0.1,

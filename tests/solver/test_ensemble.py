@@ -234,7 +234,7 @@ def test_cancel_stops_the_ensemble(workers):
 
 
 def test_cancel_during_the_fit_stops_the_bootstrap():
-    """Issue 11, reliability 2: the cancel reaches the bootstrap of the identification."""
+    """The cancel reaches the bootstrap of the identification."""
     from solver.fit import FitOptions
 
     config = ExperimentConfig(

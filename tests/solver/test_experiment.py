@@ -89,7 +89,7 @@ def test_model_is_integrated_along_the_simulated_mean_path(reproduced):
     # the pure-shear deviator within 20 %
     assert data["prediction_error"]["isotropic"]["sigma_v"] < 0.2
     assert data["prediction_error"]["pure_shear"]["sigma_dev"] < 0.2
-    # the pure-shear pressure is the model's known miss (issue 9's diagnosis):
+    # the pure-shear pressure is the model's known miss (the diagnosis on the page and in the report):
     # its sigma_v rises by int A d gamma while the frictionless packing's does
     # not; the recorded model A is the one that drives it
     A = np.array(data["model"]["pure_shear"]["A"])

@@ -1,4 +1,4 @@
-"""Frictional disks (issue 10): the tangential contact law in closed form,
+"""Frictional disks: the tangential contact law in closed form,
 energy, momentum and torque balance, the spring history across rebuilds,
 mu = 0 against the curves of the tree before friction, Coulomb in every
 snapshot, and the golden comparison with LAMMPS' linear_history model."""
@@ -369,7 +369,7 @@ def _shear_lammps_packing(dump, nsteps, affine):
 
 
 def test_frictional_shear_of_lammps_packing_matches_lammps(tmp_path):
-    """Golden file from LAMMPS (MU=0.5 in shared/bench/lammps/run.sh,
+    """Golden file from LAMMPS (MU=0.5 in tests/benchmarks/lammps/run.sh,
     tangential linear_history k_t = 2/7 k, no tangential damping, mu = 0.5,
     rotations integrated, no rotational drag): the same packed state
     (shipped in golden/) sheared at true rate 0.2/s.

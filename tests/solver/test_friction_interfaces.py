@@ -1,4 +1,4 @@
-"""Friction through the interfaces (issue 10): packing files with spins and
+"""Friction through the interfaces: packing files with spins and
 spring history (format 2, version 1 still read), the CLI's --mu on prepare,
 run, bench and reproduce, VTK fields, the report's statement of friction and
 the experiment's separate preparation friction."""

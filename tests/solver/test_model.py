@@ -1,4 +1,4 @@
-"""Physics and numerics of the constitutive model (solver.model, METHOD.md section 6).
+"""Physics and numerics of the constitutive model (solver.model, docs/physics.md section 7).
 
 Oracles are closed forms of the rate equations, invariants of the model
 (mirror symmetry, bounds) and the convergence order of the integrator.
@@ -94,7 +94,7 @@ def test_anisotropy_closed_form_limits_and_initial_slope():
     assert anisotropy_closed_form(-1.0, A_max, beta_a, A0) == pytest.approx(-A_max, rel=1e-12)
     h = 1e-7
     slope = (anisotropy_closed_form(h, A_max, beta_a, A0) - A0) / h
-    assert slope == pytest.approx(beta_a * (A_max - A0), rel=1e-5)  # METHOD.md 7: beta_a A_max at A0 = 0
+    assert slope == pytest.approx(beta_a * (A_max - A0), rel=1e-5)  # docs/physics.md section 8: beta_a A_max at A0 = 0
     gamma = np.linspace(-0.1, 0.1, 21)
     np.testing.assert_allclose(anisotropy_closed_form(-gamma, A_max, beta_a, -A0),
                                -anisotropy_closed_form(gamma, A_max, beta_a, A0), rtol=1e-14)

@@ -1,5 +1,5 @@
 """The model on validation paths: mixed control and reversals, against closed
-forms and against the strain-driven integration (METHOD.md section 6)."""
+forms and against the strain-driven integration (docs/physics.md section 7)."""
 
 import numpy as np
 import pytest

@@ -104,7 +104,7 @@ def test_isotropic_compression_raises_pressure(small_packing):
 
 def test_shear_of_lammps_packing_matches_lammps(tmp_path):
     """Golden file from another code: the LAMMPS anchor's packed state
-    (``shared/bench/lammps/packed.dump``, kept gzipped in ``golden/`` with the
+    (``tests/benchmarks/lammps/packed.dump``, kept gzipped in ``golden/`` with the
     LAMMPS thermo rows, so that it runs on any clone), sheared at true strain
     rate 0.2/s with LAMMPS's dt = 1.3e-5 s.
 
@@ -146,7 +146,7 @@ def test_shear_of_lammps_packing_matches_lammps(tmp_path):
 
 @pytest.mark.parametrize("p0", [1.0, 1000.0])
 def test_preparation_succeeds_at_the_ends_of_the_pressure_range(p0):
-    """p0/k from 1e-4 to 0.1 with the default material (issue 12): the capped
+    """p0/k from 1e-4 to 0.1 with the default material: the capped
     box rate keeps the gas from being rammed into blow-up overlaps at
     1000 N/m (uncapped it fails within a few hundred steps), and the
     prepared state is at p0, isotropic and at rest."""

@@ -1,4 +1,4 @@
-"""Resume at realization granularity (issue 11, reliability 1): an experiment
+"""Resume at realization granularity: an experiment
 interrupted after some realizations finished keeps them, computes only the
 rest when run again with the same realization store, and gives the same
 results as an uninterrupted run, bit for bit."""

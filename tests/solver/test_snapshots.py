@@ -52,7 +52,7 @@ TENSOR_CURVES = ("C1111", "C2222", "C1122", "B_c", "G_c", "A_c", "A_over_2B")
 
 
 def test_snapshot_contacts_reproduce_recorded_stiffness_fabric_and_rattlers(sheared, small_packing):
-    """Issue 11, tests 4: numpy oracles from the snapshot's contacts
+    """Numpy oracles from the snapshot's contacts
     (tests/solver/oracles.py) for the stiffness tensor, B_c, G_c, A_c,
     A/(2B), the fabric tensor, the rattler mask and the non-rattler
     coordination, against the kernel's recorded values."""

@@ -20,7 +20,7 @@ def packings():
 
 def test_default_shear_is_quasi_static(packings):
     """Halving the default strain rate changes the mean pure-shear curves by
-    less than their scatter over realizations (METHOD.md 3.2), and the peak
+    less than their scatter over realizations (docs/physics.md section 4.3), and the peak
     inertial number of the default stays below 2e-4."""
     m = Material()
     fast = [run_test(p, TestConfig(test="pure_shear", n_records=50)) for p in packings]

@@ -1,5 +1,5 @@
 """Regenerate ``frictionless_curves.npz``: the frictionless curves of the tree
-*before* friction was added (issue 10), so that ``test_friction.py`` can check
+*before* friction was added, so that ``test_friction.py`` can check
 that mu = 0 still reproduces them.  Run explicitly, from the repository root,
 with the pre-friction kernel built in place::
 

@@ -3,14 +3,22 @@ chunks; measurements are recorded on a fixed step schedule.
 
 ``Simulation.run`` is, in pseudocode::
 
-    for leg in legs:                       # protocol: one BoxControl per leg
-        control = leg.control(state)
-        while step < leg.end:
-            chunk = min(chunk_steps, next_record - step, leg.end - step)
+    if nothing recorded yet: kernel.ready(); record()       # the record at step 0
+    while leg_index < len(legs):
+        control = _control(leg_index)       # one BoxControl per leg, per axis: strain
+                                            # (docs/physics.md eq. (8b)), stress
+                                            # (eqs. (7)-(8)) or fixed
+        while steps_done < leg_ends[leg_index]:
+            chunk = min(chunk_steps, next_record - steps_done,
+                        leg_ends[leg_index] - steps_done)
             kernel.advance(chunk, control)  # GIL released for the whole chunk
-            if step == next_record:
-                curves.append(measure(state))
-            progress(fraction); if cancel(): raise Cancelled
+            if steps_done == next_record:
+                record()                    # measure_with_snapshot(state, ...)
+            progress(steps_done / total_steps)
+            if cancel(): raise Cancelled
+            if stop_after_step reached at a record: return curves()
+        leg_index += 1
+    return curves()
 
 Records fall on global step indices fixed by the path alone, and the kernel's
 result does not depend on how the steps are chunked, so a run stopped at any

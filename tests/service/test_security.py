@@ -59,12 +59,12 @@ def test_loopback_bind_answers_loopback_hosts_only(app_factory, host, ok):
         assert "BIAXDEM_TRUSTED_HOSTS" in r.json()["detail"]
 
 
-def test_trusted_hosts_are_configurable(app_factory, monkeypatch):
+def test_trusted_hosts_are_configurable(app_factory, monkeypatch, tmp_path):
     client = local_client(app_factory(trusted_hosts=["biaxdem.lan", "*.lab.example"]))
     assert client.get("/api/limits", headers={"Host": "biaxdem.lan:8000"}).status_code == 200
     assert client.get("/api/limits", headers={"Host": "a.lab.example"}).status_code == 200
     assert client.get("/api/limits", headers={"Host": "127.0.0.1:8000"}).status_code == 400
-    env = {"BIAXDEM_TRUSTED_HOSTS": "a.example, b.example", "BIAXDEM_DATA_DIR": "/tmp/x"}
+    env = {"BIAXDEM_TRUSTED_HOSTS": "a.example, b.example", "BIAXDEM_DATA_DIR": str(tmp_path / "data")}
     assert Settings.from_env(env).trusted_hosts == ["a.example", "b.example"]
 
 

@@ -113,8 +113,10 @@ def test_study_files_and_fits(studied):
     assert page.startswith("<!DOCTYPE html>") and "Plotly.newPlot" in page and "<script src" not in page
 
 
-def test_cli_study_refuses_bad_vary(capsys):
-    assert main(["study", "--vary", "p0", "--out", "/tmp/never"]) == 2
+def test_cli_study_refuses_bad_vary(capsys, tmp_path):
+    out = tmp_path / "never"
+    assert main(["study", "--vary", "p0", "--out", str(out)]) == 2
     assert "FIELD=V1,V2" in capsys.readouterr().err
-    assert main(["study", "--vary", "colour=1,2", "--out", "/tmp/never"]) == 2
+    assert main(["study", "--vary", "colour=1,2", "--out", str(out)]) == 2
     assert "not a field" in capsys.readouterr().err
+    assert not out.exists()  # refused before anything is written

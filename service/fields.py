@@ -1,7 +1,7 @@
 """The experiment's fields as a client sees them (``GET /api/schema``): unit,
 description, type and range of every leaf field of ``ExperimentConfig``, and the
 units of the curves, the identified parameters and the snapshot arrays, and
-the catalogue of built-in validation paths (``solver.paths.BUILTIN_PATHS``).
+the catalogue of built-in validation paths (``solver.config.BUILTIN_PATHS``).
 
 Everything here is derived from the solver's pydantic models (units are the
 bracketed part of a field description, "[N/m]") and the solver's unit tables,
@@ -20,7 +20,7 @@ from pydantic import BaseModel, Field
 
 from solver.config import PARAMETER_UNITS, TestConfig
 from solver.measure import CURVE_UNITS
-from solver.paths import BUILTIN_PATHS
+from solver.config import BUILTIN_PATHS
 
 from .schemas import ExperimentConfig, SnapshotInfo, SnapshotOut
 
@@ -66,7 +66,7 @@ class SchemaOut(BaseModel):
     parameter_units: dict[str, str] = Field(..., description="unit of each identified model parameter")
     snapshot_units: dict[str, str] = Field(..., description="unit of each snapshot quantity that has one")
     validation_paths: dict[str, BuiltinPath] = Field(
-        ..., description="solver.paths.BUILTIN_PATHS: the built-in validation paths, by name, in their order")
+        ..., description="solver.config.BUILTIN_PATHS: the built-in validation paths, by name, in their order")
 
 
 def _unit(description: Optional[str]) -> Optional[str]:

@@ -12,9 +12,8 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .config import Material, Numerics, PrepareConfig
+from .config import VALIDATION_NAMES, Material, Numerics, PrepareConfig, parse_validation_names
 from .errors import ConfigError
-from .paths import VALIDATION_NAMES
 from .jsonio import write_json_atomic
 from .progress import ProgressBar
 
@@ -114,7 +113,6 @@ def _cmd_bench(args) -> int:
 
 def _cmd_reproduce(args) -> int:
     from .outputs import reproduce
-    from .paths import parse_validation_names
 
     from .config import validate as validate_model
 
@@ -136,7 +134,6 @@ def _cmd_reproduce(args) -> int:
 
 def _cmd_study(args) -> int:
     from .outputs import experiment_config
-    from .paths import parse_validation_names
     from .progress import ProgressBar
     from .study import StudyConfig, run_study, write_study
 

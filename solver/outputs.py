@@ -85,7 +85,7 @@ def experiment_config(particles: Optional[int] = None, iso_realizations: Optiona
     and 100 pure shear realizations, the default quasi-static tests and fit
     options, 10 realizations per validation path), or with ``quick`` those of
     ``QUICK`` (validation paths at twice their default rate, as the tests).
-    ``validate`` names built-in validation paths (``solver.paths``).
+    ``validate`` names built-in validation paths (``solver.config.paths``).
     ``material`` (e.g. ``Material(mu=0.5)``) is that of the preparation and
     the tests (default Table 1, frictionless); ``prepare_mu`` gives the
     preparation another friction coefficient (0: frictionless packings
@@ -145,7 +145,7 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
     prepare_mu : float, optional
         friction coefficient of the preparation only (default: material.mu).
     validate : sequence of str
-        built-in validation paths to run (``solver.paths.VALIDATION_NAMES``).
+        built-in validation paths to run (``solver.config.VALIDATION_NAMES``).
 
     Returns
     -------

@@ -1,7 +1,7 @@
 """Validation of the identified model on strain paths it was not fitted to.
 
 One job: given the identified parameters and a simulated ensemble of a path
-(``solver.paths``), integrate the model under the same control as the DEM
+(``solver.config.paths``), integrate the model under the same control as the DEM
 on the same record grid, and measure how far it is from the simulation:
 
 * the control: per increment, an axis whose leg prescribes a strain follows

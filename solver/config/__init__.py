@@ -9,8 +9,8 @@ Defaults are the paper's Table 1 (METHOD.md section 2).  Choices the paper
 leaves open are documented on the field that makes them.
 
 The models live in ``material`` (particles, contact law, numerics,
-preparation), ``strain`` (strain legs, element tests, validation paths,
-names) and ``experiment`` (identification choices, the experiment); this
+preparation), ``strain`` (strain legs, element tests, names), ``paths`` (the
+validation paths and the built-in catalogue) and ``experiment`` (identification choices, the experiment); this
 package re-exports them all, and importing it imports neither scipy nor the
 compiled kernel.
 """
@@ -18,9 +18,10 @@ from __future__ import annotations
 
 from .experiment import DEFAULT_SNAPSHOTS, ExperimentConfig, FitOptions
 from .material import Material, Numerics, PrepareConfig, contact_time, default_box_mass, default_time_step
+from .paths import BUILTIN_PATHS, VALIDATION_NAMES, ValidationPath, parse_validation_names
 from .strain import (DEFAULT_DURATION, DEFAULT_STRAIN, MAX_SNAPSHOTS, PARAMETER_NAMES,  # noqa: F401
                      PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, StrainLeg, StrainName, TestConfig, TestName,
-                     ValidationPath, leg_steps)
+                     leg_steps)
 from ..errors import ConfigError
 
 __all__ = [
@@ -31,6 +32,9 @@ __all__ = [
     "TestConfig",
     "FitOptions",
     "ValidationPath",
+    "BUILTIN_PATHS",
+    "VALIDATION_NAMES",
+    "parse_validation_names",
     "ExperimentConfig",
     "TEST_NAMES",
     "STRAIN_NAMES",

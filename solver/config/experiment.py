@@ -9,7 +9,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import ConfigError
 from .material import Material, Numerics, PrepareConfig, _Frozen
-from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig, ValidationPath
+from .paths import ValidationPath
+from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig
 
 __all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS"]
 

@@ -1,6 +1,6 @@
-"""Strain paths: ``StrainLeg``, the element tests (``TestConfig``), the
-validation paths (``ValidationPath``), the test and strain names, and the
-leg schedule in whole steps."""
+"""Strain paths: ``StrainLeg``, the element tests (``TestConfig``), the test
+and strain names, and the leg schedule in whole steps.  The validation paths
+built from legs are ``solver.config.paths``."""
 from __future__ import annotations
 
 from typing import Literal, Optional
@@ -9,7 +9,7 @@ from pydantic import Field, model_validator
 
 from .material import _Frozen
 
-__all__ = ["StrainLeg", "TestConfig", "ValidationPath", "TEST_NAMES", "TestName", "STRAIN_NAMES", "StrainName",
+__all__ = ["StrainLeg", "TestConfig", "TEST_NAMES", "TestName", "STRAIN_NAMES", "StrainName",
            "PARAMETER_NAMES", "PARAMETER_UNITS", "MAX_SNAPSHOTS", "DEFAULT_STRAIN", "DEFAULT_DURATION",
            "leg_steps"]
 
@@ -59,57 +59,6 @@ MAX_SNAPSHOTS = 50
 #: default gives I = 1.6e-4 at p = 100 N/m and the isotropic one 8e-5.
 DEFAULT_STRAIN = {"isotropic": 0.01, "pure_shear": 0.1}
 DEFAULT_DURATION = {"isotropic": 1.0, "pure_shear": 5.0}
-
-
-class ValidationPath(_Frozen):
-    """A strain path on which the identified model is validated against the
-    DEM (``solver.paths``): a built-in ``name`` with optional ``amplitude``,
-    ``secondary_amplitude`` and ``duration``, or any ``legs`` under a name of
-    your own.  Runs on the identification's packings (realization r on
-    packing r)."""
-
-    name: str = Field(..., pattern=r"^[a-z][a-z0-9_]{0,39}$",
-                      description="built-in path (shear_reversal, cyclic_shear, biaxial, iso_after_shear, "
-                                  "iso_unloading) or, with legs, a name of your own (lower case, digits, _)")
-    amplitude: Optional[float] = Field(None, gt=0, le=0.5, description="strain amplitude a of a built-in path [-]")
-    secondary_amplitude: Optional[float] = Field(
-        None, gt=0, le=0.5, description="second amplitude b (iso_after_shear: the isotropic eps_v) [-]")
-    duration: Optional[float] = Field(None, gt=0, le=1e5, description="total duration of a built-in path [s]")
-    legs: Optional[list[StrainLeg]] = Field(None, min_length=1, max_length=1000,
-                                            description="explicit strain path (a custom path)")
-    n_records: int = Field(200, ge=2, le=100_000, description="recorded points over the whole path")
-
-    @model_validator(mode="after")
-    def _builtin_or_custom(self):
-        from ..paths import BUILTIN_PATHS
-
-        if self.legs is None and self.name not in BUILTIN_PATHS:
-            raise ValueError(f"validation path {self.name!r} is not built in ({', '.join(BUILTIN_PATHS)}); "
-                             "give its legs for a custom path")
-        if self.legs is not None and self.name in BUILTIN_PATHS:
-            raise ValueError(f"{self.name!r} is a built-in path: give amplitude/duration, or legs under another name")
-        if self.legs is not None and any(v is not None for v in (self.amplitude, self.secondary_amplitude,
-                                                                 self.duration)):
-            raise ValueError("amplitude, secondary_amplitude and duration apply to built-in paths only")
-        return self
-
-    def resolved_legs(self, p0: float, time_scale: float = 1.0) -> list[StrainLeg]:
-        """The path as legs (``p0``: the held stress of ``biaxial`` [N/m];
-        ``time_scale`` multiplies the default duration of a built-in path)."""
-        from ..paths import BUILTIN_PATHS, path_legs
-
-        if self.legs is not None:
-            return list(self.legs)
-        a, b, duration = BUILTIN_PATHS[self.name][:3]
-        return path_legs(self.name, self.amplitude or a, self.secondary_amplitude or b,
-                         self.duration or duration * time_scale, p0)
-
-    @property
-    def abscissa(self) -> str:
-        """The curve this path is plotted against (``solver.paths.path_abscissa``)."""
-        from ..paths import path_abscissa
-
-        return path_abscissa(self.name, self.legs or [])
 
 
 class TestConfig(_Frozen):

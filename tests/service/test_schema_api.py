@@ -57,7 +57,7 @@ def test_page_modules_are_served_as_javascript(client):
 
 
 def test_schema_lists_the_builtin_validation_paths(client):
-    from solver.paths import BUILTIN_PATHS
+    from solver.config import BUILTIN_PATHS
 
     paths = client.get("/api/schema").json()["validation_paths"]
     assert list(paths) == list(BUILTIN_PATHS)  # the solver's catalogue, in its order

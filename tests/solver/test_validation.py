@@ -68,7 +68,7 @@ def test_path_inertial_numbers_are_quasi_static():
     """Every built-in validation path's legs run at most at the identification
     tests' peak rate: peak inertial number <= 2e-4 at p0 = 100 N/m."""
     from solver.config import ValidationPath
-    from solver.paths import VALIDATION_NAMES
+    from solver.config import VALIDATION_NAMES
 
     m = Material()
     for name in VALIDATION_NAMES:

@@ -14,7 +14,7 @@ from helpers import miniature_config
 from solver.config import ExperimentConfig, StrainLeg, TestConfig, ValidationPath
 from solver.errors import ConfigError
 from solver.outputs import reproduce
-from solver.paths import VALIDATION_NAMES, parse_validation_names
+from solver.config import VALIDATION_NAMES, parse_validation_names
 from solver.protocols import run_test
 from solver.validation import control_arrays
 

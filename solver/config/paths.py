@@ -1,6 +1,7 @@
-"""The built-in validation paths: strain paths the model was not fitted to.
+"""The validation paths: strain paths the model was not fitted to.
 
-One job: turn a ``ValidationPath`` (``solver.config``) into the ``StrainLeg``
+One job: the ``ValidationPath`` model and the catalogue of built-in paths,
+which turns a ``ValidationPath`` into the ``StrainLeg``
 list that the DEM runs and the model is integrated along, and name the
 abscissa its curves are plotted against.  Defaults run at the quasi-static
 rate of the identification tests: every shear leg at the pure-shear default's
@@ -30,7 +31,16 @@ sum of sqrt(d eps_v^2 + d gamma^2), which increases along any path.
 """
 from __future__ import annotations
 
-__all__ = ["BUILTIN_PATHS", "VALIDATION_NAMES", "path_legs", "path_abscissa", "parse_validation_names"]
+from typing import Optional
+
+from pydantic import Field, model_validator
+
+from ..errors import ConfigError
+from .material import _Frozen
+from .strain import StrainLeg
+
+__all__ = ["ValidationPath", "BUILTIN_PATHS", "VALIDATION_NAMES", "path_legs", "path_abscissa",
+           "parse_validation_names"]
 
 #: name -> (default amplitude a, default secondary amplitude b or None,
 #: default duration [s], abscissa, one-line description)
@@ -46,14 +56,10 @@ VALIDATION_NAMES = tuple(BUILTIN_PATHS)
 
 
 def _shear(d_gamma: float, duration: float):
-    from .config import StrainLeg
-
     return StrainLeg(d_eps_xx=d_gamma, d_eps_yy=-d_gamma, duration=duration)
 
 
 def _iso(d_eps_v: float, duration: float):
-    from .config import StrainLeg
-
     return StrainLeg(d_eps_xx=d_eps_v, d_eps_yy=d_eps_v, duration=duration)
 
 
@@ -61,8 +67,6 @@ def path_legs(name: str, amplitude: float, secondary: float | None, duration: fl
     """The legs of built-in path ``name``: amplitudes a (and b), total
     ``duration`` [s] shared by the legs in proportion to their default times,
     ``p0`` [N/m] the held stress of ``biaxial``."""
-    from .config import StrainLeg
-
     a = amplitude
     if name == "shear_reversal":
         return [_shear(a, duration / 3.0), _shear(-2.0 * a, 2.0 * duration / 3.0)]
@@ -108,8 +112,6 @@ def parse_validation_names(text: str) -> tuple[str, ...]:
     """``"all"`` or comma-separated built-in path names (the CLI's
     ``--validate``) as a tuple; an unknown name raises ConfigError naming the
     allowed ones."""
-    from .errors import ConfigError
-
     names = [part.strip() for part in text.split(",") if part.strip()]
     if names == ["all"]:
         return VALIDATION_NAMES
@@ -118,3 +120,48 @@ def parse_validation_names(text: str) -> tuple[str, ...]:
         raise ConfigError(f"--validate: unknown path(s) {unknown or [text]}; allowed: all, or a comma-separated "
                           f"list of {', '.join(VALIDATION_NAMES)}")
     return tuple(dict.fromkeys(names))
+
+
+class ValidationPath(_Frozen):
+    """A strain path on which the identified model is validated against the
+    DEM (the catalogue above): a built-in ``name`` with optional ``amplitude``,
+    ``secondary_amplitude`` and ``duration``, or any ``legs`` under a name of
+    your own.  Runs on the identification's packings (realization r on
+    packing r)."""
+
+    name: str = Field(..., pattern=r"^[a-z][a-z0-9_]{0,39}$",
+                      description=f"built-in path ({', '.join(BUILTIN_PATHS)}) or, with legs, a name of "
+                                  "your own (lower case, digits, _)")
+    amplitude: Optional[float] = Field(None, gt=0, le=0.5, description="strain amplitude a of a built-in path [-]")
+    secondary_amplitude: Optional[float] = Field(
+        None, gt=0, le=0.5, description="second amplitude b (iso_after_shear: the isotropic eps_v) [-]")
+    duration: Optional[float] = Field(None, gt=0, le=1e5, description="total duration of a built-in path [s]")
+    legs: Optional[list[StrainLeg]] = Field(None, min_length=1, max_length=1000,
+                                            description="explicit strain path (a custom path)")
+    n_records: int = Field(200, ge=2, le=100_000, description="recorded points over the whole path")
+
+    @model_validator(mode="after")
+    def _builtin_or_custom(self):
+        if self.legs is None and self.name not in BUILTIN_PATHS:
+            raise ValueError(f"validation path {self.name!r} is not built in ({', '.join(BUILTIN_PATHS)}); "
+                             "give its legs for a custom path")
+        if self.legs is not None and self.name in BUILTIN_PATHS:
+            raise ValueError(f"{self.name!r} is a built-in path: give amplitude/duration, or legs under another name")
+        if self.legs is not None and any(v is not None for v in (self.amplitude, self.secondary_amplitude,
+                                                                 self.duration)):
+            raise ValueError("amplitude, secondary_amplitude and duration apply to built-in paths only")
+        return self
+
+    def resolved_legs(self, p0: float, time_scale: float = 1.0) -> list[StrainLeg]:
+        """The path as legs (``p0``: the held stress of ``biaxial`` [N/m];
+        ``time_scale`` multiplies the default duration of a built-in path)."""
+        if self.legs is not None:
+            return list(self.legs)
+        a, b, duration = BUILTIN_PATHS[self.name][:3]
+        return path_legs(self.name, self.amplitude or a, self.secondary_amplitude or b,
+                         self.duration or duration * time_scale, p0)
+
+    @property
+    def abscissa(self) -> str:
+        """The curve this path is plotted against (``path_abscissa``)."""
+        return path_abscissa(self.name, self.legs or [])

@@ -19,8 +19,9 @@ correlated realization by realization (their means are each unbiased).
 
 Failures
 --------
-Every realization is reported: one that raises becomes a ``Failure`` (index,
-seed, test, stage, error type, message) and the statistics use the others.
+Every realization is reported: one that raises becomes a ``Failure``
+(``solver.realization``: index, seed, test, stage, error type, message) and
+the statistics use the others.
 
 Snapshots
 ---------
@@ -45,20 +46,19 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .config import STRAIN_NAMES, ExperimentConfig, Material, PrepareConfig, TestConfig
+from .config import STRAIN_NAMES, ExperimentConfig, TestConfig
 from .errors import Cancelled, SimulationError
 from .executors import Hooks, SerialExecutor
 from .jsonio import clean
+from .realization import PREPARE_COST, Failure, RealizationResult, RealizationTask, simulated_duration
+from .resume import as_store
 
 __all__ = [
-    "RealizationTask",
-    "RealizationResult",
-    "Failure",
     "EnsembleCurves",
     "realization_seeds",
     "make_tasks",
@@ -66,12 +66,6 @@ __all__ = [
     "run_ensemble",
     "ensemble_curves",
 ]
-
-#: Cost of a preparation in seconds of simulated test time, for the progress
-#: fraction only (measured: 1000 disks prepare in about the wall time of 0.5 s
-#: of a strain-controlled test).
-_PREPARE_COST = 0.5
-
 
 def realization_seeds(seed: int, n: int) -> list[int]:
     """Seeds of realizations 0..n-1: SeedSequence(seed).spawn(n), 63 bits each.
@@ -82,40 +76,8 @@ def realization_seeds(seed: int, n: int) -> list[int]:
     return [int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)) for child in children]
 
 
-@dataclass(frozen=True)
-class RealizationTask:
-    """One realization: a preparation and the tests run on that packing.
-
-    Attributes
-    ----------
-    index : int
-        realization number r.
-    prepare : PrepareConfig
-        with the realization's seed.
-    tests : tuple of (name, TestConfig)
-    """
-
-    index: int
-    prepare: PrepareConfig
-    tests: tuple[tuple[str, TestConfig], ...]
-    material: Optional[Material] = None  # of the tests, if not that of the preparation
-
-    @property
-    def seed(self) -> int:
-        return self.prepare.seed
-
-    @property
-    def cost(self) -> float:
-        """Estimated cost in seconds of simulated test time (progress only)."""
-        return _PREPARE_COST + sum(_test_duration(test) for _, test in self.tests)
-
-
 def _without_snapshots(test: TestConfig) -> TestConfig:
     return test if not test.snapshots else test.model_copy(update={"snapshots": 0})
-
-
-def _test_duration(test: TestConfig) -> float:
-    return float(sum(leg.duration for leg in test.resolved_legs()))
 
 
 def make_tasks(config: ExperimentConfig) -> list[RealizationTask]:
@@ -130,39 +92,6 @@ def make_tasks(config: ExperimentConfig) -> list[RealizationTask]:
         tasks.append(RealizationTask(index=r, prepare=prep, tests=tests,
                                      material=None if prep.material == config.material else config.material))
     return tasks
-
-
-@dataclass(frozen=True)
-class Failure:
-    """A realization (or one test of it) that raised instead of finishing."""
-
-    index: int
-    seed: int
-    test: str
-    stage: str  # "prepare" or the test name
-    error_type: str
-    message: str
-
-    def to_json(self) -> dict:
-        return {"index": self.index, "seed": self.seed, "test": self.test, "stage": self.stage,
-                "error_type": self.error_type, "message": self.message}
-
-
-@dataclass
-class RealizationResult:
-    """What one realization returns: curves of the tests that finished,
-    their snapshots (realization 0 only, ``solver.measure.measure_with_snapshot``
-    dicts), failures of those that did not, and the packing's diagnostics."""
-
-    index: int
-    seed: int
-    curves: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
-    snapshots: dict[str, list[dict]] = field(default_factory=dict)
-    failures: list[Failure] = field(default_factory=list)
-    packing: Optional[dict] = None
-    wall_seconds: float = 0.0
-    #: loaded from a ``solver.resume.RealizationStore`` instead of computed
-    resumed: bool = False
 
 
 def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> RealizationResult:
@@ -192,10 +121,10 @@ def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> Rea
     result.packing = dict(packing.provenance.get("diagnostics", {}))
     if task.material is not None:
         packing.material = task.material
-    done = _PREPARE_COST
+    done = PREPARE_COST
     hooks.report(task.index, done / task.cost)
     for name, test in task.tests:
-        duration = _test_duration(test)
+        duration = simulated_duration(test)
         base = done
 
         def progress(fraction: float, base=base, duration=duration) -> None:
@@ -247,8 +176,6 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         one per task; a future that raised (worker died, ...) becomes a
         result whose failures carry the exception (never stored).
     """
-    from .resume import as_store
-
     executor = executor if executor is not None else SerialExecutor()
     store = as_store(store)
     costs = [task.cost for task in tasks]

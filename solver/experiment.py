@@ -18,10 +18,11 @@ import numpy as np
 
 from . import __version__
 from .config import TEST_NAMES, ExperimentConfig
-from .ensemble import EnsembleCurves, Failure, ensemble_curves, make_tasks, run_ensemble
+from .ensemble import EnsembleCurves, ensemble_curves, make_tasks, run_ensemble
 from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
 from .executors import make_executor
 from .jsonio import clean
+from .realization import Failure
 
 __all__ = ["ExperimentResult", "run_experiment", "assemble_experiment", "identify_experiment",
            "validate_experiment"]

@@ -39,6 +39,7 @@ import numpy as np
 
 from . import __version__
 from .jsonio import write_bytes_atomic
+from .realization import Failure, RealizationResult
 
 __all__ = ["RealizationStore", "task_key"]
 
@@ -106,8 +107,6 @@ class RealizationStore:
     def load(self, task):
         """The saved ``RealizationResult`` of ``task``, or None (absent,
         written for another task, or unreadable)."""
-        from .ensemble import Failure, RealizationResult
-
         path = self.path(task)
         if not path.is_file():
             return None

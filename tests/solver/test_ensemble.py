@@ -17,6 +17,7 @@ from solver import ensemble, experiment
 from solver.config import ExperimentConfig
 from solver.ensemble import ensemble_curves, make_tasks, realization_seeds, run_ensemble
 from solver.executors import ProcessExecutor, SerialExecutor
+from solver.realization import RealizationTask
 from solver.experiment import run_experiment
 
 
@@ -169,8 +170,8 @@ def test_to_json_is_plain_and_complete(serial_result):
 def _break_realization(tasks, index):
     """Make realization ``index`` fail in preparation (it cannot converge in 1e-4 s)."""
     bad = tasks[index]
-    tasks[index] = ensemble.RealizationTask(index=bad.index, tests=bad.tests,
-                                            prepare=bad.prepare.model_copy(update={"max_time": 1e-4}))
+    tasks[index] = RealizationTask(index=bad.index, tests=bad.tests,
+                                   prepare=bad.prepare.model_copy(update={"max_time": 1e-4}))
     return tasks
 
 

@@ -1,7 +1,10 @@
-"""Command line: ``biaxdem prepare | run | bench | reproduce | study | serve``.
+"""Command line: ``biaxdem prepare | run | bench | reproduce | study``.
 
 Options map onto the fields of ``solver.config`` models (the one source of
 truth); invalid values exit with status 2 and a message naming the field.
+Other packages add subcommands through ``main(commands=...)``: the installed
+``biaxdem`` is ``service.cli``, which adds ``serve`` (the solver never
+imports the service).
 """
 from __future__ import annotations
 
@@ -10,14 +13,19 @@ import json
 import sys
 import time
 from pathlib import Path
+from types import MappingProxyType
+from typing import Callable, Mapping, Optional
 
 from . import __version__
 from .config import VALIDATION_NAMES, Material, Numerics, PrepareConfig, parse_validation_names
-from .errors import ConfigError
+from .errors import BiaxdemError, ConfigError
 from .jsonio import write_json_atomic
 from .progress import ProgressBar
 
-__all__ = ["main"]
+__all__ = ["main", "Command"]
+
+#: a subcommand another package adds: (help line, function(argv) -> exit status)
+Command = tuple[str, Callable[[list], Optional[int]]]
 
 
 def _cmd_prepare(args) -> int:
@@ -189,7 +197,7 @@ FRICTION_OPTIONS = ("mu", "k_t", "gamma_t", "gamma_r")
 MATERIAL_OPTIONS = ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max") + FRICTION_OPTIONS
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="biaxdem", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"biaxdem {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -257,21 +265,22 @@ def _parser() -> argparse.ArgumentParser:
     ps.add_argument("--out", type=Path, required=True, help="study directory (computed points are cached here)")
     ps.set_defaults(func=_cmd_study)
 
-    # options of `serve` are those of `python -m service` (see `biaxdem serve --help`)
-    sub.add_parser("serve", add_help=False, help="start the service (run queue, API and page): "
-                   "[--host H] [--port P] [--data-dir DIR] ...")
+    for name, (summary, _) in commands.items():
+        # their options are their own (`biaxdem NAME --help` reaches them)
+        sub.add_parser(name, add_help=False, help=summary)
     return p
 
 
-def main(argv=None) -> int:
-    from .errors import BiaxdemError
+def main(argv=None, commands: Mapping[str, Command] = MappingProxyType({})) -> int:
+    """Run ``biaxdem`` on ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
+    ``commands`` adds subcommands by name: (help line, function(argv) -> exit
+    status); such a subcommand gets the rest of ``argv`` unparsed.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["serve"]:
-        from service.__main__ import main as serve_main
-
-        return serve_main(argv[1:]) or 0
-    args = _parser().parse_args(argv)
+    if argv[:1] and argv[0] in commands:
+        return commands[argv[0]][1](argv[1:]) or 0
+    args = _parser(commands).parse_args(argv)
     try:
         return args.func(args)
     except BiaxdemError as exc:

@@ -10,10 +10,12 @@ from __future__ import annotations
 import math
 import time
 
-from .config import PrepareConfig
+import numpy as np
+
+from .config import Material, Numerics, PrepareConfig
 from .kernels import BoxControl, Kernel
 from .protocols import prepare, tile
-from .state import I_REBUILDS, load_packing
+from .state import I_REBUILDS, Packing, State, load_packing
 
 __all__ = ["run_bench", "dense_packing", "packing_from_lammps_dump"]
 
@@ -37,11 +39,6 @@ def dense_packing(particles: int, seed: int = 0):
 def packing_from_lammps_dump(path, material=None):
     """The packed state of shared/bench/lammps (``write_dump ... id radius
     mass x y vx vy``) as a Packing, so that both codes shear the same state."""
-    import numpy as np
-
-    from .config import Material, Numerics
-    from .state import Packing, State
-
     lines = open(path).read().split("\n")
     b = lines.index(next(line for line in lines if line.startswith("ITEM: BOX BOUNDS")))
     (xlo, xhi), (ylo, yhi) = (map(float, lines[b + k].split()[:2]) for k in (1, 2))

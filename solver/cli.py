@@ -17,10 +17,15 @@ from types import MappingProxyType
 from typing import Callable, Mapping, Optional
 
 from . import __version__
-from .config import VALIDATION_NAMES, Material, Numerics, PrepareConfig, parse_validation_names
+from .bench import run_bench
+from .config import (VALIDATION_NAMES, Material, Numerics, PrepareConfig, TestConfig, parse_validation_names,
+                     validate)
 from .errors import BiaxdemError, ConfigError
+from .export import write_vtk
 from .jsonio import write_json_atomic
 from .progress import ProgressBar
+from .protocols import prepare, run_test
+from .state import load_packing
 
 __all__ = ["main", "Command"]
 
@@ -29,9 +34,6 @@ Command = tuple[str, Callable[[list], Optional[int]]]
 
 
 def _cmd_prepare(args) -> int:
-    from .config import validate
-    from .protocols import prepare
-
     material = validate(Material, **_fields(args, Material))
     numerics = validate(Numerics, **_fields(args, Numerics))
     config = validate(PrepareConfig, material=material, numerics=numerics,
@@ -50,10 +52,6 @@ def _cmd_prepare(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .config import TestConfig, validate
-    from .protocols import run_test
-    from .state import load_packing
-
     packing = load_packing(args.packing)
     friction = _fields(args, Material)
     if friction:
@@ -73,8 +71,6 @@ def _cmd_run(args) -> int:
         bar.close()
     wall = time.perf_counter() - t0
     if args.vtk is not None:
-        from .export import write_vtk
-
         files = write_vtk(snapshots, args.vtk, time_key="gamma" if args.test == "pure_shear" else "eps_v")
         print(f"wrote {len(files['particles'])} VTK snapshots and {files['pvd'][0]} to {args.vtk}")
     out = {
@@ -101,10 +97,6 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_bench
-
-    from .config import validate
-
     friction = _fields(args, Material)
     material = validate(Material, **friction) if friction else None
     result = run_bench(args.particles, args.steps, rate=args.rate, seed=args.seed,
@@ -120,16 +112,14 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .outputs import reproduce
+    from .outputs import reproduce  # deferred: the identification imports scipy (about 2 s)
 
-    from .config import validate as validate_model
-
-    validate = parse_validation_names(args.validate) if args.validate else ()
+    paths = parse_validation_names(args.validate) if args.validate else ()
     friction = _fields(args, Material)
-    material = validate_model(Material, **friction) if friction else None
+    material = validate(Material, **friction) if friction else None
     results = reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
                         shear_realizations=args.shear_realizations, workers=args.workers,
-                        dask_address=args.dask, quick=args.quick, progress=True, validate=validate,
+                        dask_address=args.dask, quick=args.quick, progress=True, validate=paths,
                         material=material, prepare_mu=args.prepare_mu)
     for name, path in (results.get("validation") or {}).items():
         err, band = path.get("error") or {}, path.get("within_band") or {}
@@ -141,8 +131,8 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_study(args) -> int:
+    # deferred: a study identifies the model, which imports scipy (about 2 s)
     from .outputs import experiment_config
-    from .progress import ProgressBar
     from .study import StudyConfig, run_study, write_study
 
     axes = []
@@ -154,9 +144,9 @@ def _cmd_study(args) -> int:
             axes.append({"field": name.strip(), "values": [float(v) for v in values.split(",") if v.strip()]})
         except ValueError:
             raise ConfigError(f"--vary {text!r}: the values must be numbers") from None
-    validate = parse_validation_names(args.validate) if args.validate else ()
+    paths = parse_validation_names(args.validate) if args.validate else ()
     base = experiment_config(args.particles, args.iso_realizations, args.shear_realizations, quick=args.quick,
-                             validate=validate)
+                             validate=paths)
     try:
         config = StudyConfig(base=base, vary=axes)
     except ValueError as exc:

@@ -55,6 +55,7 @@ from .config import STRAIN_NAMES, ExperimentConfig, TestConfig
 from .errors import Cancelled, SimulationError
 from .executors import Hooks, SerialExecutor
 from .jsonio import clean
+from .protocols import prepare, run_test
 from .realization import PREPARE_COST, Failure, RealizationResult, RealizationTask, simulated_duration
 from .resume import as_store
 
@@ -100,8 +101,6 @@ def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> Rea
     ``Cancelled`` propagates (the whole ensemble is being cancelled).  The
     progress reported is the fraction of ``task.cost`` done.
     """
-    from .protocols import prepare, run_test
-
     hooks = hooks if hooks is not None else Hooks()
     wall = time.perf_counter()
     result = RealizationResult(index=task.index, seed=task.seed)

@@ -52,6 +52,7 @@ def raise_for_status(status: int, step: int, dt: float, detail: str = "") -> Non
     rather than at module level so that the parameter models, which raise
     ``ConfigError``, import without the compiled kernel.
     """
+    # deferred: the parameter models raise ConfigError and must import without the compiled kernel
     from ._core import STATUS_BOX_TOO_SMALL, STATUS_NONFINITE, STATUS_OK, STATUS_OVERLAP
 
     if status == STATUS_OK:

@@ -99,7 +99,7 @@ class _DaskHooks(Hooks):
         self._last = now
         try:
             if self._event is None:
-                from distributed import Event
+                from distributed import Event  # deferred: the optional 'dask' extra, 1-4 s to import
 
                 self._event = Event(self.event_name)
             return bool(self._event.is_set())
@@ -251,7 +251,7 @@ class DaskExecutor:
 
     def __init__(self, address: str, timeout: float = 30.0):
         try:
-            from distributed import Client, Event
+            from distributed import Client, Event  # deferred: the optional 'dask' extra, 1-4 s to import
         except ImportError as exc:  # optional dependency: the 'dask' extra
             raise ConfigError("dask_address needs the 'distributed' package (pip install biaxdem[dask])") from exc
         self.address = address

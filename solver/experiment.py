@@ -21,8 +21,11 @@ from .config import TEST_NAMES, ExperimentConfig
 from .ensemble import EnsembleCurves, ensemble_curves, make_tasks, run_ensemble
 from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
 from .executors import make_executor
+from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
 from .jsonio import clean
+from .model import anisotropy_closed_form
 from .realization import Failure
+from .validation import validate_path, within_band
 
 __all__ = ["ExperimentResult", "run_experiment", "assemble_experiment", "identify_experiment",
            "validate_experiment"]
@@ -204,10 +207,6 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
 
     ``cancel`` is polled by the fit's bootstrap (``solver.fit.identify``);
     True raises ``Cancelled``."""
-    from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
-    from .model import anisotropy_closed_form
-    from .validation import within_band
-
     iso, shear = result.curves["isotropic"], result.curves["pure_shear"]
     iso_data = IsotropicData(eps_v=iso.strain, sigma_v=iso.realizations["sigma_v"],
                              sigma_dev=iso.realizations["sigma_dev"])
@@ -254,8 +253,6 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
 def validate_experiment(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:
     """The identified model on each validation path (``solver.validation``),
     under the path's own control, on its record grid."""
-    from .validation import validate_path
-
     config = result.config
     params = result.fit.model_parameters()
     dt = config.numerics.time_step(config.material)

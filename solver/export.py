@@ -34,6 +34,7 @@ def write_vtk(snapshots: list[dict], out_dir, prefix: str = "packing", time_key:
     time_key : "gamma" or "eps_v"
         snapshot value used as the time of the ParaView series.
     """
+    # deferred: pyevtk (about 0.5 s) only for those who write ParaView files
     from pyevtk.hl import linesToVTK, pointsToVTK
     from pyevtk.vtk import VtkGroup
 

@@ -31,8 +31,11 @@ import numpy as np
 from .config import (PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig, Material,
                      TestConfig, ValidationPath)
 from .experiment import ExperimentResult, run_experiment
+from .export import write_vtk
 from .fit import FitError
 from .jsonio import dumps, write_bytes_atomic, write_text_atomic
+from .progress import ProgressBar
+from .report import write_report
 
 __all__ = [
     "reproduce",
@@ -170,8 +173,6 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
 
     bar = None
     if progress is True:
-        from .progress import ProgressBar
-
         bar = callback = ProgressBar("biaxdem reproduce")
     else:
         callback = progress if callable(progress) else None
@@ -195,8 +196,6 @@ def write_outputs(result: ExperimentResult, out_dir) -> dict:
     dict
         the content of results.json plus ``files`` (name -> path).
     """
-    from .report import write_report
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_json()
@@ -219,8 +218,6 @@ def write_outputs(result: ExperimentResult, out_dir) -> dict:
     # own compact file and to ParaView files, not into results.json
     snapshots = data.pop("snapshots", None) or {}
     if any(snapshots.values()):
-        from .export import write_vtk
-
         path = out / "snapshots.json"
         write_text_atomic(path, dumps(snapshots))
         files["snapshots"] = str(path)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from tqdm import tqdm
+
 __all__ = ["ProgressBar"]
 
 
@@ -12,8 +14,6 @@ class ProgressBar:
     most once a second (short logs when stderr is a file)."""
 
     def __init__(self, desc: str):
-        from tqdm import tqdm
-
         self.bar = tqdm(total=1000, desc=desc, file=sys.stderr, delay=2.0, mininterval=1.0,
                         bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
 

@@ -32,6 +32,8 @@ from typing import Optional
 
 import numpy as np
 
+from .config import Material
+from .jsonio import write_text_atomic
 from .report_validation import diagnosis_figure, diagnosis_text, error_table, validation_figures
 
 __all__ = ["render_report", "write_report"]
@@ -250,6 +252,7 @@ def render_report(results: dict) -> str:
         one self-contained HTML document (plotly.js inline, no external
         scripts, styles or fonts).
     """
+    # deferred: plotly (about 0.5 s) only when a report is drawn
     import plotly.graph_objects as go
     from plotly.offline import get_plotlyjs
     from plotly.subplots import make_subplots
@@ -311,8 +314,6 @@ def render_report(results: dict) -> str:
 
 def _friction(config: dict) -> dict:
     """The friction of the experiment's tests and preparation (resolved defaults)."""
-    from .config import Material
-
     material = Material(**(config.get("material") or {}))
     prepare_mu = config.get("prepare_mu")
     out = {"mu": material.mu, "prepare_mu": material.mu if prepare_mu is None else prepare_mu}
@@ -336,6 +337,4 @@ def _friction_sentence(config: dict) -> str:
 
 def write_report(results: dict, path) -> Path:
     """Write ``render_report(results)`` to ``path`` (UTF-8) and return the path."""
-    from .jsonio import write_text_atomic
-
     return write_text_atomic(path, render_report(results))

@@ -30,6 +30,7 @@ def _fmt(v, digits: int = 4) -> str:
 
 
 def _figure(data: dict):
+    # deferred: plotly (about 0.5 s) only when a study page is drawn
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
@@ -112,7 +113,7 @@ def _fit_table(data: dict) -> str:
 
 def render_study(data: dict) -> str:
     """The study page for ``StudyResult.to_json()`` (one HTML string)."""
-    from plotly.offline import get_plotlyjs
+    from plotly.offline import get_plotlyjs  # deferred: plotly, as in _figure
 
     fig = _figure(data)
     div = fig.to_html(full_html=False, include_plotlyjs=False, div_id="study-figure",

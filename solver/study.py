@@ -39,8 +39,12 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from . import __version__
 from .config import PARAMETER_NAMES, ExperimentConfig
+from .ensemble import make_tasks, run_ensemble
 from .errors import ConfigError
+from .executors import make_executor
+from .experiment import assemble_experiment
 from .jsonio import clean, write_json_atomic, write_text_atomic
+from .report_study import render_study
 
 __all__ = ["StudyAxis", "StudyConfig", "StudyResult", "run_study", "power_law_fit", "POWER_LAW_FIELDS",
            "STATE_NAMES", "write_study"]
@@ -266,10 +270,6 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
     workers, dask_address, progress, cancel
         as ``solver.experiment.run_experiment``.
     """
-    from .ensemble import make_tasks, run_ensemble
-    from .executors import make_executor
-    from .experiment import assemble_experiment
-
     wall = time.perf_counter()
     cache = Path(out_dir) / "points" if out_dir is not None else None
     if cache is not None:
@@ -329,8 +329,6 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
 def write_study(result: StudyResult, out_dir) -> dict:
     """``study.json``, ``study.csv`` (one row per point) and the
     self-contained ``study.html`` in ``out_dir``; returns the paths."""
-    from .report_study import render_study
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_json()

@@ -25,6 +25,7 @@ import numpy as np
 
 from .config import StrainLeg, leg_steps
 from .ensemble import EnsembleCurves
+from .errors import BiaxdemError
 from .jsonio import clean
 from .model import ModelParameters, integrate_mixed
 
@@ -122,8 +123,6 @@ def validate_path(name: str, legs: list[StrainLeg], curves: EnsembleCurves, para
     """Model prediction and error figures of one path; a model that cannot be
     integrated (sigma_v <= 0, no strain holds the stress) is reported as
     ``model_error``, the curves kept."""
-    from .errors import BiaxdemError
-
     result = PathValidation(name=name, legs=legs, curves=curves)
     try:
         model = predict_path(params, curves, legs, dt)

@@ -16,6 +16,8 @@ compiled kernel.
 """
 from __future__ import annotations
 
+from pydantic import ValidationError
+
 from .experiment import DEFAULT_SNAPSHOTS, ExperimentConfig, FitOptions
 from .material import Material, Numerics, PrepareConfig, contact_time, default_box_mass, default_time_step
 from .paths import BUILTIN_PATHS, VALIDATION_NAMES, ValidationPath, parse_validation_names
@@ -52,8 +54,6 @@ __all__ = [
 def validate(model_cls, **fields):
     """Build ``model_cls(**fields)``; pydantic errors become a ConfigError
     whose message names each field, the value and the allowed range."""
-    from pydantic import ValidationError
-
     try:
         return model_cls(**fields)
     except ValidationError as exc:

@@ -18,9 +18,8 @@ from typing import Literal, Optional, Union, get_args, get_origin
 import annotated_types
 from pydantic import BaseModel, Field
 
-from solver.config import PARAMETER_UNITS, TestConfig
+from solver.config import BUILTIN_PATHS, PARAMETER_UNITS, TestConfig
 from solver.measure import CURVE_UNITS
-from solver.config import BUILTIN_PATHS
 
 from .schemas import ExperimentConfig, SnapshotInfo, SnapshotOut
 

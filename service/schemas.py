@@ -12,8 +12,7 @@ from typing import Any, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from solver.config import ExperimentConfig, StrainName, TestName
-from solver.study import StudyConfig
+from solver.config import ExperimentConfig, StrainName, StudyConfig, TestName
 
 from .states import RunStatus
 

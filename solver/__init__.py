@@ -51,7 +51,7 @@ _EXPORTS = {
     "reproduce": "outputs",
     "write_vtk": "export",
     # parameter studies
-    "StudyConfig": "study",
+    "StudyConfig": "config",
     "run_study": "study",
     "write_study": "study",
 }

@@ -10,9 +10,10 @@ leaves open are documented on the field that makes them.
 
 The models live in ``material`` (particles, contact law, numerics,
 preparation), ``strain`` (strain legs, element tests, names), ``paths`` (the
-validation paths and the built-in catalogue) and ``experiment`` (identification choices, the experiment); this
-package re-exports them all, and importing it imports neither scipy nor the
-compiled kernel.
+validation paths and the built-in catalogue), ``experiment``
+(identification choices, the experiment) and ``study`` (parameter studies);
+this package re-exports them all, and importing it imports neither scipy nor
+the compiled kernel.
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from pydantic import ValidationError
 from .experiment import DEFAULT_SNAPSHOTS, ExperimentConfig, FitOptions
 from .material import Material, Numerics, PrepareConfig, contact_time, default_box_mass, default_time_step
 from .paths import BUILTIN_PATHS, VALIDATION_NAMES, ValidationPath, parse_validation_names
+from .study import StudyAxis, StudyConfig
 from .strain import (DEFAULT_DURATION, DEFAULT_STRAIN, MAX_SNAPSHOTS, PARAMETER_NAMES,  # noqa: F401
                      PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, StrainLeg, StrainName, TestConfig, TestName,
                      leg_steps)
@@ -38,6 +40,8 @@ __all__ = [
     "VALIDATION_NAMES",
     "parse_validation_names",
     "ExperimentConfig",
+    "StudyAxis",
+    "StudyConfig",
     "TEST_NAMES",
     "STRAIN_NAMES",
     "PARAMETER_NAMES",

@@ -18,8 +18,9 @@ from typing import Callable, Mapping, Optional
 
 from . import __version__
 from .bench import run_bench
-from .config import (VALIDATION_NAMES, Material, Numerics, PrepareConfig, TestConfig, parse_validation_names,
-                     validate)
+from .config import (FRICTION_FIELDS, QUICK, STRAIN_NAMES, TEST_NAMES, VALIDATION_NAMES, ExperimentConfig, Material,
+                     Numerics, PrepareConfig, StudyAxis, StudyConfig, TestConfig, experiment_config, numeric_type,
+                     parse_validation_names, validate)
 from .errors import BiaxdemError, ConfigError
 from .export import write_vtk
 from .jsonio import write_json_atomic
@@ -31,6 +32,15 @@ __all__ = ["main", "Command"]
 
 #: a subcommand another package adds: (help line, function(argv) -> exit status)
 Command = tuple[str, Callable[[list], Optional[int]]]
+
+
+def _experiment_config(args):
+    """The experiment of ``reproduce`` and of every study point, from the options."""
+    friction = _fields(args, Material)
+    return experiment_config(quick=args.quick,
+                             validate=parse_validation_names(args.validate) if args.validate else (),
+                             material=validate(Material, **friction) if friction else None,
+                             **_fields(args, ExperimentConfig))
 
 
 def _cmd_prepare(args) -> int:
@@ -57,12 +67,7 @@ def _cmd_run(args) -> int:
     if friction:
         # e.g. a frictionless-prepared packing sheared frictionally (--mu 0.5)
         packing.material = validate(Material, **{**packing.material.model_dump(), **friction})
-    fields = {"test": args.test, "n_records": args.records, "snapshots": args.snapshots}
-    if args.strain is not None:
-        fields["strain"] = args.strain
-    if args.duration is not None:
-        fields["duration"] = args.duration
-    test = validate(TestConfig, **fields)
+    test = validate(TestConfig, **_fields(args, TestConfig))
     bar = ProgressBar(args.test)
     t0 = time.perf_counter()
     try:
@@ -71,7 +76,7 @@ def _cmd_run(args) -> int:
         bar.close()
     wall = time.perf_counter() - t0
     if args.vtk is not None:
-        files = write_vtk(snapshots, args.vtk, time_key="gamma" if args.test == "pure_shear" else "eps_v")
+        files = write_vtk(snapshots, args.vtk, time_key=STRAIN_NAMES[args.test])
         print(f"wrote {len(files['particles'])} VTK snapshots and {files['pvd'][0]} to {args.vtk}")
     out = {
         "curves": curves,
@@ -114,13 +119,8 @@ def _cmd_bench(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .outputs import reproduce  # deferred: the identification imports scipy (about 2 s)
 
-    paths = parse_validation_names(args.validate) if args.validate else ()
-    friction = _fields(args, Material)
-    material = validate(Material, **friction) if friction else None
-    results = reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
-                        shear_realizations=args.shear_realizations, workers=args.workers,
-                        dask_address=args.dask, quick=args.quick, progress=True, validate=paths,
-                        material=material, prepare_mu=args.prepare_mu)
+    config = _experiment_config(args)
+    results = reproduce(args.out, config, workers=args.workers, dask_address=args.dask, progress=True)
     for name, path in (results.get("validation") or {}).items():
         err, band = path.get("error") or {}, path.get("within_band") or {}
         print(f"{name}: rms error sigma_v {err.get('sigma_v', float('nan')):.3g}, sigma_dev "
@@ -131,9 +131,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    # deferred: a study identifies the model, which imports scipy (about 2 s)
-    from .outputs import experiment_config
-    from .study import StudyConfig, run_study, write_study
+    from .study import run_study, write_study  # deferred: a study identifies the model (scipy, about 2 s)
 
     axes = []
     for text in args.vary:
@@ -144,11 +142,8 @@ def _cmd_study(args) -> int:
             axes.append({"field": name.strip(), "values": [float(v) for v in values.split(",") if v.strip()]})
         except ValueError:
             raise ConfigError(f"--vary {text!r}: the values must be numbers") from None
-    paths = parse_validation_names(args.validate) if args.validate else ()
-    base = experiment_config(args.particles, args.iso_realizations, args.shear_realizations, quick=args.quick,
-                             validate=paths)
     try:
-        config = StudyConfig(base=base, vary=axes)
+        config = StudyConfig(base=_experiment_config(args), vary=axes)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     bar = ProgressBar("biaxdem study")
@@ -168,23 +163,53 @@ def _cmd_study(args) -> int:
     return 0
 
 
-def _model_options(parser, model, names) -> None:
-    """Options ``--name`` for float fields of a config model, help and default
-    from the model itself (the one source of truth); unset options stay None
-    so that the model's default applies."""
+def _option_help(field, quick=None) -> str:
+    """An option's help from its field: the description, the default (and
+    ``--quick``'s), the allowed range."""
+    default = field.get_default(call_default_factory=True)
+    notes = [] if default is None else [f"default {default}"]
+    if quick is not None:
+        notes.append(f"--quick {quick}")
+    bounds = [f"{op} {getattr(m, attr)}" for m in field.metadata
+              for attr, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if hasattr(m, attr)]
+    if bounds:
+        notes.append(", ".join(bounds))
+    return field.description + (f" ({'; '.join(notes)})" if notes else "")
+
+
+def _model_options(parser, model, names, flags=None, quick=None) -> None:
+    """Options ``--name`` (or ``flags[name]``) for numeric fields of a config
+    model, type, help, default and range from the model itself (the one
+    source of truth); unset options stay None so that the model's default
+    (or ``quick``'s, shown in the help) applies."""
     for name in names:
         field = model.model_fields[name]
-        default = field.get_default(call_default_factory=True)
-        parser.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
-                            help=f"{field.description} (default {default})")
+        parser.add_argument((flags or {}).get(name, "--" + name.replace("_", "-")), dest=name,
+                            type=numeric_type(field.annotation), default=None,
+                            help=_option_help(field, (quick or {}).get(name)))
 
 
 def _fields(args, model) -> dict:
     return {name: getattr(args, name) for name in model.model_fields if getattr(args, name, None) is not None}
 
 
-FRICTION_OPTIONS = ("mu", "k_t", "gamma_t", "gamma_r")
-MATERIAL_OPTIONS = ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max") + FRICTION_OPTIONS
+def _experiment_options(parser) -> None:
+    """The options of an identification experiment (``reproduce``, and every
+    point of a ``study``): its sizes, the quick preset, validation paths and
+    where the realizations run."""
+    _model_options(parser, ExperimentConfig, ("n_particles", "iso_realizations", "shear_realizations"),
+                   flags={"n_particles": "--particles"}, quick=QUICK)
+    parser.add_argument("--quick", action="store_true",
+                        help="the quick experiment (solver.config.QUICK: about a minute on two cores)")
+    parser.add_argument("--validate", default=None, metavar="NAMES",
+                        help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local worker processes (default one per core; 0: in this process)")
+    parser.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
+
+
+#: every numeric field of the particles and the contact law
+MATERIAL_OPTIONS = tuple(name for name, field in Material.model_fields.items() if numeric_type(field.annotation))
 
 
 def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.ArgumentParser:
@@ -193,10 +218,8 @@ def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.
     sub = p.add_subparsers(dest="command", required=True)
 
     pp = sub.add_parser("prepare", help="prepare an isotropic packing at p0 and save it")
-    for flag, name, kind in (("--particles", "n_particles", int), ("--seed", "seed", int), ("--p0", "p0", float)):
-        field = PrepareConfig.model_fields[name]
-        pp.add_argument(flag, dest=name, type=kind, default=None, help=f"{field.description} (default {field.default})")
-    _model_options(pp, PrepareConfig, ("max_strain_rate", "gamma_L", "box_mass"))
+    _model_options(pp, PrepareConfig, ("n_particles", "seed", "p0", "max_strain_rate", "gamma_L", "box_mass"),
+                   flags={"n_particles": "--particles"})
     _model_options(pp, Material, MATERIAL_OPTIONS)
     _model_options(pp, Numerics, ("dt",))
     pp.add_argument("--out", type=Path, required=True, help="output packing (.npz)")
@@ -204,15 +227,12 @@ def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.
 
     pr = sub.add_parser("run", help="run an element test from a packing")
     pr.add_argument("--packing", type=Path, required=True)
-    pr.add_argument("--test", choices=["isotropic", "pure_shear"], required=True)
-    pr.add_argument("--strain", type=float, default=None, help="target eps_v or gamma (default 0.01 / 0.1)")
-    pr.add_argument("--duration", type=float, default=None, help="time T to reach it [s] (default 1 / 5)")
-    pr.add_argument("--records", type=int, default=200, help="recorded points")
-    pr.add_argument("--snapshots", type=int, default=0, help="packing snapshots K, evenly spaced (<= 50)")
+    pr.add_argument("--test", choices=TEST_NAMES, required=True)
+    _model_options(pr, TestConfig, ("strain", "duration", "n_records", "snapshots"), flags={"n_records": "--records"})
     pr.add_argument("--vtk", type=Path, default=None, metavar="DIR", help="write the snapshots for ParaView here")
     pr.add_argument("--out", type=Path, required=True, help="output JSON")
     # friction of the test, replacing the packing's (prepared frictionless, sheared frictional)
-    _model_options(pr, Material, FRICTION_OPTIONS)
+    _model_options(pr, Material, FRICTION_FIELDS)
     pr.set_defaults(func=_cmd_run)
 
     pb = sub.add_parser("bench", help="time pure shear of the paper's dense state")
@@ -222,36 +242,21 @@ def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.
     pb.add_argument("--seed", type=int, default=0)
     pb.add_argument("--packing", type=Path, default=None, help="use this packing instead of preparing one")
     pb.add_argument("--json", action="store_true", help="one JSON line with particle_steps_per_s")
-    _model_options(pb, Material, FRICTION_OPTIONS)
+    _model_options(pb, Material, FRICTION_FIELDS)
     pb.set_defaults(func=_cmd_bench)
 
     px = sub.add_parser("reproduce", help="the paper's whole experiment, with report")
     px.add_argument("--out", type=Path, required=True)
-    px.add_argument("--particles", type=int, default=None, help="disks per realization (default 1000; --quick 500)")
-    px.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
-    px.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
-    px.add_argument("--workers", type=int, default=None)
-    px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
-    px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
-    px.add_argument("--validate", default=None, metavar="NAMES",
-                    help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
-    _model_options(px, Material, FRICTION_OPTIONS)
-    px.add_argument("--prepare-mu", dest="prepare_mu", type=float, default=None,
-                    help="friction coefficient of the preparation only (default: --mu; 0 prepares "
-                         "frictionless packings that the tests then shear with --mu)")
+    _experiment_options(px)
+    _model_options(px, Material, FRICTION_FIELDS)
+    _model_options(px, ExperimentConfig, ("prepare_mu",))
     px.set_defaults(func=_cmd_reproduce)
 
     ps = sub.add_parser("study", help="a parameter study: identifications over a grid of one or two fields")
+    axes = next(m.max_length for m in StudyConfig.model_fields["vary"].metadata if hasattr(m, "max_length"))
     ps.add_argument("--vary", action="append", required=True, metavar="FIELD=V1,V2,...",
-                    help="a varied numeric field of the experiment config by its dotted path (p0, n_particles, "
-                         "material.r_max, ...) and its values; once or twice")
-    ps.add_argument("--particles", type=int, default=None, help="disks per realization (default 1000; --quick 500)")
-    ps.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
-    ps.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
-    ps.add_argument("--validate", default=None, metavar="NAMES", help="validation paths at every point")
-    ps.add_argument("--workers", type=int, default=None)
-    ps.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
-    ps.add_argument("--quick", action="store_true", help="the quick experiment at every point")
+                    help=f"{StudyAxis.model_fields['field'].description}, and its values; at most {axes} times")
+    _experiment_options(ps)
     ps.add_argument("--out", type=Path, required=True, help="study directory (computed points are cached here)")
     ps.set_defaults(func=_cmd_study)
 

@@ -28,8 +28,9 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from .config import (PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig, Material,
-                     TestConfig, ValidationPath)
+from .config import (PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig,
+                     experiment_config)
+from .errors import ConfigError
 from .experiment import ExperimentResult, run_experiment
 from .export import write_vtk
 from .fit import FitError
@@ -39,11 +40,8 @@ from .report import write_report
 
 __all__ = [
     "reproduce",
-    "experiment_config",
     "write_outputs",
     "MAIN_CURVES",
-    "QUICK",
-    "FULL",
 ]
 
 #: Curves written to the CSV files (mean, std and single realization of each).
@@ -57,98 +55,29 @@ MAIN_CURVES = (
 VALIDATION_CURVES = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy", "sigma_v", "sigma_dev",
                      "A_over_2B", "A_c", "coordination", "packing_fraction")
 
-#: The paper's experiment sizes (METHOD.md section 7); validation paths get
-#: 10 realizations each.
-FULL = {"particles": 1000, "iso_realizations": 10, "shear_realizations": 100, "validation_realizations": 10}
 
-#: The ``quick`` experiment: well under two minutes on two cores (measured
-#: 20-30 s end to end on the project's 2-core machine, 2 worker processes).  500 disks, 2 + 8 realizations, each
-#: test at twice the default rate (isotropic eps_v to 0.01 in 0.5 s, pure shear
-#: gamma to 0.1 in 2.5 s: peak inertial number 3.2e-4, still quasi-static).
-#: The default fit options apply.
-QUICK = {
-    "particles": 500,
-    "iso_realizations": 2,
-    "shear_realizations": 8,
-    "iso_duration": 0.5,
-    "shear_duration": 2.5,
-    "validation_realizations": 2,
-    "validation_time_scale": 0.5,
-}
-
-
-def experiment_config(particles: Optional[int] = None, iso_realizations: Optional[int] = None,
-                      shear_realizations: Optional[int] = None, quick: bool = False,
-                      seed: int = 0, validate: Sequence[str] = (),
-                      validation_realizations: Optional[int] = None, material: Optional[Material] = None,
-                      prepare_mu: Optional[float] = None) -> ExperimentConfig:
-    """The paper's experiment (``kind="identification"``).
-
-    Arguments left as None take the paper's values (1000 disks, 10 isotropic
-    and 100 pure shear realizations, the default quasi-static tests and fit
-    options, 10 realizations per validation path), or with ``quick`` those of
-    ``QUICK`` (validation paths at twice their default rate, as the tests).
-    ``validate`` names built-in validation paths (``solver.config.paths``).
-    ``material`` (e.g. ``Material(mu=0.5)``) is that of the preparation and
-    the tests (default Table 1, frictionless); ``prepare_mu`` gives the
-    preparation another friction coefficient (0: frictionless packings
-    sheared frictionally).
-    """
-    sizes = QUICK if quick else FULL
-    fields = dict(
-        kind="identification", seed=seed,
-        n_particles=sizes["particles"] if particles is None else particles,
-        iso_realizations=sizes["iso_realizations"] if iso_realizations is None else iso_realizations,
-        shear_realizations=sizes["shear_realizations"] if shear_realizations is None else shear_realizations,
-        validation=[ValidationPath(name=name) for name in validate],
-        validation_realizations=(sizes["validation_realizations"] if validation_realizations is None
-                                 else validation_realizations),
-    )
-    if material is not None:
-        fields["material"] = material
-    if prepare_mu is not None:
-        fields["prepare_mu"] = prepare_mu
-    if quick:
-        fields.update(isotropic=TestConfig(test="isotropic", duration=QUICK["iso_duration"]),
-                      pure_shear=TestConfig(test="pure_shear", duration=QUICK["shear_duration"]),
-                      validation_time_scale=QUICK["validation_time_scale"])
-    return ExperimentConfig(**fields)
-
-
-def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Optional[int] = None,
-              shear_realizations: Optional[int] = None, workers: Optional[int] = None,
-              dask_address: Optional[str] = None, quick: bool = False,
-              progress: Union[bool, Callable[[float], None], None] = True,
-              config: Optional[ExperimentConfig] = None, validate: Sequence[str] = (),
-              material: Optional[Material] = None, prepare_mu: Optional[float] = None) -> dict:
+def reproduce(out_dir, config: Optional[ExperimentConfig] = None, *, quick: bool = False,
+              validate: Sequence[str] = (), workers: Optional[int] = None, dask_address: Optional[str] = None,
+              progress: Union[bool, Callable[[float], None], None] = True, **fields) -> dict:
     """Run the paper's experiment and write its outputs to ``out_dir``.
 
     Parameters
     ----------
     out_dir : path
         created if missing; existing output files are overwritten.
-    particles, iso_realizations, shear_realizations : int, optional
-        default 1000, 10, 100 (``quick``: 500, 2, 8); with ``quick``, other
-        values given explicitly override the quick ones (see
-        ``experiment_config``).
+    config : ExperimentConfig, optional
+        the whole experiment; its ``kind`` must be "identification".  Without
+        it, ``experiment_config(quick, validate, **fields)``: the paper's
+        experiment (``quick``: ``solver.config.QUICK``), the built-in
+        validation paths named in ``validate``, and any ``ExperimentConfig``
+        field in ``fields`` (``n_particles``, ``iso_realizations``,
+        ``shear_realizations``, ``material``, ``prepare_mu`` ...).
     workers : int, optional
         local worker processes (default ``os.cpu_count()``; 0: in this process).
     dask_address : str, optional
         scheduler address of an existing Dask distributed cluster.
-    quick : bool
-        the small experiment of ``QUICK`` (about a minute on two cores).
     progress : bool or callable(fraction)
         True: a tqdm bar on stderr; a callable receives the overall fraction.
-    config : ExperimentConfig, optional
-        the whole experiment (overrides the size arguments, ``quick``,
-        ``validate``, ``material`` and ``prepare_mu``); its ``kind`` must be
-        "identification".
-    material : Material, optional
-        particles and contact law, friction included (default Table 1, mu = 0).
-    prepare_mu : float, optional
-        friction coefficient of the preparation only (default: material.mu).
-    validate : sequence of str
-        built-in validation paths to run (``solver.config.VALIDATION_NAMES``).
 
     Returns
     -------
@@ -157,6 +86,9 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
 
     Raises
     ------
+    ConfigError
+        a field out of range or unknown (``config`` given with ``quick``,
+        ``validate`` or fields too, which it would silently override).
     FitError
         the identification failed; everything else (curves, CSV, report
         without the model) is written first and the message says where.
@@ -164,8 +96,9 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
         every realization of a test failed.
     """
     if config is None:
-        config = experiment_config(particles, iso_realizations, shear_realizations, quick=quick,
-                                   validate=validate, material=material, prepare_mu=prepare_mu)
+        config = experiment_config(quick, validate, **fields)
+    elif quick or validate or any(value is not None for value in fields.values()):
+        raise ConfigError("reproduce: give either config or quick/validate/fields, not both")
     elif config.kind != "identification":
         raise ValueError(f"reproduce needs an identification experiment, got kind={config.kind!r}")
     out = Path(out_dir)

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 from pydantic import ValidationError
 
-from .experiment import DEFAULT_SNAPSHOTS, ExperimentConfig, FitOptions
-from .material import Material, Numerics, PrepareConfig, contact_time, default_box_mass, default_time_step
+from .experiment import DEFAULT_SNAPSHOTS, QUICK, ExperimentConfig, FitOptions, experiment_config
+from .material import (FRICTION_FIELDS, Material, Numerics, PrepareConfig, contact_time, default_box_mass,
+                       default_time_step, numeric_type)
 from .paths import BUILTIN_PATHS, VALIDATION_NAMES, ValidationPath, parse_validation_names
 from .study import StudyAxis, StudyConfig
 from .strain import (DEFAULT_DURATION, DEFAULT_STRAIN, MAX_SNAPSHOTS, PARAMETER_NAMES,  # noqa: F401
@@ -40,6 +41,8 @@ __all__ = [
     "VALIDATION_NAMES",
     "parse_validation_names",
     "ExperimentConfig",
+    "experiment_config",
+    "QUICK",
     "StudyAxis",
     "StudyConfig",
     "TEST_NAMES",
@@ -51,6 +54,8 @@ __all__ = [
     "contact_time",
     "default_time_step",
     "default_box_mass",
+    "FRICTION_FIELDS",
+    "numeric_type",
     "validate",
 ]
 

@@ -1,18 +1,19 @@
-"""The experiment: the identification's choices (``FitOptions``) and the
-ensemble experiment with its validation paths (``ExperimentConfig``)."""
+"""The experiment: the identification's choices (``FitOptions``), the
+ensemble experiment with its validation paths (``ExperimentConfig``), and the
+paper's experiment at full size or quick (``experiment_config``, ``QUICK``)."""
 from __future__ import annotations
 
 import math
-from typing import Literal, Optional
+from typing import Literal, Optional, Sequence
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ConfigError
 from .material import Material, Numerics, PrepareConfig, _Frozen
 from .paths import ValidationPath
 from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig
 
-__all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS"]
+__all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS", "QUICK", "experiment_config"]
 
 
 class FitOptions(BaseModel):
@@ -228,3 +229,51 @@ class ExperimentConfig(_Frozen):
         for name in self.tests:
             steps[name] = int(sum(self.test_config(name).steps(dt)))
         return steps
+
+
+#: The ``quick`` experiment, as the ``ExperimentConfig`` fields that differ
+#: from the paper's (the defaults: 1000 disks, 10 + 100 realizations, 10 per
+#: validation path): well under two minutes on two cores (measured 20-30 s
+#: end to end on the project's 2-core machine, 2 worker processes).  500
+#: disks, 2 + 8 realizations, each test at twice the default rate (isotropic
+#: eps_v to 0.01 in 0.5 s, pure shear gamma to 0.1 in 2.5 s: peak inertial
+#: number 3.2e-4, still quasi-static) and without snapshots, validation paths
+#: at twice their default rate.  The default fit options apply.
+QUICK = {
+    "n_particles": 500,
+    "iso_realizations": 2,
+    "shear_realizations": 8,
+    "isotropic": {"test": "isotropic", "duration": 0.5},
+    "pure_shear": {"test": "pure_shear", "duration": 2.5},
+    "validation_realizations": 2,
+    "validation_time_scale": 0.5,
+}
+
+
+def experiment_config(quick: bool = False, validate: Sequence[str] = (), **fields) -> ExperimentConfig:
+    """The paper's experiment (``kind="identification"``).
+
+    Parameters
+    ----------
+    quick : bool
+        start from ``QUICK`` instead of the paper's sizes (the defaults).
+    validate : sequence of str
+        built-in validation paths to run (``solver.config.VALIDATION_NAMES``).
+    **fields
+        any ``ExperimentConfig`` field (``n_particles``, ``iso_realizations``,
+        ``material``, ``prepare_mu`` ...); None leaves the field to ``quick``
+        or the default, and a value given wins over ``quick``'s.
+
+    Raises
+    ------
+    ConfigError
+        a value out of its range or a name that is not a field, named.
+    """
+    data = {"kind": "identification", **(QUICK if quick else {})}
+    data.update({name: value for name, value in fields.items() if value is not None})
+    if validate:
+        data["validation"] = [ValidationPath(name=name) for name in validate]
+    try:
+        return ExperimentConfig(**data)
+    except ValidationError as exc:
+        raise ConfigError.from_validation(exc, "ExperimentConfig") from None

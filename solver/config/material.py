@@ -4,17 +4,27 @@ derived from them (contact time, time step, box mass)."""
 from __future__ import annotations
 
 import math
+import typing
 from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import ConfigError
 
-__all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass"]
+__all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass",
+           "FRICTION_FIELDS", "numeric_type"]
 
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+def numeric_type(annotation):
+    """int or float for an int/float field annotation, also an Optional one; else None."""
+    if annotation in (int, float):
+        return annotation
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    return args[0] if len(args) == 1 and args[0] in (int, float) else None
 
 
 class Material(_Frozen):
@@ -83,6 +93,12 @@ class Material(_Frozen):
     def d_mean(self) -> float:
         """Mean diameter of the radius distribution [m]."""
         return self.r_min + self.r_max
+
+
+#: The fields of the tangential contact law (Coulomb friction, the
+#: Cundall-Strack spring, rotational damping): what a test may change on a
+#: packing prepared with another friction.
+FRICTION_FIELDS = ("mu", "k_t", "gamma_t", "gamma_r")
 
 
 def contact_time(material: Material) -> float:

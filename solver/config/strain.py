@@ -75,11 +75,13 @@ class TestConfig(_Frozen):
     test: TestName = Field("pure_shear", description="element test")
     strain: Optional[float] = Field(
         None, ge=-1.0, le=1.0,
-        description="target eps_v (isotropic) or gamma (pure shear); default 0.01 / 0.1",
+        description="target eps_v (isotropic) or gamma (pure shear); default "
+                    f"{DEFAULT_STRAIN['isotropic']:g} / {DEFAULT_STRAIN['pure_shear']:g}",
     )
     duration: Optional[float] = Field(
         None, gt=0, le=1e5,
-        description="time T to reach the target strain [s]; default 1 s / 5 s (quasi-static)",
+        description="time T to reach the target strain [s]; default "
+                    f"{DEFAULT_DURATION['isotropic']:g} s / {DEFAULT_DURATION['pure_shear']:g} s (quasi-static)",
     )
     legs: Optional[list[StrainLeg]] = Field(None, min_length=1, max_length=1000, description="explicit strain path (overrides test/strain/duration)")
     n_records: int = Field(200, ge=1, le=100_000, description="number of recorded points over the whole path (evenly spaced in time)")

@@ -10,12 +10,12 @@ of ``ExperimentConfig`` by its dotted path (``p0``, ``n_particles``,
 from __future__ import annotations
 
 import itertools
-import typing
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import ConfigError
 from .experiment import ExperimentConfig
+from .material import numeric_type
 
 __all__ = ["StudyAxis", "StudyConfig"]
 
@@ -34,17 +34,9 @@ def _field_at(path: str):
             model = info.annotation
             if not (isinstance(model, type) and issubclass(model, BaseModel)):
                 raise ConfigError(f"vary: {'.'.join(parts[:k + 1])!r} has no sub-fields")
-    if _numeric_type(info.annotation) is None:
+    if numeric_type(info.annotation) is None:
         raise ConfigError(f"vary: {path!r} is not a numeric field (it is {info.annotation})")
     return info
-
-
-def _numeric_type(annotation):
-    """int or float for an int/float field, also an Optional one; else None."""
-    if annotation in (int, float):
-        return annotation
-    args = [a for a in typing.get_args(annotation) if a is not type(None)]
-    return args[0] if len(args) == 1 and args[0] in (int, float) else None
 
 
 class StudyAxis(BaseModel):
@@ -60,7 +52,7 @@ class StudyAxis(BaseModel):
     @model_validator(mode="after")
     def _numeric_field(self):
         info = _field_at(self.field)
-        if _numeric_type(info.annotation) is int and any(float(v) != int(v) for v in self.values):
+        if numeric_type(info.annotation) is int and any(float(v) != int(v) for v in self.values):
             raise ValueError(f"vary {self.field}: integer field, got {self.values}")
         if len(set(self.values)) != len(self.values):
             raise ValueError(f"vary {self.field}: values must be distinct, got {self.values}")
@@ -93,7 +85,7 @@ class StudyConfig(BaseModel):
             values = {}
             for axis, value in zip(self.vary, combo):
                 info = _field_at(axis.field)
-                value = int(value) if _numeric_type(info.annotation) is int else float(value)
+                value = int(value) if numeric_type(info.annotation) is int else float(value)
                 values[axis.field] = value
                 target = data
                 *head, last = axis.field.split(".")

@@ -12,7 +12,9 @@ import pytest
 
 from solver.config import ExperimentConfig
 from helpers import miniature_config
-from solver.outputs import MAIN_CURVES, QUICK, experiment_config, reproduce
+from solver.config import QUICK, experiment_config
+from solver.errors import ConfigError
+from solver.outputs import MAIN_CURVES, reproduce
 from solver.fit import FitOptions
 from solver.model import integrate
 
@@ -146,9 +148,25 @@ def test_quick_and_default_configs():
     assert full.fit == FitOptions() and full.pure_shear == ExperimentConfig().pure_shear
     quick = experiment_config(quick=True)
     assert (quick.n_particles, quick.iso_realizations, quick.shear_realizations) == (
-        QUICK["particles"], QUICK["iso_realizations"], QUICK["shear_realizations"])
-    assert experiment_config(particles=300, quick=True).n_particles == 300
+        QUICK["n_particles"], QUICK["iso_realizations"], QUICK["shear_realizations"])
+    assert experiment_config(n_particles=300, quick=True).n_particles == 300
     # explicit sizes win over --quick's, even when they equal the full-size defaults
-    assert experiment_config(particles=1000, quick=True).n_particles == 1000
+    assert experiment_config(n_particles=1000, quick=True).n_particles == 1000
+    # None leaves a field to the preset, as an unset CLI option does
+    assert experiment_config(n_particles=None, quick=True).n_particles == QUICK["n_particles"]
+
+
+def test_experiment_config_takes_exactly_the_fields_of_the_model():
+    """Every keyword of ``experiment_config`` is an ``ExperimentConfig``
+    field (declared once, in the model): any field is accepted, a name that
+    is not one is a ConfigError naming it, a value out of range names the
+    field and its bound."""
+    assert experiment_config(p0=30.0, validation_time_scale=2.0).p0 == 30.0
+    with pytest.raises(ConfigError, match="particles"):
+        experiment_config(particles=300)
+    with pytest.raises(ConfigError, match="iso_realizations.*greater than or equal to 1"):
+        experiment_config(iso_realizations=0)
+    with pytest.raises(ConfigError, match="either config or"):
+        reproduce("/nonexistent/never", config=miniature(), n_particles=300)
     with pytest.raises(ValueError):
         reproduce("/nonexistent/never", config=miniature().model_copy(update={"kind": "isotropic"}))

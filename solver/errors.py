@@ -8,6 +8,8 @@ __all__ = [
     "SimulationError",
     "PackingFileError",
     "Cancelled",
+    "FitError",
+    "ModelError",
     "raise_for_status",
 ]
 
@@ -43,6 +45,14 @@ class PackingFileError(BiaxdemError, ValueError):
 
 class Cancelled(BiaxdemError):
     """The run was cancelled through its cancel hook."""
+
+
+class FitError(BiaxdemError, ValueError):
+    """The curves cannot be fitted; the message says what to change."""
+
+
+class ModelError(BiaxdemError, ValueError):
+    """The model cannot be integrated along the given path (e.g. sigma_v <= 0)."""
 
 
 def raise_for_status(status: int, step: int, dt: float, detail: str = "") -> None:

@@ -24,7 +24,7 @@ from .executors import make_executor
 from .jsonio import clean
 
 __all__ = ["ExperimentResult", "run_experiment", "assemble_experiment", "identify_experiment",
-           "validate_experiment"]
+           "validate_experiment", "variants_experiment"]
 
 
 @dataclass
@@ -46,6 +46,9 @@ class ExperimentResult:
     validation: dict[str, Any] = field(default_factory=dict)
     #: validation paths whose every realization failed: name -> error
     validation_errors: dict[str, dict] = field(default_factory=dict)
+    #: every model variant's parameters, predictions and error table
+    #: (``solver.fit_variants.identify_variants``); None without identification
+    models: Optional[dict] = None
 
     def to_json(self, include_realizations: bool = False) -> dict:
         """Plain JSON-safe dict (lists, not arrays; non-finite numbers as None).
@@ -60,7 +63,9 @@ class ExperimentResult:
         lists plus ``realization`` and ``record``, the index into that
         realization's curves; None for a test not run or without snapshots),
         validation (per path: legs, curves, model, error, within_band,
-        model_error; or error_type/message when no realization finished).
+        model_error; or error_type/message when no realization finished),
+        models (``solver.fit_variants.identify_variants``: every variant's
+        parameters, predictions per curve set and error table; or None).
         ``include_realizations`` adds every realization's curves (large:
         R x 28 x (n_records + 1) numbers).
         """
@@ -78,6 +83,7 @@ class ExperimentResult:
                           for name in TEST_NAMES},
             "validation": {**{name: path.to_json(include_realizations) for name, path in self.validation.items()},
                            **self.validation_errors},
+            "models": clean(self.models),
         }
 
 
@@ -181,9 +187,10 @@ def assemble_experiment(config: ExperimentConfig, tasks, results, executor_descr
     if config.kind == "identification":
         if cancel is not None and cancel():
             raise Cancelled("cancelled before the identification")
-        identify_experiment(result, cancel=cancel)
+        resamples = identify_experiment(result, cancel=cancel)
         if result.fit is not None:
             validate_experiment(result, validation_curves)
+            variants_experiment(result, resamples, cancel=cancel)
     result.provenance = {
         "biaxdem_version": __version__,
         "seeds": {"root": config.seed, "realizations": [task.seed for task in tasks]},
@@ -197,12 +204,13 @@ def assemble_experiment(config: ExperimentConfig, tasks, results, executor_descr
     return result
 
 
-def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], bool]] = None) -> None:
+def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], bool]] = None) -> list:
     """Fit the model to the ensembles, then integrate it along the simulated
     mean strain paths from the simulated initial mean stresses.
 
     ``cancel`` is polled by the fit's bootstrap (``solver.fit.identify``);
-    True raises ``Cancelled``."""
+    True raises ``Cancelled``.  Returns the bootstrap's resamples (for
+    ``variants_experiment``)."""
     from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
     from .model import anisotropy_closed_form
     from .validation import within_band
@@ -213,13 +221,15 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
     shear_data = PureShearData(gamma=shear.strain, sigma_v=shear.realizations["sigma_v"],
                                sigma_dev=shear.realizations["sigma_dev"],
                                A_over_2B=shear.realizations["A_over_2B"], B_c=shear.realizations["B_c"])
+    resamples = []
     try:
-        fit = identify(iso_data, shear_data, result.config.fit, cancel=cancel)
+        fit = identify(iso_data, shear_data, result.config.fit, cancel=cancel,
+                       on_resample=lambda *sample: resamples.append(sample))
     except Cancelled:
         raise
     except BiaxdemError as exc:
         result.fit_error = {"error_type": type(exc).__name__, "message": str(exc)}
-        return
+        return []
     result.fit = fit
     model, errors = {}, {}
     for name, ens in (("isotropic", iso), ("pure_shear", shear)):
@@ -248,6 +258,18 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
                                        for key in ("sigma_v", "sigma_dev")}
     result.model = model
     result.prediction_error = errors
+    return resamples
+
+
+def variants_experiment(result: ExperimentResult, resamples: list,
+                        cancel: Optional[Callable[[], bool]] = None) -> None:
+    """Every model variant on every curve set (``result.models``), then the
+    selected variant's predictions in ``model``, ``prediction_error`` and the
+    validation paths (``solver.fit_variants``)."""
+    from .fit_variants import curve_sets, identify_variants, select_variant
+
+    result.models = identify_variants(result.fit, curve_sets(result), result.config.fit, resamples, cancel=cancel)
+    select_variant(result, result.models)
 
 
 def validate_experiment(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:

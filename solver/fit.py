@@ -44,9 +44,9 @@ from typing import Callable, Literal, Optional, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from .config import PARAMETER_NAMES, FitOptions
-from .errors import Cancelled
-from .fit_steps import FitError, estimate
+from .config import PARAMETER_NAMES, VARIANT_PARAMETERS, FitOptions
+from .errors import Cancelled, FitError
+from .fit_steps import estimate
 from .model import ModelParameters, integrate
 
 __all__ = [
@@ -235,10 +235,13 @@ class FitResult(BaseModel):
         return {"parameters": parameters, "options": self.options.model_dump(mode="json"),
                 "diagnostics": diagnostics}
 
-    def model_parameters(self) -> ModelParameters:
-        """The identified parameters as a ``ModelParameters`` (anisotropy rate factor 1, as in eq. 21)."""
-        return ModelParameters(B=self.B.value, G=self.G.value, s_max=self.s_max.value,
-                               A_max=self.A_max.value, beta_a=self.beta_a.value, A0=self.A0.value)
+    def model_parameters(self, variant: str = "paper", **update) -> ModelParameters:
+        """The identified parameters as the parameter model of ``variant``
+        (``solver.config.model``; anisotropy rate factor 1, as in eq. 21);
+        ``update`` overrides fields (a variant's own parameters, A0)."""
+        fields = dict(B=self.B.value, G=self.G.value, s_max=self.s_max.value,
+                      A_max=self.A_max.value, beta_a=self.beta_a.value, A0=self.A0.value)
+        return VARIANT_PARAMETERS[variant](**{**fields, **update})
 
 
 def _json_float(x: float) -> Optional[float]:
@@ -248,7 +251,8 @@ def _json_float(x: float) -> Optional[float]:
 # ----------------------------------------------------------------------------- identification
 
 def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = FitOptions(),
-             cancel: Optional[Callable[[], bool]] = None) -> FitResult:
+             cancel: Optional[Callable[[], bool]] = None,
+             on_resample: Optional[Callable] = None) -> FitResult:
     """Identify B, G, s_max, A_max, beta_a and A0 (METHOD.md section 7).
 
     Parameters
@@ -263,6 +267,11 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
     cancel : callable() -> bool, optional
         Polled before the point estimate and before each bootstrap resample;
         True raises ``solver.errors.Cancelled``.
+    on_resample : callable(iso_rows, shear_rows, estimates), optional
+        Called for each bootstrap resample that could be fitted, with the
+        resampled realization rows and {name: value} of its parameters, so
+        that the model variants' own parameters are bootstrapped on the same
+        resamples (``solver.fit_variants``).
 
     Returns
     -------
@@ -327,6 +336,8 @@ def identify(iso: IsotropicData, shear: PureShearData, options: FitOptions = Fit
                 failures += 1
                 continue
             samples.append([sample.estimates[name].value for name in PARAMETER_NAMES])
+            if on_resample is not None:
+                on_resample(iso_rows, shear_rows, dict(zip(PARAMETER_NAMES, samples[-1])))
         if len(samples) < max(2, options.n_bootstrap // 2):
             raise FitError(f"bootstrap: {failures} of {options.n_bootstrap} resamples over realizations could "
                            "not be fitted; the ensemble is too noisy for the windows: add realizations, or "

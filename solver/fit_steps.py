@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
 from .config import FitOptions
-from .errors import BiaxdemError
+from .errors import FitError
 from .model import anisotropy_closed_form
 
 __all__ = ["FitError", "Estimate", "ShearFit", "AnisotropyFit", "PointEstimate", "fit_B", "fit_shear", "fit_anisotropy",
@@ -32,10 +32,6 @@ __all__ = ["FitError", "Estimate", "ShearFit", "AnisotropyFit", "PointEstimate",
 # fixed-point iteration contracts fast; the cap only guards against bad data
 _MAX_SHEAR_ITERATIONS = 200
 _SHEAR_RTOL = 1e-13
-
-
-class FitError(BiaxdemError, ValueError):
-    """The curves cannot be fitted; the message says what to change."""
 
 
 @dataclass(frozen=True)

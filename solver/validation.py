@@ -28,7 +28,8 @@ from .ensemble import EnsembleCurves
 from .jsonio import clean
 from .model import ModelParameters, integrate_mixed
 
-__all__ = ["PathValidation", "control_arrays", "predict_path", "error_figures", "within_band", "validate_path"]
+__all__ = ["PathValidation", "control_arrays", "predict_path", "error_figures", "within_band", "validate_path",
+           "curve_set_errors"]
 
 
 @dataclass
@@ -81,10 +82,12 @@ def control_arrays(legs: list[StrainLeg], time: np.ndarray, dt: float, eps_xx: n
 
 
 def predict_path(params: ModelParameters, curves: EnsembleCurves, legs: list[StrainLeg], dt: float,
-                 substeps: int = 4) -> dict[str, np.ndarray]:
+                 substeps: int = 4, mean: Optional[dict] = None) -> dict[str, np.ndarray]:
     """The model along the simulated mean path under the simulation's
-    control, from the simulated mean stresses at the first point."""
-    mean = curves.mean
+    control, from the simulated mean stresses at the first point
+    (``mean``: other mean curves to follow, e.g. of a bootstrap resample;
+    default the ensemble's)."""
+    mean = curves.mean if mean is None else mean
     exx, eyy, txx, tyy = control_arrays(legs, mean["time"], dt, mean["eps_xx"], mean["eps_yy"])
     out = integrate_mixed(params, exx, eyy, txx, tyy, float(mean["sigma_v"][0]), float(mean["sigma_dev"][0]),
                           substeps=substeps)
@@ -136,3 +139,49 @@ def validate_path(name: str, legs: list[StrainLeg], curves: EnsembleCurves, para
     stress_axis = any(leg.sigma_xx is not None or leg.sigma_yy is not None for leg in legs)
     result.error, result.within_band = error_figures(model, curves, strain_controlled=not stress_axis)
     return result
+
+
+def curve_set_errors(model: dict, mean: dict, std: dict, strain: np.ndarray,
+                     stress_controlled: bool) -> dict:
+    """The ranking's error figures of one variant on one curve set, built so
+    that a wrong sign cannot hide.
+
+    For sigma_v and sigma_dev: ``rms`` of (model - mean) relative to the
+    stress scale (the mean simulated sigma_v), ``within_band`` (fraction of
+    points with |model - mean| <= std), ``max`` (largest |model - mean|,
+    relative) and ``max_at`` (the abscissa ``strain`` where it is).  With a
+    stress-controlled axis also eps_v: ``rms`` relative to the simulated
+    change ``change_sim`` = max |eps_v - eps_v[0]| of the mean (not to the
+    prescribed strain, which is many times larger), the same ``rms``
+    relative to the largest prescribed strain (``rms_strain_scale``, the
+    figure of ``error_figures``), the end changes of the simulation and the
+    model (``end_sim``, ``end_model``) and whether their signs agree
+    (``sign_agrees``).
+
+    Returns
+    -------
+    dict
+        {"stress_scale": float, "sigma_v": {...}, "sigma_dev": {...}[, "eps_v": {...}]}
+    """
+    scale = float(np.mean(mean["sigma_v"]))
+    out = {"stress_scale": scale}
+    names = ["sigma_v", "sigma_dev"] + (["eps_v"] if stress_controlled else [])
+    for name in names:
+        diff = np.asarray(model[name], dtype=float) - np.asarray(mean[name], dtype=float)
+        rms = float(np.sqrt(np.mean(diff ** 2)))
+        k = int(np.argmax(np.abs(diff)))
+        entry = {"within_band": within_band(model[name], mean[name], std[name]), "max_at": float(strain[k])}
+        if name == "eps_v":
+            sim = np.asarray(mean["eps_v"], dtype=float) - float(mean["eps_v"][0])
+            mod = np.asarray(model["eps_v"], dtype=float) - float(model["eps_v"][0])
+            change = float(np.max(np.abs(sim)))
+            strain_scale = float(max(np.max(np.abs(mean["eps_xx"])), np.max(np.abs(mean["eps_yy"]))))
+            entry.update(rms=rms / change if change > 0 else float("nan"),
+                         max=float(abs(diff[k])) / change if change > 0 else float("nan"),
+                         rms_strain_scale=rms / strain_scale if strain_scale > 0 else float("nan"),
+                         change_sim=change, end_sim=float(sim[-1]), end_model=float(mod[-1]),
+                         sign_agrees=bool(np.sign(sim[-1]) == np.sign(mod[-1])))
+        else:
+            entry.update(rms=rms / scale, max=float(abs(diff[k])) / scale)
+        out[name] = entry
+    return out

@@ -10,13 +10,16 @@ leaves open are documented on the field that makes them.
 
 The models live in ``material`` (particles, contact law, numerics,
 preparation), ``strain`` (strain legs, element tests, validation paths,
-names) and ``experiment`` (identification choices, the experiment); this
+names), ``model`` (the constitutive model's parameters, one model per
+variant) and ``experiment`` (identification choices, the experiment); this
 package re-exports them all, and importing it imports neither scipy nor the
 compiled kernel.
 """
 from __future__ import annotations
 
 from .experiment import DEFAULT_SNAPSHOTS, ExperimentConfig, FitOptions
+from .model import (CALIBRATABLE, MODEL_VARIANTS, OWN_PARAMETERS, VARIANT_PARAMETERS,  # noqa: F401
+                    DilatancyParameters, ElasticCouplingParameters, ModelParameters, ReversalMemoryParameters)
 from .material import Material, Numerics, PrepareConfig, contact_time, default_box_mass, default_time_step
 from .strain import (DEFAULT_DURATION, DEFAULT_STRAIN, MAX_SNAPSHOTS, PARAMETER_NAMES,  # noqa: F401
                      PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, StrainLeg, StrainName, TestConfig, TestName,
@@ -32,6 +35,12 @@ __all__ = [
     "FitOptions",
     "ValidationPath",
     "ExperimentConfig",
+    "ModelParameters",
+    "ElasticCouplingParameters",
+    "ReversalMemoryParameters",
+    "DilatancyParameters",
+    "MODEL_VARIANTS",
+    "VARIANT_PARAMETERS",
     "TEST_NAMES",
     "STRAIN_NAMES",
     "PARAMETER_NAMES",

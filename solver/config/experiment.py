@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import ConfigError
 from .material import Material, Numerics, PrepareConfig, _Frozen
+from .model import CALIBRATABLE, VariantName
 from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig, ValidationPath
 
 __all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS"]
@@ -80,6 +81,31 @@ class FitOptions(BaseModel):
     n_bootstrap: int = Field(200, ge=2, le=100_000, description="bootstrap resamples over realizations")
     seed: int = Field(0, ge=0, description="seed of the bootstrap resampling")
     min_window_points: int = Field(5, ge=3, description="fewest points accepted in any fit window")
+    model: VariantName = Field(
+        "paper",
+        description="the model variant whose predictions fill 'model', 'prediction_error' and the validation "
+                    "paths' model (solver.model); every variant is identified and ranked regardless",
+    )
+    calibrate_on: tuple[str, ...] = Field(
+        ("isotropic", "pure_shear"),
+        min_length=1, max_length=22,
+        description="curve sets (identification tests and/or validation path names) on which each variant's "
+                    "calibrated parameters are fitted by least squares of its integrated prediction; errors on "
+                    "these sets are reported as 'calibrated', on all others as 'predicted'",
+    )
+    calibrate_parameters: tuple[Literal[CALIBRATABLE], ...] = Field(
+        (),
+        description="shared parameters refitted by that least squares for every variant, besides each "
+                    "variant's own (dilatancy: D), which are always fitted; empty: the shared parameters keep "
+                    "the identification recipe's values (B from isotropic compression, G and s_max from pure "
+                    "shear, A_max and beta_a from eq. 21)",
+    )
+    calibrate_curves: tuple[Literal["sigma_v", "sigma_dev", "eps_v"], ...] = Field(
+        ("sigma_v",),
+        min_length=1,
+        description="curves whose residuals enter that least squares (each relative to its curve set's stress "
+                    "scale, eps_v to its simulated change); eps_v counts only on stress-controlled paths",
+    )
 
     @model_validator(mode="after")
     def _windows(self):
@@ -87,6 +113,10 @@ class FitOptions(BaseModel):
             lo, hi = getattr(self, name)
             if not 0.0 <= lo < hi <= 1.0:
                 raise ValueError(f"{name} must satisfy 0 <= lo < hi <= 1, got ({lo}, {hi})")
+        for name in ("calibrate_on", "calibrate_parameters", "calibrate_curves"):
+            values = getattr(self, name)
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name} must not repeat a name, got {list(values)}")
         return self
 
 
@@ -165,6 +195,10 @@ class ExperimentConfig(_Frozen):
             raise ValueError("a validation path may not be named isotropic or pure_shear")
         if self.validation and self.kind != "identification":
             raise ValueError("validation paths need kind='identification' (the model must be identified first)")
+        unknown = [name for name in self.fit.calibrate_on if name not in TEST_NAMES + tuple(names)]
+        if unknown:
+            raise ValueError(f"fit.calibrate_on: unknown curve set(s) {unknown}; allowed: "
+                             f"{', '.join(TEST_NAMES + tuple(names))}")
         try:
             self.numerics.check(self.material)
         except ConfigError as exc:

@@ -1,95 +1,80 @@
-"""The Magnanimo-Luding constitutive model, integrated along a diagonal strain path.
+"""The one integrator of every model variant, under strain or mixed control.
 
-One job: given model parameters and a path (eps_v, gamma) sampled at points,
-return the model's sigma_v, sigma_dev, anisotropy A and stress isotropy S at
-those points (METHOD.md section 6).  Pure numpy; no compiled code.
-
-Conventions (METHOD.md section 5): 2D, SI, compression positive,
-eps_v = (eps_xx + eps_yy)/2, gamma = (eps_xx - eps_yy)/2,
-sigma_v = (sigma_xx + sigma_yy)/2, sigma_dev = (sigma_xx - sigma_yy)/2.
-Stresses and moduli are in N/m (force per unit length).
+One job: advance a variant's law (``solver.model.paper``,
+``solver.model.variants``) increment by increment along a recorded path, each
+increment either prescribed in strain or, under mixed control, with one axis
+solved so that its stress holds a target (the DEM box's control, eqs. 7-8).
+``integrate`` takes the path as (eps_v, gamma), ``integrate_mixed`` as
+(eps_xx, eps_yy) with NaN where an axis is stress-controlled; both run the
+same loop (``_run``), so a variant integrates the same way on every path.
 """
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Callable
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
-from .errors import BiaxdemError
+from ..config.model import ModelParameters
+from ..errors import ModelError
+from . import paper
+from .variants import DILATANCY, ELASTIC_COUPLING, REVERSAL_MEMORY
 
-__all__ = [
-    "ModelParameters",
-    "ModelError",
-    "integrate",
-    "integrate_mixed",
-    "anisotropy_closed_form",
-]
+__all__ = ["LAWS", "law_of", "integrate", "integrate_mixed"]
 
 
-class ModelError(BiaxdemError, ValueError):
-    """The model cannot be integrated along the given path (e.g. sigma_v <= 0)."""
+class _PaperLaw:
+    """The paper's law behind the interface of ``variants.VariantLaw``."""
+
+    name = "paper"
+    equations = paper.EQUATIONS
+
+    @staticmethod
+    def start(params, sigma_v, sigma_dev, A):
+        return paper.start(params, sigma_v, sigma_dev, A)
+
+    @staticmethod
+    def initial_S(params, state, d_eps_v, d_gamma):
+        return paper.initial_S(params, state, d_gamma)
+
+    @staticmethod
+    def increment(params, state, de, dg, substeps, k):
+        return paper.increment(params, state, de, dg, substeps, k)
 
 
-class ModelParameters(BaseModel):
-    """Parameters of the incremental model (METHOD.md section 6, eqs. 14-21).
-
-    The anisotropy evolution is dA/d|gamma| = f beta_a (sign(d gamma) A_max - A);
-    ``anisotropy_rate_factor`` selects f: ``"one"`` (f = 1, the paper's choice
-    everywhere) or ``"S"`` (f = S, the stress isotropy; the paper mentions
-    arguments for it but does not use it).
-    """
-
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
-
-    B: float = Field(..., gt=0, description="bulk modulus B [N/m] (eq. 15): d sigma_v = 2B d eps_v + ...")
-    G: float = Field(..., gt=0, description="shear modulus G [N/m] (eq. 16): d sigma_dev = ... + 2G S d gamma")
-    s_max: float = Field(..., gt=0, description="largest deviatoric stress ratio sigma_dev/sigma_v (critical state) [-]")
-    A_max: float = Field(..., description="saturated anisotropy A_max [N/m] (eq. 21); reached with the sign of d gamma")
-    beta_a: float = Field(..., ge=0, description="growth rate beta_a of the anisotropy per unit |gamma| [-] (eq. 21)")
-    A0: float = Field(0.0, description="anisotropy A at the start of the path [N/m] (prepared state; paper: about 0)")
-    anisotropy_rate_factor: Literal["one", "S"] = Field(
-        "one",
-        description="factor f on the rate beta_a: 'one' (f = 1, paper) or 'S' (f = stress isotropy S)",
-    )
+#: variant name -> its law (``start``, ``initial_S``, ``increment``, ``equations``)
+LAWS = {law.name: law for law in (_PaperLaw(), ELASTIC_COUPLING, REVERSAL_MEMORY, DILATANCY)}
 
 
-def anisotropy_closed_form(gamma, A_max: float, beta_a: float, A0: float = 0.0) -> np.ndarray:
-    """Anisotropy along one monotonic shear leg from gamma = 0 (METHOD.md eq. 21).
-
-    A(gamma) = sign(gamma) A_max (1 - exp(-beta_a |gamma|)) + A0 exp(-beta_a |gamma|)
-
-    This is the exact solution of dA/d|gamma| = beta_a (sign(d gamma) A_max - A)
-    with f = 1 and d gamma of constant sign; gamma is measured from the start of
-    the leg, so sign(gamma) = sign(d gamma).
-
-    Parameters
-    ----------
-    gamma : array_like, float64 [-]
-        Shear strain since the start of the leg.
-    A_max : float [N/m]
-        Saturated anisotropy (any units: the result has the units of A_max and A0,
-        so A/(2B) curves work as well).
-    beta_a : float [-]
-        Growth rate per unit |gamma|, >= 0.
-    A0 : float [N/m]
-        Anisotropy at gamma = 0.
-
-    Returns
-    -------
-    ndarray, same shape as gamma, float64 [N/m]
-    """
-    gamma = np.asarray(gamma, dtype=float)
-    decay = np.exp(-beta_a * np.abs(gamma))
-    return np.sign(gamma) * A_max * (1.0 - decay) + A0 * decay
+def law_of(params: ModelParameters):
+    """The law of the variant that ``params`` (a ``ModelParameters`` or one
+    of its variant subclasses) belongs to."""
+    if not isinstance(params, ModelParameters):
+        raise ValueError(f"params must be a ModelParameters (or a variant's parameters), got "
+                         f"{type(params).__name__}")
+    return LAWS[type(params).variant]
 
 
-def _phi(x: float) -> float:
-    """(1 - exp(-x))/x, continuous at x = 0; the mean of exp(-x t) over t in [0, 1]."""
-    if abs(x) < 1e-8:
-        return 1.0 - 0.5 * x
-    return -math.expm1(-x) / x
+def _run(params: ModelParameters, sigma_v0: float, sigma_dev0: float, m: int, substeps: int,
+         next_increment: Callable) -> tuple[dict[str, np.ndarray], object]:
+    """The loop: from the first point, per increment k -> k+1 ask
+    ``next_increment(k, trial)`` for the sub-increment (d eps_v, d gamma)
+    (``trial(de, dg)`` integrates a candidate from the current state, for a
+    stress-controlled axis to solve against), then advance the state by it."""
+    law = law_of(params)
+    state = law.start(params, sigma_v0, sigma_dev0, float(params.A0))
+    out = {name: np.empty(m) for name in ("sigma_v", "sigma_dev", "A", "S")}
+    out["sigma_v"][0], out["sigma_dev"][0], out["A"][0] = sigma_v0, sigma_dev0, float(params.A0)
+    out["S"][0] = 1.0
+    for k in range(m - 1):
+        def trial(de: float, dg: float, start=state, k=k):
+            return law.increment(params, start, de, dg, substeps, k)
+
+        de, dg = next_increment(k, trial)
+        state, S = trial(de, dg)
+        out["sigma_v"][k + 1], out["sigma_dev"][k + 1], out["A"][k + 1] = state[0], state[1], state[2]
+        out["S"][k + 1] = S
+    return out, law
 
 
 def _as_path(name: str, values) -> np.ndarray:
@@ -106,13 +91,17 @@ def _as_path(name: str, values) -> np.ndarray:
 
 def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0: float,
               substeps: int = 1) -> dict[str, np.ndarray]:
-    """Integrate the model along a diagonal strain path (METHOD.md eqs. 14, 18-21).
+    """Integrate a model variant along a diagonal strain path (METHOD.md eqs. 14, 18-21).
 
-    The rate form, with s = sigma_dev/sigma_v:
+    The paper's rate form (``params`` a ``ModelParameters``), with
+    s = sigma_dev/sigma_v:
 
         d sigma_v   = 2B d eps_v + A d gamma                            (eq. 14)
         d sigma_dev = A d eps_v  + 2G S d gamma,  S = 1 - sign(d gamma) s/s_max
         dA/d|gamma| = f beta_a (sign(d gamma) A_max - A),  f = 1 or S     (eq. 20)
+
+    and the variants' (``params`` one of the variant parameter models) as
+    stated in ``solver.model.variants``.
 
     Each increment between consecutive points is split into ``substeps`` equal
     sub-increments (d eps_v, d gamma), with sign(d gamma) that of the increment,
@@ -126,7 +115,8 @@ def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0
       this is the exact solution (the closed form of eq. 21 over the
       sub-increment); with f = S the factor is taken at the midpoint.
     * sigma_v uses the exact mean of that A(t) over the sub-increment, so with
-      f = 1 it is exact as well.
+      f = 1 it is exact as well (the variants' factor S_e is taken at the
+      midpoint).
     * sigma_dev obeys the linear equation d sigma_dev/dt = q - lam sigma_dev with
       q = A d eps_v + 2G d gamma and lam = 2G |d gamma| / (s_max sigma_v);
       q and lam are frozen at the midpoint and the equation is solved exactly,
@@ -135,8 +125,9 @@ def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0
 
     Parameters
     ----------
-    params : ModelParameters
-        B, G, s_max, A_max, beta_a, A0 and the anisotropy rate factor.
+    params : ModelParameters or a variant's parameters
+        B, G, s_max, A_max, beta_a, A0, the anisotropy rate factor, and the
+        variant's own parameters; its class selects the variant.
     eps_v : array_like, shape (m,), float64 [-]
         Volumetric strain at the points (compression positive).
     gamma : array_like, shape (m,), float64 [-]
@@ -163,8 +154,7 @@ def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0
     ModelError
         sigma_v becomes non-positive along the path (the model is undefined there).
     """
-    if not isinstance(params, ModelParameters):
-        raise ValueError(f"params must be a ModelParameters, got {type(params).__name__}")
+    law_of(params)
     eps_v = _as_path("eps_v", eps_v)
     gamma = _as_path("gamma", gamma)
     if gamma.shape != eps_v.shape:
@@ -180,64 +170,19 @@ def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0
         raise ValueError(f"sigma_dev0 must be finite [N/m], got {sigma_dev0}")
 
     m = eps_v.size
-    out_sv = np.empty(m)
-    out_sd = np.empty(m)
-    out_A = np.empty(m)
-    out_S = np.empty(m)
-    sv, sd, A = sigma_v0, sigma_dev0, float(params.A0)
-    out_sv[0], out_sd[0], out_A[0] = sv, sd, A
-    first_sign = float(np.sign(gamma[1] - gamma[0])) if m > 1 else 0.0
-    out_S[0] = 1.0 - first_sign * sd / (params.s_max * sv)
-
     d_eps = np.diff(eps_v) / substeps
     d_gam = np.diff(gamma) / substeps
-    for k in range(m - 1):
-        sv, sd, A, S = _increment(params, sv, sd, A, float(d_eps[k]), float(d_gam[k]), substeps, k)
-        out_sv[k + 1], out_sd[k + 1], out_A[k + 1], out_S[k + 1] = sv, sd, A, S
-    return {"sigma_v": out_sv, "sigma_dev": out_sd, "A": out_A, "S": out_S}
-
-
-def _increment(params: ModelParameters, sv: float, sd: float, A: float, de: float, dg: float,
-               substeps: int, k: int) -> tuple[float, float, float, float]:
-    """``substeps`` sub-increments (de, dg) of the scheme of ``integrate``
-    from (sigma_v, sigma_dev, A); returns them and S at the end (``k``: the
-    increment's index, for the error message)."""
-    B, G, s_max = params.B, params.G, params.s_max
-    A_max, beta_a = params.A_max, params.beta_a
-    rate_is_S = params.anisotropy_rate_factor == "S"
-    sgn = math.copysign(1.0, dg) if dg != 0.0 else 0.0
-    abs_dg = abs(dg)
-    target = sgn * A_max
-    for _ in range(substeps):
-        # stage 1: first-order state at the midpoint, coefficients from the start
-        S0 = 1.0 - sgn * sd / (s_max * sv)
-        r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
-        mean_A_half = target + (A - target) * _phi(0.5 * r0)
-        sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half)
-        lam0 = 2.0 * G * abs_dg / (s_max * sv)
-        q0 = de * mean_A_half + 2.0 * G * dg
-        sd_half = sd + 0.5 * (q0 - lam0 * sd) * _phi(0.5 * lam0)
-        if sv_half <= 0.0:
-            raise ModelError(_nonpositive_message(k, sv_half))
-
-        # stage 2: full sub-increment with coefficients frozen at the midpoint
-        S_half = 1.0 - sgn * sd_half / (s_max * sv_half)
-        r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
-        mean_A = target + (A - target) * _phi(r)
-        lam = 2.0 * G * abs_dg / (s_max * sv_half)
-        q = de * mean_A + 2.0 * G * dg
-        sd = sd + (q - lam * sd) * _phi(lam)
-        sv = sv + 2.0 * B * de + dg * mean_A
-        A = target + (A - target) * math.exp(-r)
-        if sv <= 0.0:
-            raise ModelError(_nonpositive_message(k, sv))
-    return sv, sd, A, 1.0 - sgn * sd / (s_max * sv)
+    out, law = _run(params, sigma_v0, sigma_dev0, m, substeps,
+                    lambda k, trial: (float(d_eps[k]), float(d_gam[k])))
+    first = (float(eps_v[1] - eps_v[0]), float(gamma[1] - gamma[0])) if m > 1 else (0.0, 0.0)
+    out["S"][0] = law.initial_S(params, (sigma_v0, sigma_dev0), *first)
+    return out
 
 
 def integrate_mixed(params: ModelParameters, eps_xx, eps_yy, sigma_xx, sigma_yy, sigma_v0: float,
                     sigma_dev0: float, substeps: int = 4) -> dict[str, np.ndarray]:
-    """Integrate the model under mixed control: per increment, each axis is
-    strain- or stress-controlled, as in the DEM's box (eqs. 7-8).
+    """Integrate a model variant under mixed control: per increment, each
+    axis is strain- or stress-controlled, as in the DEM's box (eqs. 7-8).
 
     Point k+1 of axis a is stress-controlled where ``eps_aa[k+1]`` is NaN:
     its strain increment is then the root of
@@ -250,7 +195,7 @@ def integrate_mixed(params: ModelParameters, eps_xx, eps_yy, sigma_xx, sigma_yy,
 
     Parameters
     ----------
-    params : ModelParameters
+    params : ModelParameters or a variant's parameters
     eps_xx, eps_yy : array_like, shape (m,), float64 [-]
         Prescribed strains (compression positive); NaN where the axis is
         stress-controlled.  ``eps_xx[0]`` and ``eps_yy[0]`` must be given.
@@ -271,6 +216,7 @@ def integrate_mixed(params: ModelParameters, eps_xx, eps_yy, sigma_xx, sigma_yy,
     """
     from scipy.optimize import brentq
 
+    law_of(params)
     exx = np.array(eps_xx, dtype=float)
     eyy = np.array(eps_yy, dtype=float)
     txx = np.asarray(sigma_xx, dtype=float)
@@ -290,25 +236,19 @@ def integrate_mixed(params: ModelParameters, eps_xx, eps_yy, sigma_xx, sigma_yy,
     sigma_v0, sigma_dev0 = float(sigma_v0), float(sigma_dev0)
     if not (math.isfinite(sigma_v0) and sigma_v0 > 0.0 and math.isfinite(sigma_dev0)):
         raise ValueError(f"sigma_v0 must be finite and > 0 and sigma_dev0 finite [N/m], got {sigma_v0}, {sigma_dev0}")
-    sv, sd, A = sigma_v0, sigma_dev0, float(params.A0)
-    out = {name: np.empty(m) for name in ("sigma_v", "sigma_dev", "A", "S")}
-    out["sigma_v"][0], out["sigma_dev"][0], out["A"][0] = sv, sd, A
-    out["S"][0] = 1.0
-    for k in range(m - 1):
+
+    def split(d_xx: float, d_yy: float) -> tuple[float, float]:
+        return 0.5 * (d_xx + d_yy) / substeps, 0.5 * (d_xx - d_yy) / substeps
+
+    def next_increment(k: int, trial) -> tuple[float, float]:
         dyy = eyy[k + 1] - eyy[k]
         dxx = exx[k + 1] - exx[k]
-
-        def step(d_xx: float, d_yy: float):
-            de = 0.5 * (d_xx + d_yy) / substeps
-            dg = 0.5 * (d_xx - d_yy) / substeps
-            return _increment(params, sv, sd, A, de, dg, substeps, k)
-
         if free_x[k + 1] or free_y[k + 1]:
             axis_sign = 1.0 if free_x[k + 1] else -1.0   # sigma_xx = sv + sd, sigma_yy = sv - sd
             target = txx[k + 1] if free_x[k + 1] else tyy[k + 1]
 
             def residual(d_free: float) -> float:
-                new = step(d_free, dyy) if free_x[k + 1] else step(dxx, d_free)
+                new, _ = trial(*(split(d_free, dyy) if free_x[k + 1] else split(dxx, d_free)))
                 return new[0] + axis_sign * new[1] - target
 
             scale = max(abs(dyy if free_x[k + 1] else dxx), 1e-12)
@@ -329,16 +269,15 @@ def integrate_mixed(params: ModelParameters, eps_xx, eps_yy, sigma_xx, sigma_yy,
                 exx[k + 1], dxx = exx[k] + root, root
             else:
                 eyy[k + 1], dyy = eyy[k] + root, root
-        sv, sd, A, S = step(dxx, dyy)
-        out["sigma_v"][k + 1], out["sigma_dev"][k + 1], out["A"][k + 1], out["S"][k + 1] = sv, sd, A, S
-    first_sign = float(np.sign((exx[1] - eyy[1]) - (exx[0] - eyy[0]))) if m > 1 else 0.0
-    out["S"][0] = 1.0 - first_sign * sigma_dev0 / (params.s_max * sigma_v0)
+        return split(dxx, dyy)
+
+    out, law = _run(params, sigma_v0, sigma_dev0, m, substeps, next_increment)
+    if m > 1:
+        first = (0.5 * ((exx[1] + eyy[1]) - (exx[0] + eyy[0])), 0.5 * ((exx[1] - eyy[1]) - (exx[0] - eyy[0])))
+    else:
+        first = (0.0, 0.0)
+    out["S"][0] = law.initial_S(params, (sigma_v0, sigma_dev0), *first)
     out.update(eps_xx=exx, eps_yy=eyy, eps_v=0.5 * (exx + eyy), gamma=0.5 * (exx - eyy),
                sigma_xx=out["sigma_v"] + out["sigma_dev"], sigma_yy=out["sigma_v"] - out["sigma_dev"])
     return out
 
-
-def _nonpositive_message(k: int, sigma_v: float) -> str:
-    return (f"sigma_v reached {sigma_v:.6g} N/m in the increment to point {k + 1}: the model needs "
-            "sigma_v > 0 (s = sigma_dev/sigma_v); the path extends (eps_v < 0) too far for B, "
-            "or the anisotropy lowers the pressure too much; shorten the path or check B and A_max")

@@ -1,4 +1,4 @@
-"""Command line: ``biaxdem prepare | run | bench | reproduce | study | serve``.
+"""Command line: ``biaxdem prepare | run | bench | reproduce | refit | study | serve``.
 
 Options map onto the fields of ``solver.config`` models (the one source of
 truth); invalid values exit with status 2 and a message naming the field.
@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .config import Material, Numerics, PrepareConfig
+from .config import MODEL_VARIANTS, FitOptions, Material, Numerics, PrepareConfig
 from .errors import ConfigError
 from .paths import VALIDATION_NAMES
 from .jsonio import write_json_atomic
@@ -124,14 +124,55 @@ def _cmd_reproduce(args) -> int:
     results = reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
                         shear_realizations=args.shear_realizations, workers=args.workers,
                         dask_address=args.dask, quick=args.quick, progress=True, validate=validate,
-                        material=material, prepare_mu=args.prepare_mu)
+                        material=material, prepare_mu=args.prepare_mu, fit=_fit_options(args))
+    _print_validation(results)
+    print(f"wrote {results['files']['results']} and {results['files']['report']}")
+    return 0
+
+
+def _fit_options(args, base: FitOptions = FitOptions()):
+    """FitOptions with ``--model`` and ``--calibrate-on`` (None when neither is given)."""
+    from .config import validate
+
+    fields = {}
+    if args.model is not None:
+        fields["model"] = args.model
+    if args.calibrate_on is not None:
+        fields["calibrate_on"] = tuple(name.strip() for name in args.calibrate_on.split(",") if name.strip())
+    if not fields:
+        return None
+    return validate(FitOptions, **{**base.model_dump(), **fields})
+
+
+def _print_validation(results: dict) -> None:
     for name, path in (results.get("validation") or {}).items():
         err, band = path.get("error") or {}, path.get("within_band") or {}
         print(f"{name}: rms error sigma_v {err.get('sigma_v', float('nan')):.3g}, sigma_dev "
               f"{err.get('sigma_dev', float('nan')):.3g} of the stress scale; inside the band "
               f"{band.get('sigma_v', float('nan')):.0%} / {band.get('sigma_dev', float('nan')):.0%}")
-    print(f"wrote {results['files']['results']} and {results['files']['report']}")
-    return 0
+    models = results.get("models") or {}
+    for variant, entry in (models.get("variants") or {}).items():
+        summary = (entry.get("summary") or {}).get("predicted") or {}
+        if summary.get("sigma_v") is not None:
+            print(f"variant {variant}: mean rms error on the {summary['n_curve_sets']} predicted curve sets "
+                  f"sigma_v {summary['sigma_v']:.3g}, sigma_dev {summary['sigma_dev']:.3g}")
+
+
+def _cmd_refit(args) -> int:
+    import json as _json
+
+    from .config import ExperimentConfig
+    from .outputs import write_outputs
+    from .refit import identify_from_results
+
+    saved = _json.loads((args.directory / "results.json").read_text())
+    base = ExperimentConfig(**saved["config"]).fit
+    result = identify_from_results(args.directory, fit=_fit_options(args, base))
+    results = write_outputs(result, args.out)
+    _print_validation(results)
+    print(f"refitted in {result.provenance['refit']['wall_seconds']:.1f} s; wrote {results['files']['results']} "
+          f"and {results['files']['report']}")
+    return 0 if result.fit is not None else 2
 
 
 def _cmd_study(args) -> int:
@@ -182,6 +223,16 @@ def _model_options(parser, model, names) -> None:
         default = field.get_default(call_default_factory=True)
         parser.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
                             help=f"{field.description} (default {default})")
+
+
+def _variant_options(parser) -> None:
+    """``--model`` and ``--calibrate-on``, described by FitOptions."""
+    fields = FitOptions.model_fields
+    parser.add_argument("--model", choices=MODEL_VARIANTS, default=None,
+                        help=f"{fields['model'].description} (default {fields['model'].default})")
+    parser.add_argument("--calibrate-on", dest="calibrate_on", default=None, metavar="NAMES",
+                        help=f"comma-separated: {fields['calibrate_on'].description} "
+                             f"(default {','.join(fields['calibrate_on'].default)})")
 
 
 def _fields(args, model) -> dict:
@@ -244,7 +295,14 @@ def _parser() -> argparse.ArgumentParser:
     px.add_argument("--prepare-mu", dest="prepare_mu", type=float, default=None,
                     help="friction coefficient of the preparation only (default: --mu; 0 prepares "
                          "frictionless packings that the tests then shear with --mu)")
+    _variant_options(px)
     px.set_defaults(func=_cmd_reproduce)
+
+    pf = sub.add_parser("refit", help="identify and rank the model variants again from a saved experiment")
+    pf.add_argument("directory", type=Path, help="an experiment's output directory (results.json, realizations.npz)")
+    pf.add_argument("--out", type=Path, required=True, help="where the refitted outputs go")
+    _variant_options(pf)
+    pf.set_defaults(func=_cmd_refit)
 
     ps = sub.add_parser("study", help="a parameter study: identifications over a grid of one or two fields")
     ps.add_argument("--vary", action="append", required=True, metavar="FIELD=V1,V2,...",

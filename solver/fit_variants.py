@@ -12,7 +12,7 @@ integrate every variant under each curve set's own control, and tabulate the
 error figures (``solver.validation.curve_set_errors``), "calibrated" and
 "predicted" apart.
 
-Calibrated parameters: each variant's own (``dilatancy``: D) and the shared
+Calibrated parameters: each variant's own (``dilatancy``: r_cs, gamma_cs) and the shared
 ones named in ``FitOptions.calibrate_parameters`` (default none).  The
 residuals are ``FitOptions.calibrate_curves`` (default sigma_v) of each
 calibrated curve set, relative to that set's stress scale (eps_v to its
@@ -45,7 +45,9 @@ __all__ = ["CurveSet", "curve_sets", "mean_curves", "predict_set", "calibrate", 
 _SUBSTEPS = 4
 #: bounds of the calibrated parameters (the parameter models' ranges)
 _BOUNDS = {"B": (1e-12, np.inf), "G": (1e-12, np.inf), "s_max": (1e-12, np.inf), "A_max": (-np.inf, np.inf),
-           "beta_a": (0.0, np.inf), "D": (-1e9, 1e9)}
+           "beta_a": (0.0, np.inf), "r_cs": (0.05, 10.0), "gamma_cs": (1e-3, 100.0)}
+#: starting values of the variants' own parameters (no critical-state drift)
+_OWN_START = {"r_cs": 1.0, "gamma_cs": 0.1}
 _PREDICTION_KEYS = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy", "sigma_v", "sigma_dev", "A", "S")
 
 
@@ -161,7 +163,7 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
     names = _calibrated_names(variant, options)
     values = dict(shared)
     for name in OWN_PARAMETERS[variant]:
-        values.setdefault(name, 0.0)
+        values.setdefault(name, _OWN_START[name])
     if start:
         values.update({name: start[name] for name in names if name in start})
     if not names:
@@ -196,8 +198,10 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
 
 
 def _calibrated_names(variant: str, options: FitOptions) -> list[str]:
+    """The variant's own parameters, then the shared ones asked for (a
+    variant's own parameter named for another variant is skipped)."""
     own = list(OWN_PARAMETERS[variant])
-    return own + [p for p in options.calibrate_parameters if p not in own and (p != "D" or "D" in own)]
+    return own + [p for p in options.calibrate_parameters if p in PARAMETER_NAMES and p not in own]
 
 
 def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resamples: list,

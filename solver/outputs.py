@@ -28,8 +28,8 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from .config import (PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig, Material,
-                     TestConfig, ValidationPath)
+from .config import (PARAMETER_NAMES, PARAMETER_UNITS, STRAIN_NAMES, TEST_NAMES, ExperimentConfig, FitOptions,
+                     Material, TestConfig, ValidationPath)
 from .experiment import ExperimentResult, run_experiment
 from .fit import FitError
 from .jsonio import dumps, write_bytes_atomic, write_text_atomic
@@ -117,7 +117,8 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
               dask_address: Optional[str] = None, quick: bool = False,
               progress: Union[bool, Callable[[float], None], None] = True,
               config: Optional[ExperimentConfig] = None, validate: Sequence[str] = (),
-              material: Optional[Material] = None, prepare_mu: Optional[float] = None) -> dict:
+              material: Optional[Material] = None, prepare_mu: Optional[float] = None,
+              fit: Optional[FitOptions] = None) -> dict:
     """Run the paper's experiment and write its outputs to ``out_dir``.
 
     Parameters
@@ -146,6 +147,9 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
         friction coefficient of the preparation only (default: material.mu).
     validate : sequence of str
         built-in validation paths to run (``solver.paths.VALIDATION_NAMES``).
+    fit : FitOptions, optional
+        the identification's options (the selected model variant, the
+        calibration curve sets); default ``FitOptions()``, or ``config.fit``.
 
     Returns
     -------
@@ -165,6 +169,10 @@ def reproduce(out_dir, particles: Optional[int] = None, iso_realizations: Option
                                    validate=validate, material=material, prepare_mu=prepare_mu)
     elif config.kind != "identification":
         raise ValueError(f"reproduce needs an identification experiment, got kind={config.kind!r}")
+    if fit is not None:
+        from .config import validate as validate_model
+
+        config = validate_model(ExperimentConfig, **{**config.model_dump(), "fit": fit.model_dump()})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 

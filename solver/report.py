@@ -32,6 +32,7 @@ from typing import Optional
 
 import numpy as np
 
+from .report_models import ranking_section
 from .report_validation import diagnosis_figure, diagnosis_text, error_table, validation_figures
 
 __all__ = ["render_report", "write_report"]
@@ -233,6 +234,7 @@ th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; font-s
 th { background: #f2f2f2; }
 .error { color: #a00; } .note { color: #555; font-size: 0.9em; }
 pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+td.cal { background: #eef3fb; } td.bad { color: #a00; }
 """
 
 
@@ -302,6 +304,7 @@ def render_report(results: dict) -> str:
         "Curves: one realization (dotted), the ensemble mean (solid) and mean ± one standard deviation "
         "(band).</p>",
         "<h2>Identified parameters</h2>", _parameter_table(results), error_table(results),
+        ranking_section(results),
         *blocks,
         "<h2>Realizations</h2>", _failure_table(results),
         "<h2>Run</h2>", f"<pre>{html.escape(json.dumps(summary, indent=1))}</pre>",

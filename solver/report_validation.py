@@ -7,8 +7,9 @@ identified model with the simulation beyond the identification itself:
   validation path (RMS error relative to the stress scale, fraction of the
   path inside mean +/- std);
 * one figure per validation path (simulation band, mean, single realization
-  and the model under the same control), for ``biaxial`` also sigma_yy and
-  eps_v against eps_yy;
+  and the selected model variant under the same control, with every other
+  variant's curve beside it), for ``biaxial`` also sigma_yy and eps_v
+  against eps_yy;
 * the diagnosis of the pure-shear sigma_v prediction: the measured
   d sigma_v/d gamma along the shear beside the tensor A the model uses.
 """
@@ -18,6 +19,8 @@ import html
 import math
 
 import numpy as np
+
+from .report_models import variant_traces
 
 __all__ = ["error_table", "validation_figures", "diagnosis_figure", "diagnosis_text"]
 
@@ -73,9 +76,12 @@ def error_table(results: dict) -> str:
             + "</tbody></table>")
 
 
-def _panel(go, fig, x, curves: dict, model, curve: str, row: int, col: int, band_traces, legend: bool):
+def _panel(go, fig, x, curves: dict, model, curve: str, row: int, col: int, band_traces, legend: bool,
+           others=()):
     mean, std, single = (_arr(curves[key][curve]) for key in ("mean", "std", "single"))
     for trace in band_traces(go, x, mean, std, single, curve, show_legend=legend):
+        fig.add_trace(trace, row=row, col=col)
+    for trace in others:
         fig.add_trace(trace, row=row, col=col)
     if model is not None and model.get(curve) is not None:
         fig.add_trace(go.Scatter(x=x, y=_arr(model[curve]), mode="lines", line={"color": "#000", "width": 2},
@@ -96,7 +102,9 @@ def validation_figures(go, make_subplots, results: dict, band_traces) -> list:
         fig = make_subplots(rows=1, cols=len(panels), subplot_titles=[_LABELS[p] for p in panels],
                             horizontal_spacing=0.07)
         for col, curve in enumerate(panels, start=1):
-            _panel(go, fig, x, curves, model, curve, 1, col, band_traces, legend=col == 1)
+            # every other model variant's curve beside the selected one (black)
+            others = variant_traces(go, results, name, curve, x, legend=col == 1)
+            _panel(go, fig, x, curves, model, curve, 1, col, band_traces, legend=col == 1, others=others)
             fig.update_xaxes(title_text=xlabel, row=1, col=col)
             fig.update_yaxes(title_text="[-]" if curve == "eps_v" else "stress [N/m]", row=1, col=col)
         fig.update_layout(title=f"Validation path {name} ({curves['n_ok']} realizations)", height=430)

@@ -13,9 +13,9 @@ elastic_coupling     the coupling A acts on the elastic part of    none
                      the shear increment only (A S_e d gamma)
 reversal_memory      as elastic_coupling, S measured from the      none
                      stress ratio at the last reversal (Masing)
-dilatancy            as reversal_memory, plus a plastic            D [N/m]
-                     volumetric term that vanishes at the
-                     critical state
+dilatancy            as reversal_memory, plus a plastic            r_cs, gamma_cs
+                     volumetric term that relaxes the pressure     [-]
+                     to a critical-state line and vanishes on it
 ===================  ============================================  ==============
 """
 from __future__ import annotations
@@ -76,17 +76,26 @@ class ReversalMemoryParameters(ModelParameters):
 
 
 class DilatancyParameters(ModelParameters):
-    """``dilatancy``: as ``reversal_memory`` plus the plastic volumetric term
-    D S_e (1 - S_e) |d gamma| in the sigma_v row (zero at the elastic start,
-    S_e = 1, and at the critical state, S_e = 0)."""
+    """``dilatancy``: as ``reversal_memory`` plus a plastic volumetric term
+    that drives the state to a critical-state line:
+
+        d sigma_v gains -(sigma_v - p_cs) (1 - S_e) |d gamma| / gamma_cs,
+        p_cs = r_cs sigma_v,start + 2B (eps_v - eps_v,start),
+
+    (1 - S_e)|d gamma| the plastic shear increment.  Zero at the elastic start
+    (S_e = 1) and on the critical-state line (sigma_v = p_cs): constant-volume
+    shear settles at p_cs, drained shear at the volume where p_cs equals the
+    held pressure."""
 
     variant: ClassVar[str] = "dilatancy"
-    own: ClassVar[tuple[str, ...]] = ("D",)
+    own: ClassVar[tuple[str, ...]] = ("r_cs", "gamma_cs")
 
-    D: float = Field(0.0, ge=-1e9, le=1e9,
-                     description="dilatancy modulus D [N/m]: d sigma_v gains D S_e (1 - S_e) |d gamma|; "
-                                 "negative: the pressure drops under undrained (constant-volume) shear, "
-                                 "i.e. a drained sample compacts by -D/(2B) S_e (1 - S_e) |d gamma|")
+    r_cs: float = Field(1.0, gt=0, le=10.0,
+                        description="critical-state pressure at the start volume over the start sigma_v [-]; "
+                                    "< 1: the pressure falls under constant-volume shear (contractancy)")
+    gamma_cs: float = Field(0.1, gt=0, le=100.0,
+                            description="plastic shear strain over which the state approaches the critical-"
+                                        "state line [-] (the relaxation scale of the dilatancy term)")
 
 
 #: variant name -> its parameter model
@@ -98,4 +107,4 @@ OWN_PARAMETERS = {name: cls.own for name, cls in VARIANT_PARAMETERS.items()}
 
 #: parameters ``FitOptions.calibrate_parameters`` may name (beside each
 #: variant's own, which are always calibrated)
-CALIBRATABLE = ("B", "G", "s_max", "A_max", "beta_a", "D")
+CALIBRATABLE = ("B", "G", "s_max", "A_max", "beta_a", "r_cs", "gamma_cs")

@@ -26,16 +26,21 @@ volumetric row and in S; the equations, with s = sigma_dev/sigma_v:
     ``elastic_coupling``.
 
 ``dilatancy``
-    as ``reversal_memory`` plus a plastic volumetric term:
-    d sigma_v = 2B d eps_v + A S_e d gamma + D S_e (1 - S_e) |d gamma|.
-    (1 - S_e)|d gamma| is the plastic shear increment and S_e, the distance
-    from the critical stress ratio, scales the dilatancy ratio (the
-    stress-dilatancy form of Rowe and Cam-clay, d eps_v^p/d gamma^p ~
-    (M - eta)); so the term is zero at the elastic start (S_e = 1) and
-    vanishes at the critical state (S_e -> 0): under continued constant-volume
-    shear the pressure settles, under drained shear the volume settles.  In
-    strain terms a drained sample compacts by d eps_v^p = -D/(2B) S_e (1 -
-    S_e) |d gamma| (D < 0: compaction, the pressure falls undrained).
+    as ``reversal_memory`` plus a plastic volumetric term that relaxes the
+    state to a critical-state line:
+    d sigma_v = 2B d eps_v + A S_e d gamma - (sigma_v - p_cs)(1 - S_e)|d gamma|/gamma_cs,
+    p_cs = r_cs sigma_v,start + 2B (eps_v - eps_v,start).
+    (1 - S_e)|d gamma| is the plastic shear increment; p_cs is the pressure
+    of the critical state at the current volume (a line parallel to the
+    elastic compression line through r_cs times the start pressure, the
+    prepared state's).  The term is zero at the elastic start (S_e = 1) and
+    on the critical-state line, and it drives the state there over a plastic
+    shear of order gamma_cs: under continued constant-volume shear the
+    pressure settles at p_cs (d sigma_v/d gamma -> 0), under drained shear
+    (sigma_v held) the volume settles where p_cs equals the held pressure.
+    A constant dilatancy rate D (1 - S_e)|d gamma| would do neither: at the
+    critical state (1 - S_e) -> 1 and it keeps changing the pressure or the
+    volume without end.
 
 Also for every variant (not for ``paper``, which stays as it was): the sign
 of an increment whose |d gamma| is at round-off (``ROUNDOFF_REL`` |d eps_v|
@@ -76,9 +81,10 @@ def roundoff_sign(de: float, dg: float) -> float:
 class VariantLaw:
     """One variant of the paper's law (module docstring).
 
-    State: (sigma_v, sigma_dev, A, s_r, last_sign): the stresses [N/m], the
-    anisotropy [N/m], the stress ratio at the last reversal and the last
-    non-zero sign of d gamma."""
+    State: (sigma_v, sigma_dev, A, s_r, last_sign, eps_v, p_start): the
+    stresses [N/m], the anisotropy [N/m], the stress ratio at the last
+    reversal, the last non-zero sign of d gamma, eps_v since the start and
+    sigma_v at the start [N/m]."""
 
     name: str
     equations: str
@@ -87,7 +93,7 @@ class VariantLaw:
 
     def start(self, params: ModelParameters, sigma_v: float, sigma_dev: float, A: float) -> tuple:
         """The state at the first point: no reversal yet (s_r = 0, last sign 0)."""
-        return (sigma_v, sigma_dev, A, 0.0, 0.0)
+        return (sigma_v, sigma_dev, A, 0.0, 0.0, 0.0, sigma_v)
 
     def initial_S(self, params: ModelParameters, state: tuple, d_eps_v: float, d_gamma: float) -> float:
         """S at the first point with the sign of the first increment."""
@@ -102,9 +108,11 @@ class VariantLaw:
         the midpoint (stage 2), like the anisotropy's rate factor."""
         B, G, s_max = params.B, params.G, params.s_max
         A_max, beta_a = params.A_max, params.beta_a
-        D = float(getattr(params, "D", 0.0)) if self.dilatancy else 0.0
+        # the critical-state relaxation rate per unit plastic shear (0: none)
+        relax = 1.0 / params.gamma_cs if self.dilatancy else 0.0
+        r_cs = params.r_cs if self.dilatancy else 1.0
         rate_is_S = params.anisotropy_rate_factor == "S"
-        sv, sd, A, s_r, last = state
+        sv, sd, A, s_r, last, eps_v, p_start = state
         sgn = roundoff_sign(de, dg)
         if sgn != 0.0:
             if self.memory and last != 0.0 and sgn != last:
@@ -124,7 +132,8 @@ class VariantLaw:
             Se0 = min(max(S0, 0.0), 1.0)
             r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
             mean_A_half = target + (A - target) * phi(0.5 * r0)
-            sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half * Se0 + D * Se0 * (1.0 - Se0) * abs_dg)
+            plastic0 = relax * (sv - r_cs * p_start - 2.0 * B * eps_v) * (1.0 - Se0) * abs_dg
+            sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half * Se0 - plastic0)
             lam0 = lam_scale / sv
             q0 = de * mean_A_half + q_shear
             sd_half = sd + 0.5 * (q0 - lam0 * sd) * phi(0.5 * lam0)
@@ -138,11 +147,13 @@ class VariantLaw:
             lam = lam_scale / sv_half
             q = de * mean_A + q_shear
             sd = sd + (q - lam * sd) * phi(lam)
-            sv = sv + 2.0 * B * de + dg * mean_A * Se + D * Se * (1.0 - Se) * abs_dg
+            plastic = relax * (sv_half - r_cs * p_start - 2.0 * B * (eps_v + 0.5 * de)) * (1.0 - Se) * abs_dg
+            sv = sv + 2.0 * B * de + dg * mean_A * Se - plastic
+            eps_v = eps_v + de
             A = target + (A - target) * math.exp(-r)
             if sv <= 0.0:
                 raise ModelError(nonpositive_message(k, sv))
-        return (sv, sd, A, s_r, last), isotropy(sd, sv)
+        return (sv, sd, A, s_r, last, eps_v, p_start), isotropy(sd, sv)
 
 
 ELASTIC_COUPLING = VariantLaw(
@@ -157,6 +168,7 @@ REVERSAL_MEMORY = VariantLaw(
     memory=True, dilatancy=False)
 DILATANCY = VariantLaw(
     "dilatancy",
-    "as reversal_memory, plus D S_e (1 - S_e) |d gamma| in d sigma_v (zero at S_e = 1 and at the critical "
-    "state S_e = 0; drained: d eps_v^p = -D/(2B) S_e (1 - S_e) |d gamma|)",
+    "as reversal_memory, plus -(sigma_v - p_cs)(1 - S_e)|d gamma|/gamma_cs in d sigma_v, "
+    "p_cs = r_cs sigma_v,start + 2B (eps_v - eps_v,start) (the critical-state line; the term is zero at "
+    "S_e = 1 and on that line, so undrained pressure and drained volume settle there)",
     memory=True, dilatancy=True)

@@ -13,8 +13,8 @@ from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors, study_cap_errors
 from .rundir import RunDir, StudyDir, delete_run
-from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
-                      RunStatus, SnapshotList, SnapshotOut, Study, StudyPage, StudyRequest, ValidationOut, run_out,
+from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, ModelsOut, Readiness, Run, RunPage,
+                      RunRequest, RunStatus, SnapshotList, SnapshotOut, Study, StudyPage, StudyRequest, ValidationOut, run_out,
                       run_summary, study_out, study_summary)
 from .snapshots import public_entry
 from .states import Conflict
@@ -177,6 +177,15 @@ def get_validation(run_id: str, request: Request, store: StoreDep) -> Response:
     if not run_dir.stored("validation"):  # stored before the part existed
         return JSONResponse(ValidationOut(run_id=run_id).model_dump(mode="json"))
     return _with_run_id(run_id, run_dir.read_part("validation"))
+
+
+@router.get("/runs/{run_id}/models", response_model=ModelsOut, responses=_RESULT)
+def get_models(run_id: str, request: Request, store: StoreDep) -> Response:
+    """Every model variant: parameters, predictions on each curve set, the ranking's error figures."""
+    run_dir = _result_dir(request, store, run_id, "models")
+    if not run_dir.stored("models"):  # stored before the part existed
+        return JSONResponse(ModelsOut(run_id=run_id).model_dump(mode="json"))
+    return _with_run_id(run_id, run_dir.read_part("models"))
 
 
 @router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses=_RESULT)

@@ -41,7 +41,7 @@ from . import snapshots
 __all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
 
 #: Result parts, in write order; the manifest follows them.
-PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary")
+PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary", "models")
 
 
 class DamagedResult(Exception):
@@ -62,6 +62,7 @@ def split_result(doc: dict) -> dict[str, dict]:
         "validation": ("validation",),
         "snapshots": ("snapshots",),
         "summary": ("config", "failures", "prediction_error", "provenance"),
+        "models": ("models",),
     }
     return {part: {key: doc.get(key) for key in keys} for part, keys in parts.items()}
 

@@ -18,7 +18,8 @@ from solver.study import StudyConfig
 from .states import RunStatus
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunSummary", "RunError", "RunPage", "CurvesOut", "FitOut",
-           "ModelOut", "ValidationPathOut", "ValidationOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
+           "ModelOut", "ValidationPathOut", "ValidationOut",
+           "VariantOut", "ModelsDoc", "ModelsOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
            "Readiness", "RunStatus", "run_out", "run_summary", "invalid_text", "StudyConfig", "StudyRequest",
            "StudySummary", "Study", "StudyPoint", "StudyPage", "study_out", "study_summary"]
 
@@ -250,6 +251,49 @@ class ValidationOut(BaseModel):
     validation: Optional[dict[str, ValidationPathOut]] = None
 
 
+class VariantOut(BaseModel):
+    """One model variant (``solver.fit_variants``): its law, parameters,
+    predictions on every curve set and error figures."""
+
+    equations: Optional[str] = Field(None, description="the variant's law in plain text")
+    parameters: Optional[dict[str, dict[str, Any]]] = Field(
+        None, description="name -> value, stderr (NaN as null) and source ('identification' or 'calibrated')")
+    calibration: Optional[dict[str, Any]] = Field(
+        None, description="the least squares of the calibrated parameters: parameters, residual_rms, uncertainty "
+                          "('bootstrap' or 'covariance'), n_resamples, failures; null when nothing is calibrated")
+    calibrated_on: Optional[list[str]] = Field(None, description="curve sets of the calibration")
+    A0: Optional[dict[str, Optional[float]]] = Field(None, description="A at the start of each curve set [N/m]")
+    predictions: Optional[dict[str, dict[str, Any]]] = Field(
+        None, description="curve set -> the variant's curves on its grid (sigma_v, sigma_dev, A, S, strains; lists)")
+    errors: Optional[dict[str, dict[str, Any]]] = Field(
+        None, description="curve set -> stress_scale, calibrated, and per sigma_v, sigma_dev (and eps_v of a "
+                          "stress-controlled path) rms, within_band, max, max_at; eps_v also change_sim, end_sim, "
+                          "end_model, sign_agrees; or error_type and message when the variant could not be integrated")
+    summary: Optional[dict[str, Any]] = Field(
+        None, description="mean rms of sigma_v and sigma_dev over the predicted and, apart, the calibrated curve sets")
+    error: Optional[dict[str, Any]] = Field(None, description="error_type and message when the calibration failed")
+
+
+class ModelsDoc(BaseModel):
+    """Every model variant, identified on the same tests and ranked on every curve set."""
+
+    selected: str = Field(..., description="the variant of /model and /validation (FitOptions.model)")
+    calibrate_on: list[str] = Field(..., description="curve sets of the calibration (FitOptions.calibrate_on)")
+    calibrate_parameters: list[str] = Field(default_factory=list)
+    calibrate_curves: list[str] = Field(default_factory=list)
+    curve_sets: list[str] = Field(..., description="every curve set, identification tests first")
+    variants: dict[str, VariantOut]
+    seconds: Optional[float] = Field(None, description="wall time of identifying and integrating all variants [s]")
+
+
+class ModelsOut(BaseModel):
+    """The model variants of the run (None without identification, or for a
+    run stored before variants were kept)."""
+
+    run_id: str
+    models: Optional[ModelsDoc] = None
+
+
 class SnapshotInfo(BaseModel):
     """One packing snapshot of realization 0, without its arrays."""
 
@@ -344,7 +388,8 @@ def _fields(row: dict, base: str) -> dict:
         created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]),
         finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
         links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
-               "model": f"{url}/model", "validation": f"{url}/validation", "snapshots": f"{url}/snapshots",
+               "model": f"{url}/model", "validation": f"{url}/validation", "models": f"{url}/models",
+               "snapshots": f"{url}/snapshots",
                **({"study": f"/api/studies/{row['study_id']}"} if row.get("study_id") else {})},
         study_id=row.get("study_id"), study_point=row.get("study_point"),
     )
@@ -353,7 +398,7 @@ def _fields(row: dict, base: str) -> dict:
 def run_links(run_id: str, base: str = "/api/runs") -> dict[str, str]:
     url = f"{base}/{run_id}"
     return {"run": url, "curves": f"{url}/curves", "fit": f"{url}/fit", "model": f"{url}/model",
-            "validation": f"{url}/validation"}
+            "validation": f"{url}/validation", "models": f"{url}/models"}
 
 
 def _study_fields(row: dict, base: str) -> dict:

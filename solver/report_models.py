@@ -63,7 +63,8 @@ def _cell(err: dict) -> str:
     if not err:
         return "<td>–</td>"
     if "sigma_v" not in err:
-        return f"<td class='bad' title='{html.escape(str(err.get('message')))}'>{html.escape(str(err.get('error_type')))}</td>"
+        title, kind = html.escape(str(err.get("message"))), html.escape(str(err.get("error_type")))
+        return f"<td class='bad' title='{title}'>{kind}</td>"
     sv, sd = err["sigma_v"], err["sigma_dev"]
     text = (f"{_pct(sv['rms'])} / {_pct(sd['rms'])}<br><small>in band {_pct(sv['within_band'], 2)} / "
             f"{_pct(sd['within_band'], 2)}</small>")
@@ -172,7 +173,8 @@ def misses(results: dict) -> list[str]:
     for name, err in entry["errors"].items():
         if err.get("calibrated") or "sigma_v" not in err:
             continue
-        curves = (results.get("validation") or {}).get(name, {}).get("curves") or (results.get("curves") or {}).get(name)
+        curves = ((results.get("validation") or {}).get(name, {}).get("curves")
+                  or (results.get("curves") or {}).get(name))
         xname = _LABELS.get((curves or {}).get("strain_name"), "strain")
         for curve in ("sigma_v", "sigma_dev"):
             e = err[curve]

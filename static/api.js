@@ -38,6 +38,7 @@ export const api = {
   model: (id) => request(`${run(id)}/model`),
   fit: (id) => request(`${run(id)}/fit`),
   validation: (id) => request(`${run(id)}/validation`),
+  models: (id) => request(`${run(id)}/models`),
   snapshots: (id) => request(`${run(id)}/snapshots`),
   snapshot: (id, k) => request(`${run(id)}/snapshots/${k}`),
   submit: (body, token) => request("/api/runs", { method: "POST", body, token }),

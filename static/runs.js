@@ -122,8 +122,8 @@ async function poll(fillFromRecord = false) {
   if (run.status === "succeeded" && state.drawn !== id) {
     state.drawn = id;
     try {
-      const [curves, model, fit, validation] = await Promise.all(
-        [api.curves(id), api.model(id), api.fit(id), api.validation(id)]);
+      const [curves, model, fit, validation, models] = await Promise.all(
+        [api.curves(id), api.model(id), api.fit(id), api.validation(id), api.models(id)]);
       if (id !== state.runId) return;
       const failures = curves.failures || [];
       if (failures.length) {
@@ -133,7 +133,7 @@ async function poll(fillFromRecord = false) {
           + `${first.error_type}: ${first.message}`;
       }
       await drawResults(curves.curves, model.model, fit);
-      await drawValidation(curves.curves, model.model, fit, validation.validation);
+      await drawValidation(curves.curves, model.model, fit, validation.validation, models.models);
       if (id === state.runId) document.body.dataset.drawn = id;
     } catch (err) {
       $("#run-message").textContent = `could not load the results: ${err.message}`;

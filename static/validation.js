@@ -5,7 +5,11 @@
 // error figures of every curve set (the identification tests, then each path)
 // and the diagnosis of the pure-shear sigma_v prediction: the measured
 // d sigma_v/d gamma beside the tensor A_c and the model's A, and the numbers in
-// words (the wording of diagnosis_text in solver/report_validation.py).
+// words (the wording of diagnosis_text in solver/report_validation.py); and the
+// model variants (/api/runs/{id}/models): the ranking table (variants x curve
+// sets, calibrated sets marked, eps_v with its sign) and a variant selector that
+// puts the chosen variant's curve over the band on every model-vs-simulation
+// figure.
 
 import { COLORS, PLOT_CONFIG, stressTraces, strainLabel } from "./plots.js";
 import { bracket, builtinPath, curveUnit, fmt } from "./units.js";
@@ -35,6 +39,16 @@ function panelsOf(path) {
   return panels;
 }
 
+// what drawValidation drew, for the variant selector to redraw
+let shown = null;
+
+/** The chosen variant's curves on curve set ``name`` (null: the run's own model). */
+function variantCurves(name) {
+  if (!shown || !shown.models || !shown.variant) return null;
+  const entry = shown.models.variants[shown.variant];
+  return entry && entry.predictions ? entry.predictions[name] || null : null;
+}
+
 function drawPath(name, path, box) {
   const wrap = document.createElement("div");
   wrap.className = "validation-path";
@@ -47,6 +61,8 @@ function drawPath(name, path, box) {
   box.append(wrap);
   const ens = path.curves;
   const panels = panelsOf(path);
+  const chosen = variantCurves(name);
+  const modelCurves = chosen || path.model;
   const rows = panels.length > 2 ? 2 : 1;
   el.className = "figure";
   el.style.height = `${rows === 2 ? 680 : 380}px`;
@@ -58,15 +74,21 @@ function drawPath(name, path, box) {
   const traces = [];
   panels.forEach((curve, k) => {
     const suffix = k === 0 ? "" : String(k + 1);
-    traces.push(...stressTraces(ens, path.model, curve, `x${suffix}`, `y${suffix}`, k === 0));
+    traces.push(...stressTraces(ens, modelCurves, curve, `x${suffix}`, `y${suffix}`, k === 0));
     layout[`xaxis${suffix}`] = { title: { text: xlabel } };
     layout[`yaxis${suffix}`] = { title: { text: `${LABEL[curve] || curve}${bracket(curveUnit(curve))}` } };
   });
   const about = builtinPath(name);
   layout.title = { text: `Validation: ${name}${about ? ` (${about.description})` : ""}, ${ens.n_ok} `
-    + `realization${ens.n_ok === 1 ? "" : "s"}` };
+    + `realization${ens.n_ok === 1 ? "" : "s"}${shown && shown.variant ? `; model: ${shown.variant}` : ""}` };
   const err = path.error || {};
   const band = path.within_band || {};
+  const ranked = shown && shown.variant && shown.models ? shown.models.variants[shown.variant].errors[name] : null;
+  if (ranked && shown.variant !== shown.models.selected) {
+    note.textContent = ranked.sigma_v ? `${shown.variant}: ${rankingText(ranked)}`
+      : `${shown.variant} could not be integrated: ${ranked.error_type}: ${ranked.message}`;
+    return Plotly.newPlot(el, traces, layout, PLOT_CONFIG);
+  }
   note.textContent = path.model_error
     ? `The model could not be integrated: ${path.model_error.error_type}: ${path.model_error.message}`
     : `RMS error sigma_v ${percent(err.sigma_v)}, sigma_dev ${percent(err.sigma_dev)} of the stress scale `
@@ -160,20 +182,137 @@ function drawDiagnosis(shear, model) {
   return Plotly.newPlot($("#fig-diagnosis"), traces, layout, PLOT_CONFIG);
 }
 
-/** Draw the validation of a finished identification: the diagnosis, the error
- * table and one figure per path (resolves once plotly has drawn them).
- * validation: /api/runs/{id}/validation's object (null for a run stored before
- * it existed). */
-export async function drawValidation(curves, model, fitOut, validation) {
-  clearValidation();
-  const pending = [drawDiagnosis(curves.pure_shear, model ? model.pure_shear : null)];
-  drawErrorTable(fitOut ? fitOut.prediction_error : null, validation);
+/** One ranking cell's figures in words: RMS and in-band fractions, eps_v with its sign. */
+function rankingText(err) {
+  let text = `sigma_v ${percent(err.sigma_v.rms)}, sigma_dev ${percent(err.sigma_dev.rms)} `
+    + `(in band ${percent(err.sigma_v.within_band)}, ${percent(err.sigma_dev.within_band)}); largest sigma_v error `
+    + `${percent(err.sigma_v.max)} at ${fmt(err.sigma_v.max_at)}`;
+  if (err.eps_v) {
+    text += `; eps_v ${percent(err.eps_v.rms)} of its simulated change, ends at ${fmt(err.eps_v.end_model)} vs `
+      + `${fmt(err.eps_v.end_sim)} (${err.eps_v.sign_agrees ? "same sign" : "WRONG SIGN"})`;
+  }
+  return `${text}${err.calibrated ? " [calibrated on this set]" : ""}.`;
+}
+
+/** The ranking table: variants x curve sets, then the means over predicted and calibrated sets. */
+function drawRanking(models) {
+  const panel = $("#ranking-panel");
+  if (!models || !models.variants) {
+    panel.hidden = true;
+    return;
+  }
+  panel.hidden = false;
+  const sets = models.curve_sets || [];
+  const calibrated = new Set(models.calibrate_on || []);
+  const head = document.createElement("tr");
+  for (const text of ["variant", ...sets.map((s) => (calibrated.has(s) ? `${s} (calibrated)` : s)),
+    "mean, predicted sets", "mean, calibrated sets"]) {
+    const th = document.createElement("th");
+    th.textContent = text;
+    head.append(th);
+  }
+  $("#ranking-table thead").replaceChildren(head);
+  const body = $("#ranking-table tbody");
+  body.replaceChildren();
+  for (const [name, entry] of Object.entries(models.variants)) {
+    const tr = document.createElement("tr");
+    tr.dataset.variant = name;
+    cell(tr, name === models.selected ? `${name} (selected)` : name);
+    if (entry.error) {
+      tr.classList.add("bad");
+      cell(tr, `${entry.error.error_type}: ${entry.error.message}`, { colSpan: sets.length + 2 });
+      body.append(tr);
+      continue;
+    }
+    for (const set of sets) {
+      const err = entry.errors[set];
+      const td = document.createElement("td");
+      td.dataset.set = set;
+      if (!err || !err.sigma_v) {
+        td.className = "bad";
+        td.textContent = err ? err.error_type : "–";
+        if (err) td.title = err.message;
+      } else {
+        if (err.calibrated) td.className = "cal";
+        td.textContent = `${percent(err.sigma_v.rms)} / ${percent(err.sigma_dev.rms)}`;
+        td.title = rankingText(err);
+        if (err.eps_v) {
+          const small = document.createElement("small");
+          small.className = err.eps_v.sign_agrees ? "" : "wrong";
+          small.textContent = ` eps_v ${percent(err.eps_v.rms)} of its change, end ${fmt(err.eps_v.end_model)} vs `
+            + `${fmt(err.eps_v.end_sim)}${err.eps_v.sign_agrees ? "" : " wrong sign"}`;
+          td.append(document.createElement("br"), small);
+        }
+      }
+      tr.append(td);
+    }
+    for (const kind of ["predicted", "calibrated"]) {
+      const s = (entry.summary || {})[kind] || {};
+      cell(tr, s.sigma_v == null ? "–" : `${percent(s.sigma_v)} / ${percent(s.sigma_dev)} (${s.n_curve_sets})`);
+    }
+    body.append(tr);
+  }
+  const select = $("#variant-select");
+  select.replaceChildren(...Object.keys(models.variants).map((name) => new Option(name, name)));
+  select.value = shown.variant;
+  $("#ranking-note").textContent = "Cells: RMS of model − simulated mean of sigma_v / sigma_dev relative to the "
+    + "stress scale; eps_v of a stress-controlled path relative to its simulated change, with the end values and "
+    + "their signs. Calibrated sets are fits and are averaged apart from the predicted ones. Every variant shares B, "
+    + "G, s_max, A_max and beta_a; its own parameters are calibrated on "
+    + `${(models.calibrate_on || []).join(", ")}. All variants took ${fmt(models.seconds)} s.`;
+}
+
+/** Put the chosen variant's curves in place of the model on the identification tests' figures. */
+function restyleTests() {
+  for (const test of IDENTIFICATION) {
+    const el = document.getElementById(`fig-${test}`);
+    const curves = variantCurves(test);
+    if (!el || !el.data || !curves) continue;
+    el.data.forEach((trace, k) => {
+      if (trace.meta !== "model") return;
+      const quantity = trace.yaxis === "y2" ? "sigma_dev" : "sigma_v";
+      Plotly.restyle(el, { y: [curves[quantity]], name: `model (${shown.variant})` }, [k]);
+    });
+  }
+}
+
+async function drawPaths() {
   const box = $("#validation-figures");
-  for (const [name, path] of Object.entries(validation || {})) {
+  for (const el of box.querySelectorAll(".figure")) if (el.data) Plotly.purge(el);
+  box.replaceChildren();
+  const pending = [];
+  for (const [name, path] of Object.entries(shown.validation || {})) {
     if (path.curves) pending.push(drawPath(name, path, box));
   }
+  await Promise.all(pending);
+}
+
+/** Show variant ``name`` on every model-vs-simulation figure. */
+export async function showVariant(name) {
+  if (!shown || !shown.models || !shown.models.variants[name]) return;
+  shown.variant = name;
+  restyleTests();
+  await drawPaths();
+}
+
+/** Draw the validation of a finished identification: the diagnosis, the error
+ * table, the ranking of the model variants and one figure per path (resolves
+ * once plotly has drawn them).  validation: /api/runs/{id}/validation's object
+ * (null for a run stored before it existed); models: /api/runs/{id}/models'
+ * object (null for a run stored before the variants existed). */
+export async function drawValidation(curves, model, fitOut, validation, models = null) {
+  clearValidation();
+  shown = { validation, models, variant: models ? models.selected : null };
+  const pending = [drawDiagnosis(curves.pure_shear, model ? model.pure_shear : null)];
+  drawErrorTable(fitOut ? fitOut.prediction_error : null, validation);
+  drawRanking(models);
+  pending.push(drawPaths());
   await Promise.all(pending.filter(Boolean));
 }
+
+document.addEventListener("change", (event) => {
+  if (event.target && event.target.id === "variant-select") showVariant(event.target.value);
+});
 
 /** Remove the validation figures and hide the panels. */
 export function clearValidation() {
@@ -183,4 +322,5 @@ export function clearValidation() {
   $("#validation-figures").replaceChildren();
   $("#diagnosis-panel").hidden = true;
   $("#error-panel").hidden = true;
+  $("#ranking-panel").hidden = true;
 }

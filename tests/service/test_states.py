@@ -73,7 +73,7 @@ def test_the_api_lists_the_enum_and_the_solver_names(client):
 def test_run_dir_layout(tmp_path):
     run_dir = RunDir(tmp_path, "abc")
     assert [RunDir.part_file(p) for p in PARTS] == ["curves.json", "fit.json", "model.json", "validation.json",
-                                                    "snapshots.ndjson", "summary.json"]
+                                                    "snapshots.ndjson", "summary.json", "models.json"]
     run_dir.prepare()
     (run_dir.path / ".curves.json.1.tmp").write_text("x")
     run_dir.write_error("Boom", "it broke")

@@ -1,7 +1,7 @@
 """The parameters of the constitutive model and of its variants.
 
 ``ModelParameters`` holds the parameters every variant shares (B, G, s_max,
-A_max, beta_a, A0: the paper's model, METHOD.md section 6); each variant has
+A_max, beta_a, A0: the paper's model, docs/physics.md section 7); each variant has
 its own parameter model, a subclass that names the variant and adds the
 variant's own parameters.  The laws themselves are in ``solver.model``.
 
@@ -33,7 +33,7 @@ VariantName = Literal["paper", "elastic_coupling", "reversal_memory", "dilatancy
 
 
 class ModelParameters(BaseModel):
-    """Parameters of the incremental model (METHOD.md section 6, eqs. 14-21):
+    """Parameters of the incremental model (docs/physics.md section 7, eqs. (14)-(21)):
     the paper's variant, and the parameters every variant shares.
 
     The anisotropy evolution is dA/d|gamma| = f beta_a (sign(d gamma) A_max - A);

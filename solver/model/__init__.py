@@ -3,7 +3,7 @@
 One job: given a variant's parameters and a path (strain-driven, or mixed
 control with one axis holding a stress), return the model's sigma_v,
 sigma_dev, anisotropy A and stress isotropy S at the recorded points
-(METHOD.md section 6).  Pure numpy; no compiled code.
+(docs/physics.md section 7).  Pure numpy; no compiled code.
 
 * ``paper``: the paper's law, unchanged (the reference);
 * ``variants``: ``elastic_coupling``, ``reversal_memory``, ``dilatancy``;

@@ -91,7 +91,7 @@ def _as_path(name: str, values) -> np.ndarray:
 
 def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0: float,
               substeps: int = 1) -> dict[str, np.ndarray]:
-    """Integrate a model variant along a diagonal strain path (METHOD.md eqs. 14, 18-21).
+    """Integrate a model variant along a diagonal strain path (docs/physics.md, eqs. (14), (18)-(21)).
 
     The paper's rate form (``params`` a ``ModelParameters``), with
     s = sigma_dev/sigma_v:

@@ -1,13 +1,13 @@
 """The paper's law (``paper``): the Magnanimo-Luding model, unchanged.
 
-One job: the increment of the paper's rate form (METHOD.md section 6,
+One job: the increment of the paper's rate form (docs/physics.md section 7,
 eqs. 14-21) over one recorded increment, for the integrator of
 ``solver.model.integrate``, and the closed form of eq. 21.  This is the
 reference variant: its arithmetic is today's, operation for operation, so
 its predictions are bit-identical to those of the model before the variants
 existed.
 
-Conventions (METHOD.md section 5): 2D, SI, compression positive,
+Conventions (docs/physics.md section 5): 2D, SI, compression positive,
 eps_v = (eps_xx + eps_yy)/2, gamma = (eps_xx - eps_yy)/2,
 sigma_v = (sigma_xx + sigma_yy)/2, sigma_dev = (sigma_xx - sigma_yy)/2.
 Stresses and moduli are in N/m (force per unit length).
@@ -30,7 +30,7 @@ EQUATIONS = ("d sigma_v = 2B d eps_v + A d gamma;  d sigma_dev = A d eps_v + 2G 
 
 
 def anisotropy_closed_form(gamma, A_max: float, beta_a: float, A0: float = 0.0) -> np.ndarray:
-    """Anisotropy along one monotonic shear leg from gamma = 0 (METHOD.md eq. 21).
+    """Anisotropy along one monotonic shear leg from gamma = 0 (docs/physics.md, eq. (21)).
 
     A(gamma) = sign(gamma) A_max (1 - exp(-beta_a |gamma|)) + A0 exp(-beta_a |gamma|)
 

@@ -12,7 +12,7 @@ integrate every variant under each curve set's own control, and tabulate the
 error figures (``solver.validation.curve_set_errors``), "calibrated" and
 "predicted" apart.
 
-Calibrated parameters: each variant's own (``dilatancy``: r_cs, gamma_cs) and the shared
+Calibrated parameters: each variant's own (``dilatancy``: D, gamma_cs) and the shared
 ones named in ``FitOptions.calibrate_parameters`` (default none).  The
 residuals are ``FitOptions.calibrate_curves`` (default sigma_v) of each
 calibrated curve set, relative to that set's stress scale (eps_v to its
@@ -45,9 +45,9 @@ __all__ = ["CurveSet", "curve_sets", "mean_curves", "predict_set", "calibrate", 
 _SUBSTEPS = 4
 #: bounds of the calibrated parameters (the parameter models' ranges)
 _BOUNDS = {"B": (1e-12, np.inf), "G": (1e-12, np.inf), "s_max": (1e-12, np.inf), "A_max": (-np.inf, np.inf),
-           "beta_a": (0.0, np.inf), "r_cs": (0.05, 10.0), "gamma_cs": (1e-3, 100.0)}
-#: starting values of the variants' own parameters (no critical-state drift)
-_OWN_START = {"r_cs": 1.0, "gamma_cs": 0.1}
+           "beta_a": (0.0, np.inf), "D": (-1e9, 1e9), "gamma_cs": (1e-3, 10.0)}
+#: starting values of the variants' own parameters (no plastic pressure rate)
+_OWN_START = {"D": 0.0, "gamma_cs": 1.0}
 _PREDICTION_KEYS = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy", "sigma_v", "sigma_dev", "A", "S")
 
 

@@ -96,7 +96,7 @@ class FitOptions(BaseModel):
     calibrate_parameters: tuple[Literal[CALIBRATABLE], ...] = Field(
         (),
         description="shared parameters refitted by that least squares for every variant, besides each "
-                    "variant's own (dilatancy: r_cs, gamma_cs), which are always fitted; empty: the shared "
+                    "variant's own (dilatancy: D, gamma_cs), which are always fitted; empty: the shared "
                     "parameters keep "
                     "the identification recipe's values (B from isotropic compression, G and s_max from pure "
                     "shear, A_max and beta_a from eq. 21)",

@@ -13,8 +13,8 @@ elastic_coupling     the coupling A acts on the elastic part of    none
                      the shear increment only (A S_e d gamma)
 reversal_memory      as elastic_coupling, S measured from the      none
                      stress ratio at the last reversal (Masing)
-dilatancy            as reversal_memory, plus a plastic            r_cs, gamma_cs
-                     volumetric term that relaxes the pressure     [-]
+dilatancy            as reversal_memory, plus a plastic            D [N/m],
+                     volumetric term that relaxes the pressure     gamma_cs [-]
                      to a critical-state line and vanishes on it
 ===================  ============================================  ==============
 """
@@ -79,23 +79,28 @@ class DilatancyParameters(ModelParameters):
     """``dilatancy``: as ``reversal_memory`` plus a plastic volumetric term
     that drives the state to a critical-state line:
 
-        d sigma_v gains -(sigma_v - p_cs) (1 - S_e) |d gamma| / gamma_cs,
-        p_cs = r_cs sigma_v,start + 2B (eps_v - eps_v,start),
+        d sigma_v gains [D - (sigma_v - sigma_v,start - 2B (eps_v - eps_v,start))/gamma_cs] (1 - S_e) |d gamma|
+                      = -(sigma_v - p_cs) (1 - S_e) |d gamma| / gamma_cs,
+        p_cs = sigma_v,start + D gamma_cs + 2B (eps_v - eps_v,start),
 
-    (1 - S_e)|d gamma| the plastic shear increment.  Zero at the elastic start
-    (S_e = 1) and on the critical-state line (sigma_v = p_cs): constant-volume
-    shear settles at p_cs, drained shear at the volume where p_cs equals the
-    held pressure."""
+    (1 - S_e)|d gamma| the plastic shear increment.  D is the plastic
+    pressure rate at the start state; gamma_cs the plastic shear over which
+    the state reaches the critical-state line p_cs.  The term is zero at the
+    elastic start (S_e = 1) and on that line: constant-volume shear settles at
+    p_cs, drained shear at the volume where p_cs equals the held pressure.
+    gamma_cs -> infinity would be a constant rate D (1 - S_e)|d gamma|,
+    which never settles."""
 
     variant: ClassVar[str] = "dilatancy"
-    own: ClassVar[tuple[str, ...]] = ("r_cs", "gamma_cs")
+    own: ClassVar[tuple[str, ...]] = ("D", "gamma_cs")
 
-    r_cs: float = Field(1.0, gt=0, le=10.0,
-                        description="critical-state pressure at the start volume over the start sigma_v [-]; "
-                                    "< 1: the pressure falls under constant-volume shear (contractancy)")
-    gamma_cs: float = Field(0.1, gt=0, le=100.0,
-                            description="plastic shear strain over which the state approaches the critical-"
-                                        "state line [-] (the relaxation scale of the dilatancy term)")
+    D: float = Field(0.0, ge=-1e9, le=1e9,
+                     description="plastic pressure rate at the start state [N/m]: d sigma_v gains D (1 - S_e) "
+                                 "|d gamma| there; negative: the pressure falls under constant-volume shear")
+    gamma_cs: float = Field(1.0, gt=0, le=100.0,
+                            description="plastic shear strain over which the state relaxes to the critical-state "
+                                        "line [-]; the critical-state pressure at the start volume is "
+                                        "sigma_v,start + D gamma_cs")
 
 
 #: variant name -> its parameter model
@@ -107,4 +112,4 @@ OWN_PARAMETERS = {name: cls.own for name, cls in VARIANT_PARAMETERS.items()}
 
 #: parameters ``FitOptions.calibrate_parameters`` may name (beside each
 #: variant's own, which are always calibrated)
-CALIBRATABLE = ("B", "G", "s_max", "A_max", "beta_a", "r_cs", "gamma_cs")
+CALIBRATABLE = ("B", "G", "s_max", "A_max", "beta_a", "D", "gamma_cs")

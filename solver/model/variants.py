@@ -29,11 +29,12 @@ volumetric row and in S; the equations, with s = sigma_dev/sigma_v:
     as ``reversal_memory`` plus a plastic volumetric term that relaxes the
     state to a critical-state line:
     d sigma_v = 2B d eps_v + A S_e d gamma - (sigma_v - p_cs)(1 - S_e)|d gamma|/gamma_cs,
-    p_cs = r_cs sigma_v,start + 2B (eps_v - eps_v,start).
+    p_cs = sigma_v,start + D gamma_cs + 2B (eps_v - eps_v,start).
     (1 - S_e)|d gamma| is the plastic shear increment; p_cs is the pressure
     of the critical state at the current volume (a line parallel to the
-    elastic compression line through r_cs times the start pressure, the
-    prepared state's).  The term is zero at the elastic start (S_e = 1) and
+    elastic compression line, D gamma_cs above the start pressure, the
+    prepared state's); D is the plastic pressure rate at the start state
+    (the term equals D (1 - S_e)|d gamma| there).  The term is zero at the elastic start (S_e = 1) and
     on the critical-state line, and it drives the state there over a plastic
     shear of order gamma_cs: under continued constant-volume shear the
     pressure settles at p_cs (d sigma_v/d gamma -> 0), under drained shear
@@ -110,7 +111,7 @@ class VariantLaw:
         A_max, beta_a = params.A_max, params.beta_a
         # the critical-state relaxation rate per unit plastic shear (0: none)
         relax = 1.0 / params.gamma_cs if self.dilatancy else 0.0
-        r_cs = params.r_cs if self.dilatancy else 1.0
+        offset = params.D * params.gamma_cs if self.dilatancy else 0.0   # p_cs - sigma_v,start at the start volume
         rate_is_S = params.anisotropy_rate_factor == "S"
         sv, sd, A, s_r, last, eps_v, p_start = state
         sgn = roundoff_sign(de, dg)
@@ -132,7 +133,7 @@ class VariantLaw:
             Se0 = min(max(S0, 0.0), 1.0)
             r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
             mean_A_half = target + (A - target) * phi(0.5 * r0)
-            plastic0 = relax * (sv - r_cs * p_start - 2.0 * B * eps_v) * (1.0 - Se0) * abs_dg
+            plastic0 = relax * (sv - p_start - offset - 2.0 * B * eps_v) * (1.0 - Se0) * abs_dg
             sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half * Se0 - plastic0)
             lam0 = lam_scale / sv
             q0 = de * mean_A_half + q_shear
@@ -147,7 +148,7 @@ class VariantLaw:
             lam = lam_scale / sv_half
             q = de * mean_A + q_shear
             sd = sd + (q - lam * sd) * phi(lam)
-            plastic = relax * (sv_half - r_cs * p_start - 2.0 * B * (eps_v + 0.5 * de)) * (1.0 - Se) * abs_dg
+            plastic = relax * (sv_half - p_start - offset - 2.0 * B * (eps_v + 0.5 * de)) * (1.0 - Se) * abs_dg
             sv = sv + 2.0 * B * de + dg * mean_A * Se - plastic
             eps_v = eps_v + de
             A = target + (A - target) * math.exp(-r)
@@ -169,6 +170,6 @@ REVERSAL_MEMORY = VariantLaw(
 DILATANCY = VariantLaw(
     "dilatancy",
     "as reversal_memory, plus -(sigma_v - p_cs)(1 - S_e)|d gamma|/gamma_cs in d sigma_v, "
-    "p_cs = r_cs sigma_v,start + 2B (eps_v - eps_v,start) (the critical-state line; the term is zero at "
+    "p_cs = sigma_v,start + D gamma_cs + 2B (eps_v - eps_v,start) (the critical-state line; the term is zero at "
     "S_e = 1 and on that line, so undrained pressure and drained volume settle there)",
     memory=True, dilatancy=True)

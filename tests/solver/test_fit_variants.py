@@ -54,10 +54,10 @@ def _fit_stub(values):
 
 
 def test_dilatancy_parameters_are_recovered_from_its_own_curves():
-    truth = DilatancyParameters(**SHARED, r_cs=0.85, gamma_cs=0.04)
+    truth = DilatancyParameters(**SHARED, D=-375.0, gamma_cs=0.04)
     cs = _pure_shear(truth)
     values, jac, cost = calibrate("dilatancy", SHARED, [cs], {cs.name: mean_curves(cs)}, FitOptions())
-    assert values["r_cs"] == pytest.approx(0.85, rel=1e-6)
+    assert values["D"] == pytest.approx(-375.0, rel=1e-6)
     assert values["gamma_cs"] == pytest.approx(0.04, rel=1e-5)
     assert cost < 1e-8
 
@@ -74,7 +74,7 @@ def test_a_shared_parameter_is_recovered_when_asked_for():
 
 
 def test_perturbing_an_uncalibrated_curve_set_leaves_every_parameter_identical():
-    truth = DilatancyParameters(**SHARED, r_cs=0.9, gamma_cs=0.05)
+    truth = DilatancyParameters(**SHARED, D=-200.0, gamma_cs=0.05)
     shear = _pure_shear(truth, rows=4, noise=0.2)
     reversal = _reversal(truth)
     options = FitOptions(calibrate_on=("pure_shear",), n_bootstrap=10)
@@ -97,7 +97,7 @@ def test_perturbing_an_uncalibrated_curve_set_leaves_every_parameter_identical()
     dil = first["variants"]["dilatancy"]
     assert dil["calibration"]["uncertainty"] == "bootstrap" and dil["calibration"]["n_resamples"] == 6
     assert all(np.isfinite(dil["parameters"][n]["stderr"]) and dil["parameters"][n]["stderr"] > 0
-               for n in ("r_cs", "gamma_cs"))
+               for n in ("D", "gamma_cs"))
     # calibrated and predicted sets are summarised apart
     assert first["variants"]["dilatancy"]["errors"]["pure_shear"]["calibrated"] is True
     assert first["variants"]["dilatancy"]["errors"]["shear_reversal"]["calibrated"] is False
@@ -105,7 +105,7 @@ def test_perturbing_an_uncalibrated_curve_set_leaves_every_parameter_identical()
     # calibrating on the path as well does move the parameters
     both = identify_variants(_fit_stub(SHARED), {"pure_shear": shear, "shear_reversal": perturbed},
                              FitOptions(calibrate_on=("pure_shear", "shear_reversal")), [])
-    assert both["variants"]["dilatancy"]["parameters"]["r_cs"] != dil["parameters"]["r_cs"]
+    assert both["variants"]["dilatancy"]["parameters"]["D"] != dil["parameters"]["D"]
 
 
 def test_each_variant_predicts_its_own_curves_exactly():

@@ -14,7 +14,7 @@ P0 = 100.0
 def _all(**update):
     fields = {**SHARED, **update}
     return [ModelParameters(**fields), ElasticCouplingParameters(**fields), ReversalMemoryParameters(**fields),
-            DilatancyParameters(**fields, r_cs=0.9, gamma_cs=0.05)]
+            DilatancyParameters(**fields, D=-200.0, gamma_cs=0.05)]
 
 
 def test_every_variant_has_a_law_and_equations():
@@ -86,12 +86,13 @@ def test_reversal_memory_restarts_elastic_at_the_reversal_masing():
 def test_dilatancy_closed_form_from_the_critical_ratio():
     """A = 0, constant volume, starting at the critical ratio (S = 0, so
     S_e = 0: all shear plastic): sigma_v relaxes to the critical-state
-    pressure, sigma_v = p_cs + (p0 - p_cs) exp(-gamma/gamma_cs), p_cs = r_cs p0
+    pressure, sigma_v = p_cs + (p0 - p_cs) exp(-gamma/gamma_cs), p_cs = p0 + D gamma_cs
     (second order in the sub-step)."""
-    r_cs, gamma_cs = 0.8, 0.03
-    params = DilatancyParameters(**{**SHARED, "A_max": 0.0, "A0": 0.0}, r_cs=r_cs, gamma_cs=gamma_cs)
+    D, gamma_cs = -600.0, 0.03
+    params = DilatancyParameters(**{**SHARED, "A_max": 0.0, "A0": 0.0}, D=D, gamma_cs=gamma_cs)
     gamma = np.linspace(0.0, 0.1, 201)
-    exact = r_cs * P0 + (1 - r_cs) * P0 * np.exp(-gamma / gamma_cs)
+    p_cs = P0 + D * gamma_cs
+    exact = p_cs + (P0 - p_cs) * np.exp(-gamma / gamma_cs)
     errors = []
     for substeps in (2, 4, 8):
         out = integrate(params, np.zeros_like(gamma), gamma, P0, SHARED["s_max"] * P0, substeps=substeps)
@@ -101,9 +102,9 @@ def test_dilatancy_closed_form_from_the_critical_ratio():
 
 
 def test_dilatancy_term_vanishes_at_the_critical_state():
-    """On the critical-state line (r_cs = 1 at the start volume) and at the
+    """On the critical-state line (D = 0: p_cs = p0 at the start volume) and at the
     critical ratio (S = 0) under shear towards it, no row moves."""
-    params = DilatancyParameters(**{**SHARED, "A_max": 0.0, "A0": 0.0}, r_cs=1.0, gamma_cs=0.01)
+    params = DilatancyParameters(**{**SHARED, "A_max": 0.0, "A0": 0.0}, D=0.0, gamma_cs=0.01)
     gamma = np.linspace(0.0, 0.05, 51)
     out = integrate(params, np.zeros_like(gamma), gamma, P0, SHARED["s_max"] * P0, substeps=4)
     np.testing.assert_allclose(out["sigma_v"], P0, rtol=1e-13)
@@ -115,7 +116,7 @@ def test_dilatancy_term_vanishes_at_the_elastic_start():
     is the coupling A0 alone, as in elastic_coupling."""
     gamma = np.linspace(0.0, 1e-9, 3)
     a = integrate(ElasticCouplingParameters(**SHARED), np.zeros(3), gamma, P0, 0.0, substeps=4)
-    b = integrate(DilatancyParameters(**SHARED, r_cs=0.5, gamma_cs=0.01), np.zeros(3), gamma, P0, 0.0, substeps=4)
+    b = integrate(DilatancyParameters(**SHARED, D=-5000.0, gamma_cs=0.01), np.zeros(3), gamma, P0, 0.0, substeps=4)
     slope = np.diff(b["sigma_v"]) / np.diff(gamma)
     np.testing.assert_allclose(slope, np.diff(a["sigma_v"]) / np.diff(gamma), rtol=1e-3)
 
@@ -149,7 +150,7 @@ def test_drained_volume_settles_with_dilatancy():
     eps_xx[0] = 0.0
     tail = slice(-81, None)
     changes = {}
-    for params in (ModelParameters(**SHARED), DilatancyParameters(**SHARED, r_cs=0.9, gamma_cs=0.05)):
+    for params in (ModelParameters(**SHARED), DilatancyParameters(**SHARED, D=-200.0, gamma_cs=0.05)):
         out = integrate_mixed(params, eps_xx, eps_yy, np.full(m, P0), np.full(m, np.nan), P0, 0.0, substeps=2)
         ev = out["eps_v"]
         changes[params.variant] = abs(ev[-1] - ev[tail.start]) / np.max(np.abs(ev))
@@ -192,7 +193,7 @@ def test_mixed_control_is_consistent_for_every_variant(variant):
 def test_variant_parameters_are_validated():
     with pytest.raises(ValueError, match="gamma_cs"):
         DilatancyParameters(**SHARED, gamma_cs=0.0)
-    with pytest.raises(ValueError, match="r_cs"):
-        DilatancyParameters(**SHARED, r_cs=float("nan"))
+    with pytest.raises(ValueError, match="D"):
+        DilatancyParameters(**SHARED, D=float("nan"))
     with pytest.raises(ValueError, match="params must be a ModelParameters"):
         integrate({"B": 1.0}, [0.0, 0.1], [0.0, 0.0], P0, 0.0)

@@ -1,4 +1,4 @@
-"""Command line: ``biaxdem prepare | run | bench | reproduce | study``.
+"""Command line: ``biaxdem prepare | run | bench | reproduce | refit | study``.
 
 Options map onto the fields of ``solver.config`` models (the one source of
 truth); invalid values exit with status 2 and a message naming the field.
@@ -18,7 +18,7 @@ from typing import Callable, Mapping, Optional
 
 from . import __version__
 from .bench import run_bench
-from .config import (FRICTION_FIELDS, QUICK, STRAIN_NAMES, TEST_NAMES, VALIDATION_NAMES, ExperimentConfig, Material,
+from .config import (FRICTION_FIELDS, MODEL_VARIANTS, QUICK, STRAIN_NAMES, TEST_NAMES, VALIDATION_NAMES, ExperimentConfig, FitOptions, Material,
                      Numerics, PrepareConfig, StudyAxis, StudyConfig, TestConfig, experiment_config, numeric_type,
                      parse_validation_names, validate)
 from .errors import BiaxdemError, ConfigError
@@ -34,13 +34,14 @@ __all__ = ["main", "Command"]
 Command = tuple[str, Callable[[list], Optional[int]]]
 
 
-def _experiment_config(args):
-    """The experiment of ``reproduce`` and of every study point, from the options."""
+def _experiment_config(args, **fields):
+    """The experiment of ``reproduce`` and of every study point, from the
+    options (``fields``: further ExperimentConfig fields, None for the default)."""
     friction = _fields(args, Material)
     return experiment_config(quick=args.quick,
                              validate=parse_validation_names(args.validate) if args.validate else (),
                              material=validate(Material, **friction) if friction else None,
-                             **_fields(args, ExperimentConfig))
+                             **_fields(args, ExperimentConfig), **fields)
 
 
 def _cmd_prepare(args) -> int:
@@ -119,15 +120,51 @@ def _cmd_bench(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .outputs import reproduce  # deferred: the identification imports scipy (about 2 s)
 
-    config = _experiment_config(args)
+    config = _experiment_config(args, fit=_fit_options(args))
     results = reproduce(args.out, config, workers=args.workers, dask_address=args.dask, progress=True)
+    _print_validation(results)
+    print(f"wrote {results['files']['results']} and {results['files']['report']}")
+    return 0
+
+
+def _fit_options(args, base: FitOptions = FitOptions()):
+    """FitOptions with ``--model`` and ``--calibrate-on`` (None when neither is given)."""
+    fields = {}
+    if getattr(args, "model", None) is not None:
+        fields["model"] = args.model
+    if getattr(args, "calibrate_on", None) is not None:
+        fields["calibrate_on"] = tuple(name.strip() for name in args.calibrate_on.split(",") if name.strip())
+    if not fields:
+        return None
+    return validate(FitOptions, **{**base.model_dump(), **fields})
+
+
+def _print_validation(results: dict) -> None:
     for name, path in (results.get("validation") or {}).items():
         err, band = path.get("error") or {}, path.get("within_band") or {}
         print(f"{name}: rms error sigma_v {err.get('sigma_v', float('nan')):.3g}, sigma_dev "
               f"{err.get('sigma_dev', float('nan')):.3g} of the stress scale; inside the band "
               f"{band.get('sigma_v', float('nan')):.0%} / {band.get('sigma_dev', float('nan')):.0%}")
-    print(f"wrote {results['files']['results']} and {results['files']['report']}")
-    return 0
+    models = results.get("models") or {}
+    for variant, entry in (models.get("variants") or {}).items():
+        summary = (entry.get("summary") or {}).get("predicted") or {}
+        if summary.get("sigma_v") is not None:
+            print(f"variant {variant}: mean rms error on the {summary['n_curve_sets']} predicted curve sets "
+                  f"sigma_v {summary['sigma_v']:.3g}, sigma_dev {summary['sigma_dev']:.3g}")
+
+
+def _cmd_refit(args) -> int:
+    from .outputs import write_outputs  # deferred: the identification imports scipy (about 2 s)
+    from .refit import identify_from_results
+
+    saved = json.loads((args.directory / "results.json").read_text())
+    base = ExperimentConfig(**saved["config"]).fit
+    result = identify_from_results(args.directory, fit=_fit_options(args, base))
+    results = write_outputs(result, args.out)
+    _print_validation(results)
+    print(f"refitted in {result.provenance['refit']['wall_seconds']:.1f} s; wrote {results['files']['results']} "
+          f"and {results['files']['report']}")
+    return 0 if result.fit is not None else 2
 
 
 def _cmd_study(args) -> int:
@@ -187,6 +224,16 @@ def _model_options(parser, model, names, flags=None, quick=None) -> None:
         parser.add_argument((flags or {}).get(name, "--" + name.replace("_", "-")), dest=name,
                             type=numeric_type(field.annotation), default=None,
                             help=_option_help(field, (quick or {}).get(name)))
+
+
+def _variant_options(parser) -> None:
+    """``--model`` and ``--calibrate-on``, described by FitOptions."""
+    fields = FitOptions.model_fields
+    parser.add_argument("--model", choices=MODEL_VARIANTS, default=None,
+                        help=f"{fields['model'].description} (default {fields['model'].default})")
+    parser.add_argument("--calibrate-on", dest="calibrate_on", default=None, metavar="NAMES",
+                        help=f"comma-separated: {fields['calibrate_on'].description} "
+                             f"(default {','.join(fields['calibrate_on'].default)})")
 
 
 def _fields(args, model) -> dict:
@@ -250,7 +297,14 @@ def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.
     _experiment_options(px)
     _model_options(px, Material, FRICTION_FIELDS)
     _model_options(px, ExperimentConfig, ("prepare_mu",))
+    _variant_options(px)
     px.set_defaults(func=_cmd_reproduce)
+
+    pf = sub.add_parser("refit", help="identify and rank the model variants again from a saved experiment")
+    pf.add_argument("directory", type=Path, help="an experiment's output directory (results.json, realizations.npz)")
+    pf.add_argument("--out", type=Path, required=True, help="where the refitted outputs go")
+    _variant_options(pf)
+    pf.set_defaults(func=_cmd_refit)
 
     ps = sub.add_parser("study", help="a parameter study: identifications over a grid of one or two fields")
     axes = next(m.max_length for m in StudyConfig.model_fields["vary"].metadata if hasattr(m, "max_length"))

@@ -101,6 +101,10 @@ def reproduce(out_dir, config: Optional[ExperimentConfig] = None, *, quick: bool
         raise ConfigError("reproduce: give either config or quick/validate/fields, not both")
     elif config.kind != "identification":
         raise ValueError(f"reproduce needs an identification experiment, got kind={config.kind!r}")
+    if fit is not None:
+        from .config import validate as validate_model
+
+        config = validate_model(ExperimentConfig, **{**config.model_dump(), "fit": fit.model_dump()})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 

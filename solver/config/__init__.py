@@ -10,10 +10,11 @@ leaves open are documented on the field that makes them.
 
 The models live in ``material`` (particles, contact law, numerics,
 preparation), ``strain`` (strain legs, element tests, names), ``paths`` (the
-validation paths and the built-in catalogue), ``experiment``
-(identification choices, the experiment) and ``study`` (parameter studies);
-this package re-exports them all, and importing it imports neither scipy nor
-the compiled kernel.
+validation paths and the built-in catalogue), ``model`` (the constitutive
+model's parameters, one model per variant), ``experiment`` (identification
+choices, the experiment) and ``study`` (parameter studies); this package
+re-exports them all, and importing it imports neither scipy nor the compiled
+kernel.
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ from pydantic import ValidationError
 from .experiment import DEFAULT_SNAPSHOTS, QUICK, ExperimentConfig, FitOptions, experiment_config
 from .material import (FRICTION_FIELDS, Material, Numerics, PrepareConfig, contact_time, default_box_mass,
                        default_time_step, numeric_type)
+from .model import (CALIBRATABLE, MODEL_VARIANTS, OWN_PARAMETERS, VARIANT_PARAMETERS,  # noqa: F401
+                    DilatancyParameters, ElasticCouplingParameters, ModelParameters, ReversalMemoryParameters)
 from .paths import BUILTIN_PATHS, VALIDATION_NAMES, ValidationPath, parse_validation_names
 from .study import StudyAxis, StudyConfig
 from .strain import (DEFAULT_DURATION, DEFAULT_STRAIN, MAX_SNAPSHOTS, PARAMETER_NAMES,  # noqa: F401
@@ -45,6 +48,12 @@ __all__ = [
     "QUICK",
     "StudyAxis",
     "StudyConfig",
+    "ModelParameters",
+    "ElasticCouplingParameters",
+    "ReversalMemoryParameters",
+    "DilatancyParameters",
+    "MODEL_VARIANTS",
+    "VARIANT_PARAMETERS",
     "TEST_NAMES",
     "STRAIN_NAMES",
     "PARAMETER_NAMES",

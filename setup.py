@@ -22,7 +22,11 @@ directives = {
 }
 march = os.environ.get("BIAXDEM_MARCH", "native")
 compile_args = ["-O3"] + ([f"-march={march}"] if march else []) if not debug else ["-O0", "-g"]
+# the build's arithmetic, readable as solver._core.build_info(): a golden file is
+# bit for bit only for the same compiler and instruction set (FMA contraction rounds)
+macros = [("BIAXDEM_MARCH", '"%s"' % (march if not debug else "")),
+          ("BIAXDEM_COMPILE_ARGS", '"%s"' % " ".join(compile_args))]
 extensions = [
-    Extension("solver._core", ["solver/_core.pyx"], extra_compile_args=compile_args),
+    Extension("solver._core", ["solver/_core.pyx"], extra_compile_args=compile_args, define_macros=macros),
 ]
 setup(ext_modules=cythonize(extensions, compiler_directives=directives, annotate=False))

@@ -2,13 +2,18 @@
 """Hot loops of the periodic biaxial-box DEM: neighbour list, contact forces,
 velocity-Verlet integration with box control, contact tensor sums.
 
-Everything here runs without the GIL on typed, C-contiguous memoryviews that
-Python (``solver.kernels``) validates and preallocates.  Nothing raises: the
-kernels return status bits (``STATUS_*``) that ``solver.errors`` turns into
-exceptions with an actionable message.
+The contract (status bits, slots and the typed argument classes) is declared
+once in ``_core.pxd``.  Python (``solver.kernels``) validates and
+preallocates; it builds the argument classes with keyword-only constructors,
+which raise ``TypeError`` for a misnamed or missing field and ``ValueError``
+(naming the field) for arrays of the wrong length or a frictional law
+without a tangential spring.  Past the constructors nothing raises: the
+loops run without the GIL on typed, C-contiguous memoryviews and return
+status bits (``STATUS_*``) that ``solver.errors`` turns into exceptions with
+an actionable message.
 
-Conventions (METHOD.md sections 1-5)
-------------------------------------
+Conventions (the physics page of the documentation, sections 1-5)
+-----------------------------------------------------------------
 * Positions are real coordinates, unwrapped between neighbour-list builds.
   The box deforms affinely: every step, ``x <- lambda * x + v * dt`` with
   ``lambda = L(t+dt)/L(t)`` per axis, so ``v`` is the fluctuating (peculiar)
@@ -18,9 +23,10 @@ Conventions (METHOD.md sections 1-5)
   build time; valid until the next build by the displacement criterion).
 * The contact normal force (eq. 5) is ``f = (k delta + gamma_p ddelta/dt) n``
   with ``ddelta/dt = -n . (v_i - v_j + D l)``, ``D = diag(Ldot/L)``: the affine
-  relative velocity across periodic images is included.
-* Friction (mu > 0, a separate force routine; mu = 0 runs the frictionless
-  code unchanged): each disk has an angular velocity ``omega`` (moment of
+  relative velocity across periodic images is included.  ``normal_force`` is
+  its one implementation, inlined into every loop.
+* Friction (mu > 0, a separate force loop; mu = 0 runs the frictionless
+  loop unchanged): each disk has an angular velocity ``omega`` (moment of
   inertia m r^2/2) and the contact a tangential spring ``xi`` along
   t = (-n_y, n_x), kept in ``pair_xi`` parallel to the half list and carried
   over by (min id, max id) at every rebuild (``build_list``).  See
@@ -28,87 +34,216 @@ Conventions (METHOD.md sections 1-5)
 """
 from libc.math cimport sqrt, cos, sin, exp, floor, isfinite, fabs, M_PI
 
-# The kernel contract, defined here once.  ``cpdef enum`` makes every name a
-# module-level int as well, which ``solver.state``, ``solver.kernels``,
-# ``solver.errors`` and ``solver.measure`` read (never a copy by hand).
+cdef extern from *:
+    """
+    #ifndef BIAXDEM_MARCH
+    #define BIAXDEM_MARCH "unknown"
+    #endif
+    #ifndef BIAXDEM_COMPILE_ARGS
+    #define BIAXDEM_COMPILE_ARGS "unknown"
+    #endif
+    #ifdef __FMA__
+    #define BIAXDEM_FMA 1
+    #else
+    #define BIAXDEM_FMA 0
+    #endif
+    #ifdef __AVX2__
+    #define BIAXDEM_AVX2 1
+    #else
+    #define BIAXDEM_AVX2 0
+    #endif
+    #ifdef __AVX512F__
+    #define BIAXDEM_AVX512F 1
+    #else
+    #define BIAXDEM_AVX512F 0
+    #endif
+    #ifdef __VERSION__
+    #define BIAXDEM_COMPILER __VERSION__
+    #else
+    #define BIAXDEM_COMPILER "unknown"
+    #endif
+    """
+    const char* BIAXDEM_MARCH
+    const char* BIAXDEM_COMPILE_ARGS
+    const char* BIAXDEM_COMPILER
+    int BIAXDEM_FMA
+    int BIAXDEM_AVX2
+    int BIAXDEM_AVX512F
 
-# status bits returned by the kernels
-cpdef enum:
-    STATUS_OK = 0
-    STATUS_NONFINITE = 1
-    STATUS_OVERLAP = 2
-    STATUS_LIST_OVERFLOW = 4
-    STATUS_BOX_TOO_SMALL = 8
 
-# indices into the box-state vector `box`
-cpdef enum:
-    B_LX = 0
-    B_LY = 1
-    B_LXDOT = 2
-    B_LYDOT = 3
-    B_LX_BUILD = 4      # box lengths at the last neighbour-list build
-    B_LY_BUILD = 5
-    B_SXX = 6           # contact stress of the last force evaluation [N/m]
-    B_SYY = 7
-    B_NSIZE = 8
+def build_info():
+    """How this kernel was compiled: ``march`` (BIAXDEM_MARCH), the compile
+    arguments, the compiler's version string and the instruction-set
+    features the compiler targeted (FMA changes rounding: two builds agree
+    bit for bit only with the same compiler and features)."""
+    return {"march": BIAXDEM_MARCH.decode(), "compile_args": BIAXDEM_COMPILE_ARGS.decode(),
+            "compiler": BIAXDEM_COMPILER.decode(), "fma": bool(BIAXDEM_FMA), "avx2": bool(BIAXDEM_AVX2),
+            "avx512f": bool(BIAXDEM_AVX512F)}
 
-# indices into the per-axis control rows `ctrl[a, :]`
-cpdef enum:
-    C_MODE = 0          # MODE_*
-    C_LREF = 1          # box length at zero strain [m]
-    C_EPS0 = 2          # strain at leg start (compression positive)
-    C_DEPS = 3          # strain increment of the leg
-    C_T0 = 4            # leg start time [s]
-    C_T = 5             # leg duration [s]
-    C_PROFILE = 6       # PROFILE_*
-    C_TARGET = 7        # target stress for stress control [N/m]
-    C_MASS = 8          # box mass m_L [kg]
-    C_DAMP = 9          # box damping gamma_L [N s/m]
-    C_RATE_MAX = 10     # largest |Ldot|/L of a stress-controlled axis [1/s]; 0: no cap
-    C_NSIZE = 11
 
-# values of ctrl[a, C_MODE] and ctrl[a, C_PROFILE]
-cpdef enum:
-    MODE_STRAIN = 0
-    MODE_STRESS = 1
-    MODE_FIXED = 2
-    PROFILE_HALF_COSINE = 0
-    PROFILE_LINEAR = 1
+def same_arithmetic(a, b):
+    """True when two ``build_info()`` dicts round alike (compiler and
+    instruction-set features equal; the spelling of -march may differ)."""
+    keys = ("compiler", "fma", "avx2", "avx512f")
+    return all(a.get(k) == b.get(k) for k in keys)
 
-# indices into the integer counters `count`
-cpdef enum:
-    I_STEP = 0          # global step index (time = step * dt)
-    I_NPAIRS = 1
-    I_PENDING = 2       # 1: positions advanced, forces of this step not yet computed
-    I_REBUILDS = 3
-    I_FAIL_STEP = 4
-    I_FAIL_INDEX = 5
-    I_FORCES_READY = 6  # 1 once acc holds the forces of the current positions
-    I_STASHED = 7       # 1 while the stash holds the spring history of a list being rebuilt
-    I_NSIZE = 8
 
-# slots of the tensor-sum vector of `contact_sums` (unnormalised sums)
-cpdef enum:
-    S_FX_LX = 0         # sum f_x l_x            (stress, times the area)
-    S_FY_LY = 1         # sum f_y l_y
-    S_FX_LY = 2         # sum f_x l_y
-    S_FY_LX = 3         # sum f_y l_x
-    S_FAB_XX = 4        # sum (V_i + V_j) n_x n_x (fabric, times the area)
-    S_FAB_YY = 5        # sum (V_i + V_j) n_y n_y
-    S_FAB_XY = 6        # sum (V_i + V_j) n_x n_y
-    S_K_XXXX = 7        # sum |l|^2 n_x^4        (stiffness / k, times the area)
-    S_K_YYYY = 8        # sum |l|^2 n_y^4
-    S_K_XXYY = 9        # sum |l|^2 n_x^2 n_y^2
-    S_CONTACTS = 10     # number of contacts
-    S_ELASTIC = 11      # elastic energy sum k delta^2 / 2 [J]
-    S_MAX_OVERLAP = 12  # largest 2 delta / (r_i + r_j)
-    S_SLIDING = 13      # number of contacts at the Coulomb limit
-    S_MOBILIZED = 14    # sum |f_t| / (mu f_n) over contacts with f_n > 0
-    S_LOADED = 15       # number of contacts with f_n > 0
-    S_TANGENTIAL_ELASTIC = 16  # tangential spring energy sum k_t xi^2 / 2 [J]
-    S_KT_XXYY = 17      # sum over sticking contacts |l|^2 n_x^2 n_y^2 (stiffness / k_t)
-    S_NSIZE = 18
+# ----------------------------------------------------------------- the typed arguments
 
+cdef inline void _need_length(str name, Py_ssize_t got, Py_ssize_t want) except *:
+    if got != want:
+        raise ValueError(f"{name} has length {got}, expected {want}")
+
+
+cdef class ContactLaw:
+    """IN: the contact law and damping (see ``contact_law_t`` in _core.pxd).
+
+    Every field is keyword-only and required, so that two fields cannot be
+    swapped unnoticed; ``mu > 0`` needs ``k_t > 0``.
+    """
+
+    def __init__(self, *, double k, double gamma_p, double gamma_b, bint clip, double max_overlap,
+                 double k_t, double gamma_t, double mu, double gamma_r, bint tangential_affine=True):
+        if mu > 0.0 and k_t <= 0.0:
+            raise ValueError(f"k_t = {k_t} N/m: a frictional law (mu = {mu}) needs k_t > 0")
+        self.c.k = k
+        self.c.gamma_p = gamma_p
+        self.c.gamma_b = gamma_b
+        self.c.clip = clip
+        self.c.max_overlap = max_overlap
+        self.c.k_t = k_t
+        self.c.gamma_t = gamma_t
+        self.c.mu = mu
+        self.c.gamma_r = gamma_r
+        self.c.friction = mu > 0.0
+        self.c.tangential_affine = tangential_affine
+
+    def as_dict(self):
+        """The fields as the kernel sees them (for messages and tests)."""
+        return dict(k=self.c.k, gamma_p=self.c.gamma_p, gamma_b=self.c.gamma_b, clip=bool(self.c.clip),
+                    max_overlap=self.c.max_overlap, k_t=self.c.k_t, gamma_t=self.c.gamma_t, mu=self.c.mu,
+                    gamma_r=self.c.gamma_r, tangential_affine=bool(self.c.tangential_affine))
+
+
+cdef class Stepping:
+    """IN: time step [s], Verlet skin [m], the radius the cells are sized for
+    [m], and the test switch that rebuilds the list at every step."""
+
+    def __init__(self, *, double dt, double skin, double r_max, bint rebuild_every_step=False):
+        if not dt > 0.0:
+            raise ValueError(f"dt = {dt} s: the time step must be > 0")
+        self.c.dt = dt
+        self.c.skin = skin
+        self.c.r_max = r_max
+        self.c.rebuild_every_step = rebuild_every_step
+
+
+cdef class Particles:
+    """INOUT: the per-particle arrays of one state (see _core.pxd), all of
+    length n; the kernel permutes them together at every list build."""
+
+    def __init__(self, *, double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
+                 double[:, ::1] ref, double[::1] radius, double[::1] invm, double[::1] omega,
+                 double[::1] alpha, long long[::1] ids):
+        self.n = pos.shape[0]
+        for name, got in (("vel", vel.shape[0]), ("acc", acc.shape[0]), ("ref", ref.shape[0]),
+                          ("radius", radius.shape[0]), ("invm", invm.shape[0]), ("omega", omega.shape[0]),
+                          ("alpha", alpha.shape[0]), ("ids", ids.shape[0])):
+            _need_length(name, got, self.n)
+        if pos.shape[1] != 2 or vel.shape[1] != 2 or acc.shape[1] != 2 or ref.shape[1] != 2:
+            raise ValueError("pos, vel, acc and ref must have shape (n, 2)")
+        if self.n == 0:
+            raise ValueError("pos holds no particle")
+        self.pos = pos
+        self.vel = vel
+        self.acc = acc
+        self.ref = ref
+        self.radius = radius
+        self.invm = invm
+        self.omega = omega
+        self.alpha = alpha
+        self.ids = ids
+
+
+cdef class Pairs:
+    """INOUT: the half Verlet list of n particles with room for ``capacity``
+    pairs, and the spring history parallel to it."""
+
+    def __init__(self, *, int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
+                 int[::1] pair_start, double[::1] pair_xi, signed char[::1] pair_slip):
+        self.capacity = pair_i.shape[0]
+        for name, got in (("pair_j", pair_j.shape[0]), ("pair_shift", pair_shift.shape[0]),
+                          ("pair_xi", pair_xi.shape[0]), ("pair_slip", pair_slip.shape[0])):
+            _need_length(name, got, self.capacity)
+        if pair_shift.shape[1] != 2:
+            raise ValueError("pair_shift must have shape (capacity, 2)")
+        self.pair_i = pair_i
+        self.pair_j = pair_j
+        self.pair_shift = pair_shift
+        self.pair_start = pair_start
+        self.pair_xi = pair_xi
+        self.pair_slip = pair_slip
+
+
+cdef class Box:
+    """The box state vector (INOUT, ``B_*`` slots) and the per-axis control
+    rows (IN, ``C_*`` slots)."""
+
+    def __init__(self, *, double[::1] box, const double[:, ::1] ctrl):
+        _need_length("box", box.shape[0], B_NSIZE)
+        if ctrl.shape[0] != 2 or ctrl.shape[1] != C_NSIZE:
+            raise ValueError(f"ctrl has shape ({ctrl.shape[0]}, {ctrl.shape[1]}), expected (2, {C_NSIZE})")
+        self.box = box
+        self.ctrl = ctrl
+
+
+cdef class Workspace:
+    """OUT: the kernel's scratch buffers for n particles, ``cells`` cells
+    and a stash of ``capacity`` contacts (see _core.pxd)."""
+
+    def __init__(self, *, double[:, ::1] force, double[::1] torque, double[:, ::1] scratch,
+                 long long[::1] iscratch, int[::1] cell_start, int[::1] order, int[::1] stash_start,
+                 long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip):
+        cdef Py_ssize_t n = force.shape[0]
+        for name, got in (("torque", torque.shape[0]), ("scratch", scratch.shape[0]),
+                          ("order", order.shape[0]), ("stash_start", stash_start.shape[0] - 1)):
+            _need_length(name, got, n)
+        if iscratch.shape[0] < n or iscratch.shape[0] < cell_start.shape[0] - 1:
+            raise ValueError("iscratch must hold max(n, cells) entries")
+        _need_length("stash_xi", stash_xi.shape[0], stash_other.shape[0])
+        _need_length("stash_slip", stash_slip.shape[0], stash_other.shape[0])
+        self.force = force
+        self.torque = torque
+        self.scratch = scratch
+        self.iscratch = iscratch
+        self.cell_start = cell_start
+        self.order = order
+        self.stash_start = stash_start
+        self.stash_other = stash_other
+        self.stash_xi = stash_xi
+        self.stash_slip = stash_slip
+
+
+cdef class ContactRecord:
+    """OUT: the buffers ``contact_sums`` fills: ``sums`` (S_NSIZE),
+    ``contacts_per_particle`` (n) and the contact list (``contact_i``,
+    ``contact_j``, ``contact_data`` of one capacity; 0 for the sums only)."""
+
+    def __init__(self, *, double[::1] sums, int[::1] contacts_per_particle, int[::1] contact_i,
+                 int[::1] contact_j, double[:, ::1] contact_data):
+        _need_length("sums", sums.shape[0], S_NSIZE)
+        _need_length("contact_j", contact_j.shape[0], contact_i.shape[0])
+        _need_length("contact_data", contact_data.shape[0], contact_i.shape[0])
+        if contact_data.shape[1] != 6:
+            raise ValueError("contact_data must have 6 columns")
+        self.sums = sums
+        self.contacts_per_particle = contacts_per_particle
+        self.contact_i = contact_i
+        self.contact_j = contact_j
+        self.contact_data = contact_data
+
+
+# ----------------------------------------------------------------- box control
 
 cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
                             double* L, double* Ldot) noexcept nogil:
@@ -137,17 +272,12 @@ cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
     Ldot[0] = -L[0] * epsdot
 
 
-cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
-                    double[:, ::1] ref, double[::1] radius, double[::1] invm,
-                    long long[::1] ids, double[:, ::1] scratch, long long[::1] iscratch,
-                    int[::1] cell_start, int[::1] order,
-                    int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
-                    int[::1] pair_start, double[::1] box, double skin, double r_max,
-                    long long[::1] count, double[::1] omega, double[::1] alpha,
-                    double[::1] inv_inertia,
-                    double[::1] pair_xi, signed char[::1] pair_slip, int friction,
-                    int[::1] stash_start, long long[::1] stash_other, double[::1] stash_xi,
-                    signed char[::1] stash_slip) noexcept nogil:
+
+
+# ----------------------------------------------------------------- neighbour list
+
+cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* st,
+                    long long[::1] count, int friction) noexcept nogil:
     """Sort particles by cell and rebuild the half Verlet list.
 
     Particles are wrapped into the box and reordered by cell (counting sort,
@@ -165,9 +295,24 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     at zero).  ``count[I_STASHED]`` keeps the stash across a list overflow,
     so the retried build does not stash the half-written list.
     """
-    cdef Py_ssize_t n = pos.shape[0]
+    cdef double[:, ::1] pos = P.pos
+    cdef double[:, ::1] ref = P.ref
+    cdef double[::1] radius = P.radius
+    cdef long long[::1] ids = P.ids
+    cdef double[::1] box = B.box
+    cdef int[::1] cell_start = W.cell_start
+    cdef int[::1] order = W.order
+    cdef long long[::1] iscratch = W.iscratch
+    cdef int[::1] pair_i = L.pair_i
+    cdef int[::1] pair_j = L.pair_j
+    cdef int[::1] pair_start = L.pair_start
+    cdef signed char[:, ::1] pair_shift = L.pair_shift
+    cdef double[::1] pair_xi = L.pair_xi
+    cdef signed char[::1] pair_slip = L.pair_slip
+    cdef double skin = st.skin
+    cdef Py_ssize_t n = P.n
     cdef double Lx = box[B_LX], Ly = box[B_LY]
-    cdef double cut = 2.0 * r_max + skin
+    cdef double cut = 2.0 * st.r_max + skin
     cdef int ncx = <int>(Lx / cut), ncy = <int>(Ly / cut)
     cdef int ncell, c, cx, cy, ox, oy, nox, noy, c2, a, b, q, kk
     cdef int offx[3]
@@ -179,8 +324,7 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     if Lx < 2.0 * cut or Ly < 2.0 * cut:
         return STATUS_BOX_TOO_SMALL
     if friction and count[I_STASHED] == 0:
-        _stash_history(ids, pair_i, pair_j, pair_xi, pair_slip, count[I_NPAIRS], n,
-                       stash_start, order, stash_other, stash_xi, stash_slip)
+        _stash_history(ids, L, count[I_NPAIRS], W)
         count[I_STASHED] = 1
     ncell = ncx * ncy
     if ncell + 1 > cell_start.shape[0]:
@@ -222,14 +366,13 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
         order[i] = <int>iscratch[c]
         iscratch[c] += 1
     # permute the per-particle arrays: new[order[i]] = old[i]
-    _permute2(pos, scratch, order)
-    _permute2(vel, scratch, order)
-    _permute2(acc, scratch, order)
-    _permute1(radius, scratch, order)
-    _permute1(invm, scratch, order)
-    _permute1(omega, scratch, order)
-    _permute1(alpha, scratch, order)
-    _permute1(inv_inertia, scratch, order)
+    _permute2(pos, W.scratch, order)
+    _permute2(P.vel, W.scratch, order)
+    _permute2(P.acc, W.scratch, order)
+    _permute1(radius, W.scratch, order)
+    _permute1(P.invm, W.scratch, order)
+    _permute1(P.omega, W.scratch, order)
+    _permute1(P.alpha, W.scratch, order)
     for i in range(n):
         iscratch[order[i]] = ids[i]
     for i in range(n):
@@ -301,10 +444,10 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
             hi = idj if idi < idj else idi
             pair_xi[kk] = 0.0
             pair_slip[kk] = 0
-            for q in range(stash_start[lo], stash_start[lo + 1]):
-                if stash_other[q] == hi:
-                    pair_xi[kk] = stash_xi[q]
-                    pair_slip[kk] = stash_slip[q]
+            for q in range(W.stash_start[lo], W.stash_start[lo + 1]):
+                if W.stash_other[q] == hi:
+                    pair_xi[kk] = W.stash_xi[q]
+                    pair_slip[kk] = W.stash_slip[q]
                     break
         count[I_STASHED] = 0
     box[B_LX_BUILD] = Lx
@@ -312,14 +455,24 @@ cdef int build_list(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     return STATUS_OK
 
 
-cdef void _stash_history(const long long[::1] ids, const int[::1] pair_i, const int[::1] pair_j,
-                         const double[::1] pair_xi, const signed char[::1] pair_slip,
-                         Py_ssize_t npairs, Py_ssize_t n, int[::1] stash_start, int[::1] cursor,
-                         long long[::1] stash_other, double[::1] stash_xi,
-                         signed char[::1] stash_slip) noexcept nogil:
+
+
+cdef void _stash_history(const long long[::1] ids, Pairs L, Py_ssize_t npairs,
+                         Workspace W) noexcept nogil:
     """Counting sort of the pairs with a non-zero spring by lo = min id:
     entries of lo are stash_start[lo]:stash_start[lo+1], holding hi = max id,
-    the spring and the sliding flag.  ``cursor`` needs n ints."""
+    the spring and the sliding flag (``W.order`` serves as the cursor: the
+    build overwrites it afterwards)."""
+    cdef Py_ssize_t n = ids.shape[0]
+    cdef const int[::1] pair_i = L.pair_i
+    cdef const int[::1] pair_j = L.pair_j
+    cdef const double[::1] pair_xi = L.pair_xi
+    cdef const signed char[::1] pair_slip = L.pair_slip
+    cdef int[::1] stash_start = W.stash_start
+    cdef int[::1] cursor = W.order
+    cdef long long[::1] stash_other = W.stash_other
+    cdef double[::1] stash_xi = W.stash_xi
+    cdef signed char[::1] stash_slip = W.stash_slip
     cdef Py_ssize_t p, c
     cdef long long a, b, lo
     cdef int q
@@ -346,6 +499,7 @@ cdef void _stash_history(const long long[::1] ids, const int[::1] pair_i, const 
             stash_slip[q] = pair_slip[p]
 
 
+
 cdef inline void _permute2(double[:, ::1] arr, double[:, ::1] scratch,
                            const int[::1] order) noexcept nogil:
     cdef Py_ssize_t i, n = arr.shape[0]
@@ -366,6 +520,10 @@ cdef inline void _permute1(double[::1] arr, double[:, ::1] scratch,
         arr[i] = scratch[i, 0]
 
 
+
+
+# ----------------------------------------------------------------- contact forces
+
 cdef inline double normal_force(double dx, double dy, double d2, double dvx, double dvy,
                                 double rs, double k, double gamma_p, int clip,
                                 double* nx, double* ny, double* delta) noexcept nogil:
@@ -376,7 +534,7 @@ cdef inline double normal_force(double dx, double dy, double d2, double dvx, dou
     f_n = k delta + gamma_p d(delta)/dt with delta = rs - |l| and
     d(delta)/dt = -n . (dvx, dvy); clipped at zero if ``clip``.  Writes the
     unit normal n = l/|l| and the overlap.  The one place of the force law:
-    the dynamics and the measurements both call it.
+    both force loops and the measurements call it (inlined).
     """
     cdef double d = sqrt(d2)
     cdef double inv = 1.0 / d
@@ -390,28 +548,34 @@ cdef inline double normal_force(double dx, double dy, double d2, double dvx, dou
     return fn
 
 
-cdef int contact_forces(const double* pos, const double* vel, double* force,
-                        const double* radius, const int* pair_j, const int* pair_start,
-                        const signed char* pair_shift, Py_ssize_t n,
-                        double Lx, double Ly, double Dx, double Dy,
-                        double k, double gamma_p, int clip,
-                        double max_overlap, double* sxx, double* syy,
+cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly, double Dx, double Dy,
+                        const contact_law_t* law, double* sxx, double* syy,
                         Py_ssize_t* worst) noexcept nogil:
-    """Normal spring-dashpot forces (eq. 5) into `force`; returns a status.
+    """Normal spring-dashpot forces (eq. 5) into ``W.force``; returns a status.
 
-    Arrays are raw pointers to C-contiguous (n, 2) / (n,) / (npairs, 2)
-    buffers, so that the compiler sees plain address arithmetic.  Walks the
-    CSR half list so that particle i's position, velocity and force stay in
+    The arrays are taken as raw pointers to their C-contiguous buffers, so
+    that the compiler sees plain address arithmetic.  Walks the CSR half
+    list so that particle i's position, velocity and force stay in
     registers.  Accumulates the contact stress sums sum f_x l_x and
     sum f_y l_y (the caller divides by the area).  An overlap beyond
     max_overlap of the pair's mean radius (r_i + r_j)/2 sets STATUS_OVERLAP
     (pair in `worst`).
     """
+    cdef const double* pos = &P.pos[0, 0]
+    cdef const double* vel = &P.vel[0, 0]
+    cdef const double* radius = &P.radius[0]
+    cdef double* force = &W.force[0, 0]
+    cdef const int* pair_j = &L.pair_j[0]
+    cdef const int* pair_start = &L.pair_start[0]
+    cdef const signed char* pair_shift = &L.pair_shift[0, 0]
+    cdef Py_ssize_t n = P.n
+    cdef double k = law.k, gamma_p = law.gamma_p
+    cdef int clip = law.clip
     cdef Py_ssize_t p, i, j, pend
     cdef double xi, yi, vxi, vyi, ri, rj, fxi, fyi
     cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy
     cdef double sum_xx = 0.0, sum_yy = 0.0
-    cdef double overlap_limit = 0.5 * max_overlap  # times r_i + r_j
+    cdef double overlap_limit = 0.5 * law.max_overlap  # times r_i + r_j
     cdef int status = STATUS_OK
     for i in range(2 * n):
         force[i] = 0.0
@@ -483,18 +647,15 @@ cdef inline double tangential_force(double xi, double vt, double fn, double k_t,
     return ft
 
 
-cdef int contact_forces_friction(const double* pos, const double* vel, const double* omega,
-                                 double* force, double* torque, const double* radius,
-                                 const int* pair_j, const int* pair_start,
-                                 const signed char* pair_shift, double* pair_xi,
-                                 signed char* pair_slip, Py_ssize_t n,
-                                 double Lx, double Ly, double Dx, double Dy,
-                                 double k, double gamma_p, int clip,
-                                 double k_t, double gamma_t, double mu, double dt,
-                                 int affine_t, double max_overlap, double* sxx, double* syy,
-                                 Py_ssize_t* worst) noexcept nogil:
-    """Normal (eq. 5) plus tangential (``tangential_force``) contact forces
-    and torques; the frictional twin of ``contact_forces``, same walk.
+
+
+cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, double Ly,
+                                 double Dx, double Dy, const contact_law_t* law, double dt,
+                                 double* sxx, double* syy, Py_ssize_t* worst) noexcept nogil:
+    """Normal (``normal_force``) plus tangential (``tangential_force``)
+    contact forces and torques into ``W.force``, ``W.torque``; the
+    frictional twin of ``contact_forces``, same walk.  The springs advance
+    by v_t dt (dt = 0: evaluated, not advanced).
 
     Contact point at distance a_i = r_i - delta/2 from the centre of i along
     -n (and a_j = r_j - delta/2 from j along +n, so a_i + a_j = |l|).  Its
@@ -506,17 +667,31 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
     the work of the contact forces is exactly minus the rate of the spring
     energies).  A pair out of contact drops its spring (xi = 0).
 
-    ``affine_t = 0`` leaves the affine term D l out of v_t: the contact
-    kinematics of LAMMPS' ``fix deform ... remap x`` (whose velocities are
-    peculiar and whose pair styles never add the affine flow), used only by
-    the golden comparison with LAMMPS; the physics is ``affine_t = 1``.
+    ``law.tangential_affine = 0`` leaves the affine term D l out of v_t: the
+    contact kinematics of LAMMPS' ``fix deform ... remap x`` (whose velocities
+    are peculiar and whose pair styles never add the affine flow), used only
+    by the golden comparison with LAMMPS; the physics is 1.
     """
+    cdef const double* pos = &P.pos[0, 0]
+    cdef const double* vel = &P.vel[0, 0]
+    cdef const double* omega = &P.omega[0]
+    cdef const double* radius = &P.radius[0]
+    cdef double* force = &W.force[0, 0]
+    cdef double* torque = &W.torque[0]
+    cdef const int* pair_j = &L.pair_j[0]
+    cdef const int* pair_start = &L.pair_start[0]
+    cdef const signed char* pair_shift = &L.pair_shift[0, 0]
+    cdef double* pair_xi = &L.pair_xi[0]
+    cdef signed char* pair_slip = &L.pair_slip[0]
+    cdef Py_ssize_t n = P.n
+    cdef double k = law.k, gamma_p = law.gamma_p, k_t = law.k_t, gamma_t = law.gamma_t, mu = law.mu
+    cdef int clip = law.clip, affine_t = law.tangential_affine
     cdef Py_ssize_t p, i, j, pend
     cdef double xi_, yi, vxi, vyi, wi, ri, rj, fxi, fyi, ti
-    cdef double dx, dy, d2, d, inv, rs, nx, ny, delta, fn, ft, fx, fy, dvx, dvy, ai, aj, vt, s
+    cdef double dx, dy, d2, rs, nx, ny, delta, fn, ft, fx, fy, dvx, dvy, ai, aj, vt, s
     cdef double rvx, rvy
     cdef double sum_xx = 0.0, sum_yy = 0.0
-    cdef double overlap_limit = 0.5 * max_overlap
+    cdef double overlap_limit = 0.5 * law.max_overlap
     cdef double inv_k_t = 1.0 / k_t
     cdef int status = STATUS_OK, sliding
     for i in range(2 * n):
@@ -546,18 +721,11 @@ cdef int contact_forces_friction(const double* pos, const double* vel, const dou
                     pair_xi[p] = 0.0
                     pair_slip[p] = 0
                 continue
-            d = sqrt(d2)
-            inv = 1.0 / d
-            nx = dx * inv
-            ny = dy * inv
-            delta = rs - d
             rvx = vxi - vel[2 * j]
             rvy = vyi - vel[2 * j + 1]
             dvx = rvx + Dx * dx
             dvy = rvy + Dy * dy
-            fn = k * delta - gamma_p * (dvx * nx + dvy * ny)
-            if clip and fn < 0.0:
-                fn = 0.0
+            fn = normal_force(dx, dy, d2, dvx, dvy, rs, k, gamma_p, clip, &nx, &ny, &delta)
             ai = ri - 0.5 * delta
             aj = rj - 0.5 * delta
             if affine_t:
@@ -607,102 +775,86 @@ cdef inline double box_half_kick(const double[::1] box, const double[:, ::1] ctr
     return Ldot
 
 
-cdef inline int forces_and_accelerations(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
-                                         double[::1] radius, double[::1] invm,
-                                         int[::1] pair_j, int[::1] pair_start,
-                                         signed char[:, ::1] pair_shift, double[::1] box,
-                                         double[:, ::1] force, double k, double gamma_p,
-                                         double gamma_b, int clip, double max_overlap,
-                                         double half, int kick, Py_ssize_t* worst,
-                                         int friction, double[::1] omega, double[::1] alpha,
-                                         double[::1] inv_inertia, double[::1] torque, double[::1] pair_xi,
-                                         signed char[::1] pair_slip, double k_t, double gamma_t,
-                                         double mu, double gamma_r, int update,
-                                         int affine_t) noexcept nogil:
+
+
+cdef inline int forces_and_accelerations(Particles P, Pairs L, Box B, Workspace W,
+                                         const contact_law_t* law, double half, int in_step,
+                                         Py_ssize_t* worst) noexcept nogil:
     """Steps 5-6 of ``advance``: contact forces (eq. 5) at the current
     positions and box rate, the contact stress into box[B_SXX], box[B_SYY],
     a = (f - gamma_b v) / m (eq. 2, background damping on the peculiar
-    velocity), and, if ``kick``, the half kick v += a dt/2.  Returns the
-    status of ``contact_forces``.
+    velocity), and, if ``in_step``, the half kick v += a dt/2.  Returns the
+    status of the force loop.
 
-    With ``friction`` the frictional routine runs instead (springs advanced
-    by v_t dt if ``update``; a force evaluation that is not a time step,
+    With friction the frictional loop runs instead (its springs advance by
+    v_t dt only ``in_step``: a force evaluation that is not a time step,
     e.g. the first one of a run, leaves them) and the rotation gets
-    alpha = (tau - gamma_r r^2 omega) / I with I = m r^2 / 2
-    (``inv_inertia`` = 1/I, permuted with the particles; gamma_r r^2 / I =
-    2 gamma_r / m), and the half kick of omega, in the same pass as the
-    translation."""
-    cdef Py_ssize_t i, n = pos.shape[0]
-    cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al
+    alpha = (tau - gamma_r r^2 omega) / I with I = m r^2 / 2, so
+    1/I = 2 (1/m) / r^2 and gamma_r r^2 / I = 2 gamma_r / m, and the half
+    kick of omega, in the same pass as the translation."""
+    cdef double[:, ::1] vel = P.vel
+    cdef double[:, ::1] acc = P.acc
+    cdef const double[::1] invm = P.invm
+    cdef const double[:, ::1] force = W.force
+    cdef double[::1] box = B.box
+    cdef Py_ssize_t i, n = P.n
+    cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al, inv_inertia
     cdef double Dx = box[B_LXDOT] / box[B_LX]
     cdef double Dy = box[B_LYDOT] / box[B_LY]
+    cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r
+    cdef double[::1] omega
+    cdef double[::1] alpha
+    cdef const double[::1] radius
+    cdef const double[::1] torque
     cdef int status
-    if friction:
-        # a constant affine_t at each call site: the compiler specializes the loop on it
-        if affine_t:
-            status = contact_forces_friction(&pos[0, 0], &vel[0, 0], &omega[0], &force[0, 0], &torque[0],
-                                             &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],
-                                             &pair_xi[0], &pair_slip[0], n, box[B_LX], box[B_LY], Dx, Dy,
-                                             k, gamma_p, clip, k_t, gamma_t, mu,
-                                             2.0 * half if update else 0.0, 1, max_overlap,
-                                             &sxx, &syy, worst)
-        else:
-            status = contact_forces_friction(&pos[0, 0], &vel[0, 0], &omega[0], &force[0, 0], &torque[0],
-                                             &radius[0], &pair_j[0], &pair_start[0], &pair_shift[0, 0],
-                                             &pair_xi[0], &pair_slip[0], n, box[B_LX], box[B_LY], Dx, Dy,
-                                             k, gamma_p, clip, k_t, gamma_t, mu,
-                                             2.0 * half if update else 0.0, 0, max_overlap,
-                                             &sxx, &syy, worst)
-        V = box[B_LX] * box[B_LY]
-        box[B_SXX] = sxx / V
-        box[B_SYY] = syy / V
-        # one pass for translation and rotation; gamma_r r^2 / I = 2 gamma_r / m
+    if law.friction:
+        status = contact_forces_friction(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law,
+                                         2.0 * half if in_step else 0.0, &sxx, &syy, worst)
+    else:
+        status = contact_forces(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law, &sxx, &syy, worst)
+    V = box[B_LX] * box[B_LY]
+    box[B_SXX] = sxx / V
+    box[B_SYY] = syy / V
+    if law.friction:
+        omega = P.omega
+        alpha = P.alpha
+        radius = P.radius
+        torque = W.torque
         for i in range(n):
             ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
             ay = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
-            al = torque[i] * inv_inertia[i] - 2.0 * gamma_r * invm[i] * omega[i]
+            inv_inertia = (2.0 * invm[i]) / (radius[i] * radius[i])
+            al = torque[i] * inv_inertia - 2.0 * gamma_r * invm[i] * omega[i]
             acc[i, 0] = ax
             acc[i, 1] = ay
             alpha[i] = al
-            if kick:
+            if in_step:
                 vel[i, 0] += half * ax
                 vel[i, 1] += half * ay
                 omega[i] += half * al
         return status
-    status = contact_forces(&pos[0, 0], &vel[0, 0], &force[0, 0], &radius[0],
-                            &pair_j[0], &pair_start[0], &pair_shift[0, 0], n,
-                            box[B_LX], box[B_LY], Dx, Dy,
-                            k, gamma_p, clip, max_overlap, &sxx, &syy, worst)
-    V = box[B_LX] * box[B_LY]
-    box[B_SXX] = sxx / V
-    box[B_SYY] = syy / V
     for i in range(n):
         ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
         ay = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
         acc[i, 0] = ax
         acc[i, 1] = ay
-        if kick:
+        if in_step:
             vel[i, 0] += half * ax
             vel[i, 1] += half * ay
     return status
 
 
-def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
-            double[:, ::1] ref, double[::1] radius, double[::1] invm,
-            long long[::1] ids,
-            int[::1] pair_i, int[::1] pair_j, signed char[:, ::1] pair_shift,
-            int[::1] pair_start, double[::1] box, const double[:, ::1] ctrl, long long[::1] count,
-            double[:, ::1] force, double[:, ::1] scratch, long long[::1] iscratch,
-            int[::1] cell_start, int[::1] order,
-            double dt, double k, double gamma_p, double gamma_b, int clip,
-            double skin, double r_max, double max_overlap,
-            long long nsteps, int force_rebuild,
-            double[::1] omega, double[::1] alpha, double[::1] inv_inertia, double[::1] torque,
-            double[::1] pair_xi, signed char[::1] pair_slip,
-            int[::1] stash_start, long long[::1] stash_other,
-            double[::1] stash_xi, signed char[::1] stash_slip,
-            double k_t, double gamma_t, double mu, double gamma_r,
-            int rebuild_every_step=0, int tangential_affine=1):
+# ----------------------------------------------------------------- the step loop
+
+def advance(Particles particles not None,  # INOUT
+            Pairs pairs not None,          # INOUT
+            Box box not None,              # INOUT box vector, IN control rows
+            ContactLaw law not None,       # IN
+            Stepping stepping not None,    # IN
+            Workspace work not None,       # OUT (INOUT: the stash across a list overflow)
+            long long[::1] count,          # INOUT (I_NSIZE,) counters
+            long long nsteps,              # IN
+            bint force_rebuild):           # IN
     """Advance the system by `nsteps` velocity-Verlet steps without the GIL.
 
     One step (the order of hooks, as in LAMMPS' Developer_flow):
@@ -718,44 +870,49 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
     5. forces: contacts (eq. 5) plus background damping -gamma_b v (eq. 2);
     6. half kick of v, and of Ldot for stress-controlled axes.
 
-    Returns the status bits; on any status the state is at a step boundary,
-    except for STATUS_LIST_OVERFLOW, where count[I_PENDING] marks the step
-    as half done so that a call with a larger list resumes it exactly.
+    ``force_rebuild`` rebuilds the list before the first step (positions
+    changed by hand).  Returns the status bits; on any status the state is
+    at a step boundary, except for STATUS_LIST_OVERFLOW, where
+    count[I_PENDING] marks the step as half done so that a call with a
+    larger list resumes it exactly.
 
-    Friction (mu > 0): steps 1 and 6
-    kick omega as well, step 4 carries the spring history over, step 5 runs
+    Friction (``law.mu > 0``): steps 1 and 6 kick omega as well, step 4
+    carries the spring history over, step 5 runs
     ``contact_forces_friction``.  With mu = 0 none of that runs: the
     frictionless step is the code of before friction, bit for bit.
-    ``rebuild_every_step`` rebuilds the list at every step (a test of the
-    history bookkeeping); ``tangential_affine = 0`` is the LAMMPS-kinematics
-    hook of ``contact_forces_friction`` (tests only).
+    ``stepping.rebuild_every_step`` rebuilds the list at every step (a test
+    of the history bookkeeping).
     """
-    cdef Py_ssize_t n = pos.shape[0], i, worst = -1
+    _need_length("count", count.shape[0], I_NSIZE)
+    _need_length("force", work.force.shape[0], particles.n)
+    _need_length("pair_start", pairs.pair_start.shape[0], particles.n + 1)
+    cdef double[:, ::1] pos = particles.pos
+    cdef double[:, ::1] vel = particles.vel
+    cdef double[:, ::1] acc = particles.acc
+    cdef double[:, ::1] ref = particles.ref
+    cdef double[::1] omega = particles.omega
+    cdef double[::1] alpha = particles.alpha
+    cdef double[::1] bv = box.box
+    cdef const double[:, ::1] ctrl = box.ctrl
+    cdef const contact_law_t* cl = &law.c
+    cdef const stepping_t* st = &stepping.c
+    cdef Py_ssize_t n = particles.n, i, worst = -1
     cdef long long s
     cdef int status = STATUS_OK, a, rebuild
+    cdef double dt = st.dt, skin = st.skin, r_max = st.r_max
     cdef double half = 0.5 * dt
     cdef double Lnew[2]
     cdef double Ldotnew[2]
     cdef double lam[2]
     cdef double L[2]
     cdef double t, x, y, dx, dy, md2, lam_min, allowed
-    cdef int friction = mu > 0.0
-    if friction and k_t <= 0.0:
-        raise ValueError("advance with mu > 0 needs k_t > 0")
+    cdef int friction = cl.friction
     with nogil:
         if force_rebuild and count[I_PENDING] == 0:
-            status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
-                                cell_start, order, pair_i, pair_j, pair_shift,
-                                pair_start, box, skin, r_max, count, omega, alpha,
-                                inv_inertia, pair_xi, pair_slip, friction, stash_start, stash_other,
-                                stash_xi, stash_slip)
+            status = build_list(particles, pairs, box, work, st, count, friction)
         if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
             # velocity Verlet needs the forces of the initial positions
-            status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
-                                              pair_shift, box, force, k, gamma_p, gamma_b, clip,
-                                              max_overlap, half, 0, &worst, friction, omega, alpha,
-                                              inv_inertia, torque, pair_xi, pair_slip, k_t, gamma_t, mu,
-                                              gamma_r, 0, tangential_affine)
+            status = forces_and_accelerations(particles, pairs, box, work, cl, half, 0, &worst)
             count[I_FORCES_READY] = 1
             if status != STATUS_OK:
                 count[I_FAIL_STEP] = count[I_STEP]
@@ -776,20 +933,20 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                         vel[i, 0] += half * acc[i, 0]
                         vel[i, 1] += half * acc[i, 1]
                 # 2. box
-                L[0] = box[B_LX]
-                L[1] = box[B_LY]
+                L[0] = bv[B_LX]
+                L[1] = bv[B_LY]
                 for a in range(2):
                     if ctrl[a, C_MODE] == MODE_STRAIN:
                         strain_leg(ctrl, a, t, &Lnew[a], &Ldotnew[a])
                     elif ctrl[a, C_MODE] == MODE_STRESS:
-                        Ldotnew[a] = box_half_kick(box, ctrl, a, L[1 - a], half)
+                        Ldotnew[a] = box_half_kick(bv, ctrl, a, L[1 - a], half)
                         Lnew[a] = L[a] + dt * Ldotnew[a]
                     else:
                         Lnew[a] = L[a]
                         Ldotnew[a] = 0.0
                     lam[a] = Lnew[a] / L[a]
-                    box[B_LX + a] = Lnew[a]
-                    box[B_LXDOT + a] = Ldotnew[a]
+                    bv[B_LX + a] = Lnew[a]
+                    bv[B_LXDOT + a] = Ldotnew[a]
                 # 3. drift with affine remap; displacement since the last build
                 md2 = 0.0
                 for i in range(n):
@@ -805,13 +962,13 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                         md2 = dx * dx + dy * dy
                 # 4. list validity: a pair beyond r_i+r_j+skin at build time is at
                 # least lam_min (r_i+r_j+skin) - 2 d_max apart now.
-                lam_min = box[B_LX] / box[B_LX_BUILD]
-                if box[B_LY] / box[B_LY_BUILD] < lam_min:
-                    lam_min = box[B_LY] / box[B_LY_BUILD]
+                lam_min = bv[B_LX] / bv[B_LX_BUILD]
+                if bv[B_LY] / bv[B_LY_BUILD] < lam_min:
+                    lam_min = bv[B_LY] / bv[B_LY_BUILD]
                 if lam_min > 1.0:
                     lam_min = 1.0
                 allowed = lam_min * skin - (1.0 - lam_min) * 2.0 * r_max
-                rebuild = 2.0 * sqrt(md2) >= allowed or rebuild_every_step
+                rebuild = 2.0 * sqrt(md2) >= allowed or st.rebuild_every_step
                 if not isfinite(md2):
                     status = STATUS_NONFINITE
                     count[I_FAIL_STEP] = count[I_STEP] + 1
@@ -820,11 +977,7 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 rebuild = 1
             count[I_PENDING] = 0
             if rebuild:
-                status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch,
-                                    iscratch, cell_start, order, pair_i, pair_j,
-                                    pair_shift, pair_start, box, skin, r_max, count, omega,
-                                    alpha, inv_inertia, pair_xi, pair_slip, friction, stash_start,
-                                    stash_other, stash_xi, stash_slip)
+                status = build_list(particles, pairs, box, work, st, count, friction)
                 if status == STATUS_LIST_OVERFLOW:
                     count[I_PENDING] = 1
                     break
@@ -832,14 +985,10 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                     count[I_FAIL_STEP] = count[I_STEP] + 1
                     break
             # 5-6. forces at t + dt, second half kick of v, then of Ldot
-            status = forces_and_accelerations(pos, vel, acc, radius, invm, pair_j, pair_start,
-                                              pair_shift, box, force, k, gamma_p, gamma_b, clip,
-                                              max_overlap, half, 1, &worst, friction, omega, alpha,
-                                              inv_inertia, torque, pair_xi, pair_slip, k_t, gamma_t, mu,
-                                              gamma_r, 1, tangential_affine)
+            status = forces_and_accelerations(particles, pairs, box, work, cl, half, 1, &worst)
             for a in range(2):
                 if ctrl[a, C_MODE] == MODE_STRESS:
-                    box[B_LXDOT + a] = box_half_kick(box, ctrl, a, box[B_LX + 1 - a], half)
+                    bv[B_LXDOT + a] = box_half_kick(bv, ctrl, a, bv[B_LX + 1 - a], half)
             count[I_STEP] += 1
             s += 1
             if status != STATUS_OK:
@@ -847,13 +996,32 @@ def advance(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
                 if worst >= 0:
                     count[I_FAIL_INDEX] = worst
                 break
-            if not (isfinite(box[B_SXX]) and isfinite(box[B_SYY]) and isfinite(box[B_LX])
-                    and isfinite(box[B_LY])):
+            if not (isfinite(bv[B_SXX]) and isfinite(bv[B_SYY]) and isfinite(bv[B_LX])
+                    and isfinite(bv[B_LY])):
                 status = STATUS_NONFINITE
                 count[I_FAIL_STEP] = count[I_STEP]
                 break
     return status
 
+
+def build_pairs(Particles particles not None,  # INOUT (sorted by cell)
+                Pairs pairs not None,          # OUT list, INOUT history
+                Box box not None,              # INOUT (build lengths)
+                ContactLaw law not None,       # IN (friction: carry the history over)
+                Stepping stepping not None,    # IN
+                Workspace work not None,       # OUT
+                long long[::1] count):         # INOUT
+    """Rebuild the neighbour list now (sorting particles by cell, carrying
+    the spring history over with friction); returns a status."""
+    _need_length("count", count.shape[0], I_NSIZE)
+    _need_length("pair_start", pairs.pair_start.shape[0], particles.n + 1)
+    cdef int status
+    with nogil:
+        status = build_list(particles, pairs, box, work, &stepping.c, count, law.c.friction)
+    return status
+
+
+# ----------------------------------------------------------------- measurements
 
 cdef inline void _record_contact(double* s, int[::1] contacts_per_particle, int[::1] contact_i,
                                  int[::1] contact_j, double[:, ::1] contact_data, Py_ssize_t nc,
@@ -942,26 +1110,22 @@ cdef Py_ssize_t _contact_sums_friction(const double[:, ::1] pos, const double[:,
     return nc
 
 
-def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
-                 const double[::1] radius,
-                 const int[::1] pair_i, const int[::1] pair_j,
-                 const signed char[:, ::1] pair_shift, Py_ssize_t npairs,
-                 double Lx, double Ly, double Lxdot, double Lydot,
-                 double k, double gamma_p, int clip,
-                 double[::1] out, int[::1] contacts_per_particle,
-                 int[::1] contact_i, int[::1] contact_j, double[:, ::1] contact_data,
-                 const double[::1] omega, const double[::1] pair_xi,
-                 const signed char[::1] pair_slip, double k_t, double gamma_t, double mu):
+def contact_sums(Particles particles not None,  # IN
+                 Pairs pairs not None,          # IN
+                 Py_ssize_t npairs,             # IN: listed pairs
+                 const double[::1] box,         # IN (B_NSIZE,) box vector
+                 ContactLaw law not None,       # IN
+                 ContactRecord record not None):  # OUT
     """Tensor sums over the current contacts (eqs. 22-24), one pass.
 
-    ``out`` (length S_NSIZE) receives the unnormalised sums named by the
+    ``record.sums`` (length S_NSIZE) receives the unnormalised sums named by the
     ``S_*`` slots above (the caller divides by the area): stress
     sum f_a l_b, fabric sum (V_i + V_j) n_a n_b, stiffness / k
     sum |l|^2 n_a n_b n_c n_d, the number of contacts, the elastic energy and
     the largest overlap; with friction also the sliding contacts, the
     mobilized friction, the tangential spring energy and the stiffness sum of
     the sticking contacts' tangential springs.  The contacts themselves go
-    to contact_i/j and contact_data columns (l_x, l_y, delta, f_n, f_t,
+    to ``record.contact_i/j`` and ``record.contact_data`` columns (l_x, l_y, delta, f_n, f_t,
     sliding) when those buffers are long enough (else only the sums are
     computed).  Returns the number of contacts.
 
@@ -971,6 +1135,27 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
     the Coulomb limit (``pair_slip``) or if the springs exceed it at the
     current velocities; a sliding contact carries f_t = +-mu f_n.
     """
+    _need_length("box", box.shape[0], B_NSIZE)
+    _need_length("contacts_per_particle", record.contacts_per_particle.shape[0], particles.n)
+    if npairs < 0 or npairs > pairs.capacity:
+        raise ValueError(f"npairs = {npairs} outside [0, {pairs.capacity}]")
+    # locals as in the loop before the typed contract: the compiler then keeps the
+    # sums in registers exactly as it did, so the measurements stay bit-identical
+    cdef const double[:, ::1] pos = particles.pos
+    cdef const double[:, ::1] vel = particles.vel
+    cdef const double[::1] radius = particles.radius
+    cdef const int[::1] pair_i = pairs.pair_i
+    cdef const int[::1] pair_j = pairs.pair_j
+    cdef const signed char[:, ::1] pair_shift = pairs.pair_shift
+    cdef double[::1] out = record.sums
+    cdef int[::1] contacts_per_particle = record.contacts_per_particle
+    cdef int[::1] contact_i = record.contact_i
+    cdef int[::1] contact_j = record.contact_j
+    cdef double[:, ::1] contact_data = record.contact_data
+    cdef double Lx = box[B_LX], Ly = box[B_LY], Lxdot = box[B_LXDOT], Lydot = box[B_LYDOT]
+    cdef double k = law.c.k, gamma_p = law.c.gamma_p, k_t = law.c.k_t, gamma_t = law.c.gamma_t
+    cdef double mu = law.c.mu
+    cdef int clip = law.c.clip
     cdef Py_ssize_t p, i, j, nc = 0
     cdef double dx, dy, d2, rs, nx, ny, delta, fn
     cdef double Dx = Lxdot / Lx, Dy = Lydot / Ly
@@ -984,8 +1169,8 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
         with nogil:
             nc = _contact_sums_friction(pos, vel, radius, pair_i, pair_j, pair_shift, npairs, Lx, Ly,
                                         Dx, Dy, k, gamma_p, clip, s, contacts_per_particle,
-                                        contact_i, contact_j, contact_data, omega, pair_xi, pair_slip,
-                                        k_t, gamma_t, mu)
+                                        contact_i, contact_j, contact_data, particles.omega,
+                                        pairs.pair_xi, pairs.pair_slip, k_t, gamma_t, mu)
         for q in range(S_NSIZE):
             out[q] = s[q]
         return nc
@@ -1007,23 +1192,3 @@ def contact_sums(const double[:, ::1] pos, const double[:, ::1] vel,
     for q in range(S_NSIZE):
         out[q] = s[q]
     return nc
-
-
-def build_pairs(double[:, ::1] pos, double[:, ::1] vel, double[:, ::1] acc,
-                double[:, ::1] ref, double[::1] radius, double[::1] invm,
-                long long[::1] ids, int[::1] pair_i, int[::1] pair_j,
-                signed char[:, ::1] pair_shift, int[::1] pair_start, double[::1] box,
-                long long[::1] count, double[:, ::1] scratch, long long[::1] iscratch,
-                int[::1] cell_start, int[::1] order, double skin, double r_max,
-                double[::1] omega, double[::1] alpha, double[::1] inv_inertia, double[::1] pair_xi,
-                signed char[::1] pair_slip, int friction, int[::1] stash_start,
-                long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip):
-    """Rebuild the neighbour list (sorting particles by cell, carrying the
-    spring history over if ``friction``); returns a status."""
-    cdef int status
-    with nogil:
-        status = build_list(pos, vel, acc, ref, radius, invm, ids, scratch, iscratch,
-                            cell_start, order, pair_i, pair_j, pair_shift, pair_start,
-                            box, skin, r_max, count, omega, alpha, inv_inertia, pair_xi, pair_slip,
-                            friction, stash_start, stash_other, stash_xi, stash_slip)
-    return status

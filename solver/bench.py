@@ -1,9 +1,9 @@
-"""The performance workload of issue 2: pure shear of the paper's dense state.
+"""The performance workload: pure shear of the paper's dense state.
 
 ``run_bench`` prepares (or loads) a packing at p0 = 100 N/m and times
 ``steps`` steps of pure shear at a constant true strain rate (each axis
 +-rate, constant area: the LAMMPS ``fix deform ... trate`` workload of
-shared/bench/lammps/shear.in) on one thread, excluding measurement.
+tests/benchmarks/lammps/shear.in) on one thread, excluding measurement.
 """
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def dense_packing(particles: int, seed: int = 0):
 
 
 def packing_from_lammps_dump(path, material=None):
-    """The packed state of shared/bench/lammps (``write_dump ... id radius
+    """The packed state of tests/benchmarks/lammps (``write_dump ... id radius
     mass x y vx vy``) as a Packing, so that both codes shear the same state."""
     import numpy as np
 

@@ -18,11 +18,12 @@ from .config import Material, Numerics
 from .errors import SimulationError, raise_for_status
 from .state import B_LXDOT, B_LYDOT, I_FAIL_STEP, I_FORCES_READY, I_PENDING, State
 
-__all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums"]
+__all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums", "contact_law"]
 
 
 class BoxControl:
-    """Per-axis box control rows for the kernel (a (2, 10) float64 array)."""
+    """Per-axis box control rows for the kernel: ``rows``, a (2, C_NSIZE)
+    float64 array whose columns are the kernel's ``C_*`` slots."""
 
     def __init__(self):
         self.rows = np.zeros((2, C_NSIZE))
@@ -92,11 +93,7 @@ class Kernel:
         self._needs_build = state.npairs == 0 and int(state.count[I_PENDING]) == 0
         # friction: torques, and the stash that carries the spring history over rebuilds
         self.friction = material.frictional
-        self.k_t = material.k_tangential
-        self.gamma_t = material.gamma_tangential
-        self.gamma_r = material.gamma_rotational
         self.torque = np.zeros(n)
-        self.inv_inertia = np.zeros(n)  # 1/I = 2/(m r^2), refreshed from the state at each call
         self.stash_start = np.zeros(n + 1, np.int32)
         self._alloc_stash(state.pair_i.shape[0])
         #: rebuild the neighbour list at every step (tests the history bookkeeping)
@@ -128,31 +125,50 @@ class Kernel:
         self._needs_build = True
         self.state.count[I_FORCES_READY] = 0
 
+    def _particles(self) -> _core.Particles:
+        s = self.state
+        return _core.Particles(pos=s.pos, vel=s.vel, acc=s.acc, ref=s.ref, radius=s.radius, invm=s.invm,
+                               omega=s.omega, alpha=s.alpha, ids=s.ids)
+
+    def _pairs(self) -> _core.Pairs:
+        s = self.state
+        return _core.Pairs(pair_i=s.pair_i, pair_j=s.pair_j, pair_shift=s.pair_shift, pair_start=s.pair_start,
+                           pair_xi=s.pair_xi, pair_slip=s.pair_slip)
+
+    def _workspace(self) -> _core.Workspace:
+        return _core.Workspace(force=self.force, torque=self.torque, scratch=self.scratch,
+                               iscratch=self.iscratch, cell_start=self.cell_start, order=self.order,
+                               stash_start=self.stash_start, stash_other=self.stash_other,
+                               stash_xi=self.stash_xi, stash_slip=self.stash_slip)
+
+    def _law(self) -> _core.ContactLaw:
+        return contact_law(self.material, self.numerics, tangential_affine=self.tangential_affine)
+
+    def _stepping(self) -> _core.Stepping:
+        return _core.Stepping(dt=self.dt, skin=self.skin, r_max=self.r_max,
+                              rebuild_every_step=self.rebuild_every_step)
+
     def advance(self, nsteps: int, control: BoxControl) -> None:
         """Advance ``nsteps`` steps under ``control``; raises SimulationError."""
         s = self.state
         m = self.material
         done_before = s.step
         target = done_before + int(nsteps)
-        force_rebuild = 1 if self._needs_build else 0
-        np.divide(2.0 * s.invm, s.radius * s.radius, out=self.inv_inertia)
+        force_rebuild = self._needs_build
+        # the argument objects are views of the state's arrays, made at each call:
+        # a list growth replaces the pair arrays, and callers may replace any array
+        particles, work = self._particles(), self._workspace()
+        box, law, stepping = _core.Box(box=s.box, ctrl=control.rows), self._law(), self._stepping()
+        pairs = self._pairs()
         while s.step < target or force_rebuild or not s.count[I_FORCES_READY]:
-            status = _core.advance(
-                s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids,
-                s.pair_i, s.pair_j, s.pair_shift, s.pair_start, s.box, control.rows, s.count,
-                self.force, self.scratch, self.iscratch, self.cell_start, self.order,
-                self.dt, m.k, m.gamma_p, m.gamma_b, int(m.clip_attractive),
-                self.skin, self.r_max, self.numerics.max_overlap,
-                target - s.step, force_rebuild,
-                s.omega, s.alpha, self.inv_inertia, self.torque, s.pair_xi, s.pair_slip,
-                self.stash_start, self.stash_other, self.stash_xi, self.stash_slip,
-                self.k_t, self.gamma_t, m.mu, self.gamma_r, int(self.rebuild_every_step),
-                int(self.tangential_affine))
-            force_rebuild = 0
+            status = _core.advance(particles, pairs, box, law, stepping, work, s.count,
+                                   nsteps=target - s.step, force_rebuild=force_rebuild)
+            force_rebuild = False
             if status == STATUS_LIST_OVERFLOW:
                 self._grow()
+                pairs, work = self._pairs(), self._workspace()
                 # an overflow in the initial build leaves no half-done step
-                force_rebuild = 0 if s.count[I_PENDING] else 1
+                force_rebuild = not s.count[I_PENDING]
                 continue
             self._needs_build = False
             if status:
@@ -170,18 +186,29 @@ class Kernel:
     def build(self) -> None:
         """Rebuild the neighbour list now (sorting particles by cell)."""
         s = self.state
+        particles, box, law, stepping = self._particles(), _core.Box(box=s.box, ctrl=BoxControl().rows), \
+            self._law(), self._stepping()
         while True:
-            status = _core.build_pairs(
-                s.pos, s.vel, s.acc, s.ref, s.radius, s.invm, s.ids, s.pair_i, s.pair_j,
-                s.pair_shift, s.pair_start, s.box, s.count, self.scratch, self.iscratch, self.cell_start,
-                self.order, self.skin, self.r_max, s.omega, s.alpha, self.inv_inertia, s.pair_xi, s.pair_slip,
-                int(self.friction), self.stash_start, self.stash_other, self.stash_xi, self.stash_slip)
+            status = _core.build_pairs(particles, self._pairs(), box, law, stepping, self._workspace(), s.count)
             if status == STATUS_LIST_OVERFLOW:
                 self._grow()
                 continue
             raise_for_status(status, s.step, self.dt)
             self._needs_build = False
             return
+
+
+def contact_law(material: Material, numerics: Numerics | None = None,
+                tangential_affine: bool = True) -> _core.ContactLaw:
+    """The kernel's contact law of ``material``, every field by name.
+
+    ``numerics`` gives the overlap limit of the dynamics (the measurements
+    pass none: they never test it)."""
+    return _core.ContactLaw(k=material.k, gamma_p=material.gamma_p, gamma_b=material.gamma_b,
+                            clip=material.clip_attractive,
+                            max_overlap=numerics.max_overlap if numerics is not None else float("inf"),
+                            k_t=material.k_tangential, gamma_t=material.gamma_tangential, mu=material.mu,
+                            gamma_r=material.gamma_rotational, tangential_affine=tangential_affine)
 
 
 class ContactSums:
@@ -212,12 +239,13 @@ def contact_sums(state: State, material: Material, with_contacts: bool = True) -
     ci = np.zeros(cap, np.int32)
     cj = np.zeros(cap, np.int32)
     cdata = np.zeros((cap, 6))
-    nc = _core.contact_sums(
-        state.pos, state.vel, state.radius, state.pair_i, state.pair_j, state.pair_shift,
-        state.npairs, state.Lx, state.Ly, float(state.box[B_LXDOT]), float(state.box[B_LYDOT]),
-        material.k, material.gamma_p, int(material.clip_attractive), out, cpp, ci, cj, cdata,
-        state.omega, state.pair_xi, state.pair_slip, material.k_tangential,
-        material.gamma_tangential, material.mu)
+    s = state
+    particles = _core.Particles(pos=s.pos, vel=s.vel, acc=s.acc, ref=s.ref, radius=s.radius, invm=s.invm,
+                                omega=s.omega, alpha=s.alpha, ids=s.ids)
+    pairs = _core.Pairs(pair_i=s.pair_i, pair_j=s.pair_j, pair_shift=s.pair_shift, pair_start=s.pair_start,
+                        pair_xi=s.pair_xi, pair_slip=s.pair_slip)
+    record = _core.ContactRecord(sums=out, contacts_per_particle=cpp, contact_i=ci, contact_j=cj, contact_data=cdata)
+    nc = _core.contact_sums(particles, pairs, state.npairs, state.box, contact_law(material), record)
     if with_contacts:
         ci, cj, cdata = ci[:nc], cj[:nc], cdata[:nc]
     return ContactSums(out, cpp, ci, cj, cdata, nc)

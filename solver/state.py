@@ -31,7 +31,7 @@ __all__ = ["State", "Packing", "load_packing", "FORMAT_VERSION"]
 FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 
-# the box-vector and counter layouts: the kernel's own definition (solver/_core.pyx)
+# the box-vector and counter layouts: the kernel's own definition (solver/_core.pxd)
 from ._core import (B_LX, B_LXDOT, B_LY, B_LY_BUILD, B_LX_BUILD, B_LYDOT, B_NSIZE, B_SXX,  # noqa: F401
                     B_SYY, I_FAIL_INDEX, I_FAIL_STEP, I_FORCES_READY, I_NPAIRS, I_NSIZE, I_PENDING,
                     I_REBUILDS, I_STASHED, I_STEP)

@@ -1,12 +1,14 @@
-"""The kernel contract (status bits, box, counter, control and sum slots) is
-defined once in solver/_core.pyx; Python reads it from there.  These tests
-check that both sides agree in what they do, not just in numbers."""
+"""The kernel contract (status bits, box, counter, control and sum slots, the
+typed argument classes) is declared once in solver/_core.pxd; Python reads it
+from there.  These tests check that both sides agree in what they do, not
+just in numbers, and that an argument cannot be misplaced silently."""
 import numpy as np
 import pytest
 
 from solver import _core
 from solver.errors import SimulationError, raise_for_status
-from solver.kernels import BoxControl, Kernel, contact_sums
+from solver.config import Material
+from solver.kernels import BoxControl, Kernel, contact_law, contact_sums
 from solver.measure import measure, stress_tensor
 from solver.state import B_LX, B_LY, B_NSIZE, B_SXX, B_SYY, I_NSIZE, I_STEP, State
 
@@ -64,3 +66,61 @@ def test_state_refuses_box_of_wrong_layout():
 
     with pytest.raises(PackingFileError, match="box"):
         State.from_arrays(data)
+
+
+LAW = dict(k=1e4, gamma_p=0.29, gamma_b=0.03, clip=False, max_overlap=0.1, k_t=2857.0, gamma_t=0.07,
+           mu=0.5, gamma_r=0.015)
+
+
+def test_contact_law_fields_are_taken_by_name():
+    """Swapping two arguments of the same type (k_t and gamma_t) cannot go
+    unnoticed: every field is keyword-only and lands in its own slot."""
+    assert _core.ContactLaw(**LAW).as_dict() == dict(LAW, tangential_affine=True)
+    swapped = dict(LAW, k_t=LAW["gamma_t"], gamma_t=LAW["k_t"])
+    assert _core.ContactLaw(**swapped).as_dict()["k_t"] == LAW["gamma_t"]
+    with pytest.raises(TypeError):
+        _core.ContactLaw(*LAW.values())  # positional arguments are refused
+
+
+@pytest.mark.parametrize("cls, fields", [
+    ("ContactLaw", LAW),
+    ("Stepping", dict(dt=1e-5, skin=2e-3, r_max=7e-3)),
+])
+def test_misnamed_or_missing_field_raises(cls, fields):
+    make = getattr(_core, cls)
+    make(**fields)
+    name = next(iter(fields))
+    with pytest.raises(TypeError, match=name):
+        make(**{k: v for k, v in fields.items() if k != name})  # missing
+    with pytest.raises(TypeError, match="typo"):
+        make(**fields, typo=1.0)  # misnamed
+
+
+def test_frictional_law_without_tangential_spring_is_refused():
+    with pytest.raises(ValueError, match="k_t"):
+        _core.ContactLaw(**dict(LAW, k_t=0.0))
+    _core.ContactLaw(**dict(LAW, k_t=0.0, mu=0.0))  # frictionless: k_t unused
+
+
+def test_kernel_law_is_the_material_field_by_field():
+    m = Material(mu=0.3, k_t=1234.0, gamma_t=0.05, gamma_r=0.02)
+    law = contact_law(m).as_dict()
+    assert (law["k"], law["gamma_p"], law["gamma_b"], law["clip"]) == (m.k, m.gamma_p, m.gamma_b, m.clip_attractive)
+    assert (law["k_t"], law["gamma_t"], law["mu"], law["gamma_r"]) == (1234.0, 0.05, 0.3, 0.02)
+
+
+def test_buffers_of_inconsistent_length_name_the_array(tiny_packing):
+    s = tiny_packing.state
+    arrays = dict(pos=s.pos, vel=s.vel, acc=s.acc, ref=s.ref, radius=s.radius, invm=s.invm, omega=s.omega,
+                  alpha=s.alpha, ids=s.ids)
+    _core.Particles(**arrays)
+    with pytest.raises(ValueError, match="omega has length"):
+        _core.Particles(**dict(arrays, omega=s.omega[:-1].copy()))
+    with pytest.raises(TypeError):
+        _core.Particles(**arrays, pair_i=s.pair_i)
+    with pytest.raises(ValueError, match="ctrl has shape"):
+        _core.Box(box=s.box.copy(), ctrl=np.zeros((2, _core.C_NSIZE - 1)))
+    with pytest.raises(ValueError, match="box has length"):
+        _core.Box(box=np.zeros(_core.B_NSIZE + 1), ctrl=BoxControl().rows)
+    with pytest.raises(ValueError, match="dtype mismatch"):  # float ids: refused, not reinterpreted
+        _core.Particles(**dict(arrays, ids=s.ids.astype(float)))

@@ -14,7 +14,7 @@ from solver.kernels import BoxControl, Kernel
 from solver.measure import CURVE_NAMES, measure
 from solver.protocols import prepare, run_test
 from solver.simulation import Simulation
-from solver.state import Packing, State
+from solver.state import I_REBUILDS, Packing, State
 
 GOLDEN = Path(__file__).parent / "golden"
 
@@ -181,7 +181,7 @@ def test_tangential_forces_balance_torques_and_momentum_in_deforming_box(tiny_pa
         np.testing.assert_allclose(kernel.torque, torque, rtol=0, atol=1e-10 * fscale * mat.r_max)
         slid += int(state.pair_slip[: state.npairs].sum())
     assert slid > 0  # sliding contacts were part of it
-    assert int(state.count[3]) > 1  # and neighbour-list rebuilds
+    assert int(state.count[I_REBUILDS]) > 1  # and neighbour-list rebuilds
 
 
 # --------------------------------------------------------------------- 4. history across rebuilds
@@ -209,9 +209,9 @@ def test_history_survives_rebuilds_every_step_equals_default(small_packing):
         kernel.invalidate()
         T = 1500 * kernel.dt
         control = BoxControl().strain(0, state.Lx, 0.0, 0.01, 0.0, T).strain(1, state.Ly, 0.0, -0.01, 0.0, T)
-        rebuilds0 = int(state.count[3])
+        rebuilds0 = int(state.count[I_REBUILDS])
         kernel.advance(1500, control)
-        runs.append((state, int(state.count[3]) - rebuilds0))
+        runs.append((state, int(state.count[I_REBUILDS]) - rebuilds0))
     (a, na), (b, nb) = runs
     assert nb >= 1500 and 1 <= na < 100
     L = np.array([a.Lx, a.Ly])
@@ -251,12 +251,26 @@ def test_new_contact_starts_at_zero_and_open_contact_drops_spring():
 
 # --------------------------------------------------------------------- 5. mu = 0 unchanged
 
+#: path means a build with other rounding must reproduce, relative to each curve's
+#: largest magnitude.  Measured: the x86-64-v2 build (no FMA) against the file
+#: made with FMA differs by at most 0.08 % in these means (its trajectory differs
+#: macroscopically point by point); 1 % leaves a factor 12 for other compilers
+#: and is still far below the spread between realizations of the packing.
+PATH_MEAN_CURVES = ("sigma_xx", "sigma_yy", "sigma_v", "elastic_energy", "coordination_nonrattler")
+PATH_MEAN_RTOL = 0.01
+
+
 def test_frictionless_reproduces_curves_of_the_tree_before_friction():
     """mu = 0 (the default) gives the curves that the kernel before friction
     produced (golden file made from it by make_frictionless_golden.py; same
-    seed, same packing): bit-identical on the machine that made it, and the
-    test allows 1e-12 relative for other compilers or CPUs."""
+    seed, same packing).  A build with the recorded arithmetic (compiler and
+    instruction-set features, ``solver._core.build_info``) must match bit for
+    bit.  Any other build rounds differently, and a dense packing's
+    trajectory amplifies round-off into macroscopic differences point by
+    point, so it is held to the path means of ``PATH_MEAN_CURVES`` instead."""
     import sys
+
+    from solver import _core
 
     sys.path.insert(0, str(GOLDEN))
     try:
@@ -267,12 +281,16 @@ def test_frictionless_reproduces_curves_of_the_tree_before_friction():
     meta = json.loads(str(golden["meta"]))
     now = curves()
     assert set(meta["curve_names"]) <= set(CURVE_NAMES)
-    for key in golden.files:
-        if key == "meta":
-            continue
-        ref = golden[key]
-        np.testing.assert_allclose(now[key], ref, rtol=1e-12, atol=1e-12 * (np.abs(ref).max() + 1e-300),
-                                   err_msg=key)
+    if _core.same_arithmetic(_core.build_info(), meta["build"]):
+        for key in golden.files:
+            if key != "meta":
+                np.testing.assert_array_equal(now[key], golden[key], err_msg=key)
+    else:
+        for name in ("pure_shear", "cycle"):
+            for curve in PATH_MEAN_CURVES:
+                ref = golden[f"{name}/{curve}"]
+                got = now[f"{name}/{curve}"]
+                assert abs(got.mean() - ref.mean()) <= PATH_MEAN_RTOL * np.abs(ref).max(), (name, curve)
     for name in ("pure_shear", "cycle"):  # the frictional curves are zero for mu = 0
         c = {k.split("/")[1]: v for k, v in now.items() if k.startswith(name + "/")}
         assert set(c) >= set(meta["curve_names"])

@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 from solver.config import Material, Numerics, StrainLeg, TestConfig
+from solver._core import S_ELASTIC
 from solver.kernels import BoxControl, Kernel, contact_sums
 from solver.measure import stress_tensor
 from solver.simulation import Simulation
-from solver.state import B_LXDOT, B_LYDOT, I_FORCES_READY, Packing, State
+from solver.state import B_LXDOT, B_LYDOT, I_FORCES_READY, I_NPAIRS, Packing, State
 
 
 def undamped(packing, rms_speed=0.05, seed=0):
@@ -33,7 +34,7 @@ def energy_series(packing, dt, total_time, samples):
     energies = []
     for _ in range(samples + 1):
         cs = contact_sums(p.state, p.material, with_contacts=False)
-        energies.append(cs.sums[11] + 0.5 * np.sum(p.state.mass[:, None] * p.state.vel**2))
+        energies.append(cs.sums[S_ELASTIC] + 0.5 * np.sum(p.state.mass[:, None] * p.state.vel**2))
         k.advance(every, BoxControl())
     return np.array(energies)
 
@@ -80,7 +81,7 @@ def test_translation_across_periodic_boundaries_changes_nothing(small_packing):
     moved = small_packing.copy()
     shift = np.array([0.37, 0.61]) * [moved.state.Lx, moved.state.Ly]
     moved.state.pos[:] = moved.state.pos + shift
-    moved.state.count[1] = 0  # force a fresh list from the shifted positions
+    moved.state.count[I_NPAIRS] = 0  # force a fresh list from the shifted positions
     sim = Simulation(moved, test)
     sim.kernel.invalidate()
     got = sim.run()
@@ -152,6 +153,6 @@ def test_stress_is_derivative_of_elastic_energy(small_packing):
             lam = math.exp(-eps)
             q.pos[:, axis] *= lam
             q.box[axis] *= lam
-            U.append(contact_sums(q, p.material, with_contacts=False).sums[11])
+            U.append(contact_sums(q, p.material, with_contacts=False).sums[S_ELASTIC])
         dU = (U[0] - U[1]) / (2 * h)
         assert dU / V == pytest.approx(s[axis, axis], rel=1e-6)

@@ -8,9 +8,9 @@ import pytest
 from solver.config import Material, Numerics, TestConfig, StrainLeg
 from solver.errors import SimulationError
 from oracles import brute_force_pairs
-from solver.kernels import Kernel, contact_sums
+from solver.kernels import BoxControl, Kernel, contact_sums
 from solver.simulation import Simulation
-from solver.state import I_REBUILDS, State
+from solver.state import _PAIR_ARRAYS, I_PENDING, I_REBUILDS, I_STASHED, State
 
 MAT = Material()
 NUM = Numerics()
@@ -87,3 +87,51 @@ def test_contacts_stay_exact_during_shear(small_packing):
         checked += 1
     assert checked == 40
     assert st.count[I_REBUILDS] > 5  # the list was rebuilt along the way
+
+
+def _shear(kernel, state, control, chunks, steps):
+    for _ in range(chunks):
+        kernel.advance(steps, control)
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_run_resumed_after_list_overflows_equals_normal_run(small_packing, mu):
+    """A run whose neighbour list starts with no spare room overflows inside
+    ``advance`` at later rebuilds: the step is left half done (pending), and
+    with friction the stashed spring history waits across the list growth.
+    Resumed, it equals the run with room to spare bit for bit (positions,
+    velocities, spins, box, counters and every spring)."""
+    mat = Material(mu=mu)
+    base = small_packing.state.copy()
+    kernel = Kernel(base, mat, NUM)
+    T = 3000 * kernel.dt
+    t0 = base.step * kernel.dt
+    control = BoxControl().strain(0, base.Lx, 0.0, 0.03, t0, T).strain(1, base.Ly, 0.0, -0.03, t0, T)
+    kernel.advance(300, control)  # load the springs before the list is squeezed
+    runs, grows = [], []
+    for tight in (False, True):
+        state = base.copy()
+        if tight:
+            for name in _PAIR_ARRAYS:
+                setattr(state, name, getattr(state, name)[: state.npairs].copy())
+        kernel = Kernel(state, mat, NUM)
+        if tight:
+            grow = kernel._grow
+
+            def recording_grow():
+                grows.append((int(state.count[I_PENDING]), int(state.count[I_STASHED])))
+                grow()
+
+            kernel._grow = recording_grow
+        _shear(kernel, state, control, 9, 300)
+        runs.append(state)
+    normal, tight = runs
+    assert (1, int(mu > 0)) in grows, grows  # an overflow inside advance, with the stash held if frictional
+    assert tight.pair_i.shape[0] > normal.npairs >= 0
+    for name in ("pos", "vel", "acc", "ref", "omega", "alpha", "ids", "box", "count", "pair_start"):
+        assert np.array_equal(getattr(normal, name), getattr(tight, name)), name
+    npairs = normal.npairs
+    for name in _PAIR_ARRAYS:
+        assert np.array_equal(getattr(normal, name)[:npairs], getattr(tight, name)[:npairs]), name
+    if mu > 0:
+        assert np.count_nonzero(normal.pair_xi[:npairs]) > 100  # the history was real

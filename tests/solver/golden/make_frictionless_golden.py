@@ -9,6 +9,13 @@ or from a plain copy of that tree (``git archive main | tar -x -C DIR``, built
 in DIR) with ``PYTHONPATH=DIR`` and ``GOLDEN_SOURCE`` naming the commit.
 Never regenerate it from a tree with friction: that would make the test
 compare the code with itself.
+
+The metadata records the build that made the file (``solver._core.build_info()``:
+compiler, -march and the instruction-set features).  A trajectory of many
+contacts is chaotic: one rounding difference (e.g. FMA contraction on or off)
+grows to a macroscopic one, so the file is exact only for a build with the same
+arithmetic; ``test_friction.py`` compares bit for bit then and at path-mean
+tolerances otherwise.
 """
 import json
 import os
@@ -16,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from solver import _core
 from solver.config import PrepareConfig, StrainLeg, TestConfig
 from solver.measure import CURVE_NAMES
 from solver.protocols import prepare, run_test
@@ -43,6 +51,7 @@ def curves():
 if __name__ == "__main__":
     data = curves()
     meta = {"prepare": PREPARE, "tests": {k: v.model_dump(mode="json") for k, v in TESTS.items()},
-            "curve_names": list(CURVE_NAMES), "source": os.environ.get("GOLDEN_SOURCE", "")}
+            "curve_names": list(CURVE_NAMES), "source": os.environ.get("GOLDEN_SOURCE", ""),
+            "build": _core.build_info()}
     np.savez(HERE / "frictionless_curves.npz", meta=np.array(json.dumps(meta)), **data)
     print("wrote", HERE / "frictionless_curves.npz", len(data), "arrays")

@@ -26,7 +26,7 @@ from .limits import refine_validation_errors
 from .rundir import DamagedResult, MissingResult
 from .schemas import RunRequest, StudyRequest
 from .security import SecurityGuard
-from .settings import Settings
+from .settings import ENV_PREFIX, Settings
 from .states import Conflict
 from .store import RunStore
 
@@ -99,8 +99,22 @@ class BodySizeLimit:
 
 
 def create_app(settings: Optional[Settings] = None) -> FastAPI:
-    """The service app for ``settings`` (default: ``Settings.from_env()``)."""
-    settings = settings if settings is not None else Settings.from_env()
+    """The service app for ``settings``.
+
+    Without ``settings`` (an ASGI server's factory: ``uvicorn
+    service.app:create_app --factory``) they come from the environment, and
+    the address that server binds is its own command line's, which these
+    settings cannot see: such an app needs a token (``BIAXDEM_TOKEN``), as
+    any app whose bind is not provably loopback.  ``biaxdem serve`` binds
+    the address it checks.
+    """
+    if settings is None:
+        settings = Settings.from_env()
+        if settings.token_value is None:
+            raise RuntimeError(
+                "create_app() without settings serves an ASGI server's own bind address, which the settings "
+                f"cannot check for loopback: set {ENV_PREFIX}TOKEN (and BIAXDEM_TRUSTED_HOSTS), or start the "
+                "service with `biaxdem serve`, which binds the address it checks")
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     store = RunStore(settings.db_path)
     dispatcher = Dispatcher(settings, store) if settings.dispatch else None

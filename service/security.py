@@ -11,11 +11,16 @@ In order, for every HTTP request:
    refused with 403.  Requests without either header (curl, scripts) pass.
 3. **Authentication**: with a token configured, writes (and, with
    ``token_for_reads``, reads under ``/api``) need ``Authorization: Bearer
-   <token>`` (401).  Without a token, writes are accepted from loopback
-   clients only (403), whatever address the ASGI server listens on.
-   ``auth_max_failures`` failed authentications from one client address in
-   ``auth_window_seconds`` make its further requests 429 until the window
-   has passed.
+   <token>`` (401).  Without a token, writes are accepted only from a
+   loopback **socket peer** that reached a loopback address of this server
+   and carries no forwarding header (``X-Forwarded-For``, ``Forwarded``,
+   ``X-Real-IP``): a relayed request was made by someone else, and the ASGI
+   server's proxy-header support (uvicorn ``--proxy-headers``) rewrites the
+   client address from those very headers, so the address in the scope is
+   not evidence.  ``auth_max_failures`` failed authentications from one
+   socket peer in ``auth_window_seconds`` make its further requests 429
+   until the window has passed (forwarding headers cannot spread one
+   client over many addresses).
 4. **Security headers** on every answer: ``X-Content-Type-Options: nosniff``,
    a ``Content-Security-Policy`` with ``frame-ancestors 'none'``,
    ``X-Frame-Options: DENY``, ``Referrer-Policy: no-referrer``,
@@ -36,6 +41,8 @@ from .settings import Settings, is_loopback
 __all__ = ["SecurityGuard", "SECURITY_HEADERS", "FailedAuthThrottle"]
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+#: headers by which a proxy says for whom it relays a request
+FORWARDING_HEADERS = (b"x-forwarded-for", b"forwarded", b"x-real-ip")
 
 SECURITY_HEADERS = (
     (b"x-content-type-options", b"nosniff"),
@@ -87,12 +94,51 @@ def _header(scope, name: bytes) -> Optional[str]:
     return None
 
 
+def socket_peer(scope, receive) -> Optional[str]:
+    """The address of the socket's other end, or None when it cannot be known.
+
+    ``scope["client"]`` is that address unless the ASGI server rewrote it
+    from forwarding headers (uvicorn's ``ProxyHeadersMiddleware`` does, in
+    place, when the request has ``X-Forwarded-For``).  uvicorn's ``receive``
+    is a method of the request cycle that owns the transport, whose
+    ``peername`` is the socket's; without that (another server, a test
+    client), the scope's client counts only when no forwarding header is
+    present.
+    """
+    transport = getattr(getattr(receive, "__self__", None), "transport", None)
+    if transport is not None:
+        try:
+            peer = transport.get_extra_info("peername")
+        except Exception:  # noqa: BLE001 - a transport without the information
+            peer = None
+        if isinstance(peer, (tuple, list)) and peer:
+            return str(peer[0])
+        if isinstance(peer, str):  # a Unix socket: this machine
+            return "localhost"
+    if any(key in FORWARDING_HEADERS for key, _ in scope.get("headers", ())):
+        return None
+    client = scope.get("client")
+    return str(client[0]) if client else None
+
+
 def _host_name(host_header: str) -> str:
     """The name of a Host header without its port (``[::1]:8000`` -> ``::1``)."""
     host = host_header.strip()
     if host.startswith("["):
         return host[1:host.find("]")] if "]" in host else host
     return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+def _not_local(scope, peer: Optional[str]) -> Optional[str]:
+    """Why a request is not provably made directly on this machine, or None."""
+    if any(key in FORWARDING_HEADERS for key, _ in scope.get("headers", ())):
+        return "the request was relayed by a proxy"
+    if peer is None or not is_loopback(peer):
+        return f"it comes from {peer or 'an unknown address'}"
+    server = scope.get("server")
+    if server and server[0] and not is_loopback(str(server[0])):
+        return f"it reached the non-loopback address {server[0]}"
+    return None
 
 
 class SecurityGuard:
@@ -160,7 +206,8 @@ class SecurityGuard:
                 await self._answer(send, 403, f"cross-site write refused: {why}; send it from this service's "
                                               "own page or without a browser")
                 return
-        client = (scope.get("client") or ("", 0))[0] or ""
+        peer = socket_peer(scope, receive)
+        client = peer if peer is not None else "(relayed)"  # the throttle's key: unknown peers share one
         token = settings.token_value
         path = scope.get("path", "")
         needs_token = token is not None and (write or (settings.token_for_reads and path.startswith("/api")
@@ -177,10 +224,13 @@ class SecurityGuard:
                 await self._answer(send, 401, f"{what} need the header 'Authorization: Bearer <token>' with "
                                               "this service's token", [(b"www-authenticate", b"Bearer")])
                 return
-        elif write and token is None and not is_loopback(client):
-            await self._answer(send, 403, "this service has no token (BIAXDEM_TOKEN), so it accepts writes from "
-                                          "this machine only; set a token to write from elsewhere")
-            return
+        elif write and token is None:
+            why = _not_local(scope, peer)
+            if why is not None:
+                await self._answer(send, 403, f"this service has no token (BIAXDEM_TOKEN), so it accepts writes "
+                                              f"made directly on this machine only ({why}); set a token to write "
+                                              "from elsewhere or through a proxy")
+                return
 
         async def send_with_headers(message):
             if message["type"] == "http.response.start":

@@ -15,17 +15,55 @@ from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field, SecretStr, field_validator, model_validator
 
-__all__ = ["Settings", "ENV_PREFIX", "MIN_TOKEN_LENGTH", "is_loopback", "default_data_dir"]
+__all__ = ["Settings", "ENV_PREFIX", "MIN_TOKEN_LENGTH", "MIN_TOKEN_DISTINCT", "is_loopback", "is_ip_literal",
+           "default_data_dir", "token_problem"]
 
 ENV_PREFIX = "BIAXDEM_"
 #: shortest accepted token: 16 characters are about 95 bits of a random base64 string
 MIN_TOKEN_LENGTH = 16
+#: fewest different characters in an accepted token (16 random base64 characters have ~14)
+MIN_TOKEN_DISTINCT = 10
+#: how to make a good token (said by every refusal)
+TOKEN_RECIPE = "generate one with: python -c \"import secrets; print(secrets.token_urlsafe(32))\""
+
+
+def token_problem(value: str) -> Optional[str]:
+    """Why ``value`` cannot be this service's token, or None when it can.
+
+    A token travels in an HTTP header, which is Latin-1 text with no
+    surrounding whitespace: whitespace or control characters could never be
+    sent back intact, non-ASCII characters arrive re-encoded (a UTF-8 client
+    never matches).  Short tokens and tokens of few different characters
+    (sixteen 'x', 'abab...') are trivially guessed.
+    """
+    bad = sorted({c for c in value if not (0x21 <= ord(c) <= 0x7E)})
+    if bad:
+        shown = ", ".join(repr(c) for c in bad[:5])
+        return (f"{ENV_PREFIX}TOKEN may hold only printable ASCII characters without spaces (it has {shown}): "
+                "such a token can never be sent intact in an Authorization header")
+    if len(value) < MIN_TOKEN_LENGTH:
+        return f"{ENV_PREFIX}TOKEN must be at least {MIN_TOKEN_LENGTH} characters (it has {len(value)})"
+    distinct = len(set(value))
+    if distinct < MIN_TOKEN_DISTINCT:
+        return (f"{ENV_PREFIX}TOKEN is trivially guessable: it has {distinct} different characters, "
+                f"fewer than {MIN_TOKEN_DISTINCT}")
+    return None
 
 
 def default_data_dir() -> Path:
     """``$XDG_DATA_HOME/biaxdem``, else ``~/.local/share/biaxdem``."""
     base = os.environ.get("XDG_DATA_HOME") or os.path.join(os.path.expanduser("~"), ".local", "share")
     return Path(base) / "biaxdem"
+
+
+def is_ip_literal(host: str) -> bool:
+    """True for an IPv4 or IPv6 address (no name): a Host header that no DNS
+    rebinding can produce, since rebinding needs a name the attacker resolves."""
+    try:
+        ipaddress.ip_address(host.strip().strip("[]"))
+        return True
+    except ValueError:
+        return False
 
 
 def is_loopback(host: str) -> bool:
@@ -55,9 +93,10 @@ class Settings(BaseModel):
         False, description="require the token for the API's reads too (GET /api/...; the page's files and "
                            "/livez, /readyz stay open)")
     trusted_hosts: Optional[list[str]] = Field(
-        None, description="Host header names the service answers (comma-separated in the environment; '*' for "
-                          "any).  Default: on a loopback bind, loopback names and addresses only (against DNS "
-                          "rebinding); otherwise any")
+        None, description="Host header names the service answers, against DNS rebinding (comma-separated in "
+                          "the environment; '*.example.org' for subdomains, '*' for any).  Default: on a loopback "
+                          "bind, loopback names and addresses only; otherwise 'localhost' and IP addresses "
+                          "(which no rebinding produces), so a service reached by name needs its name here")
     auth_max_failures: int = Field(
         10, ge=1, description="failed authentications from one client address within auth_window_seconds "
                               "after which its requests are answered 429 until the window has passed")
@@ -123,11 +162,9 @@ class Settings(BaseModel):
     def _token_off_loopback(self):
         if self.token is not None:
             value = self.token.get_secret_value()
-            if value and (not value.strip() or len(value) < MIN_TOKEN_LENGTH):
-                raise ValueError(
-                    f"{ENV_PREFIX}TOKEN must be at least {MIN_TOKEN_LENGTH} characters and not only whitespace "
-                    f"(it has {len(value)}); generate one with: python -c \"import secrets; "
-                    f"print(secrets.token_urlsafe(24))\"")
+            problem = token_problem(value) if value else None
+            if problem is not None:
+                raise ValueError(f"{problem}; {TOKEN_RECIPE}")
         if not is_loopback(self.host) and not self.token_value:
             raise ValueError(
                 f"host {self.host!r} is not a loopback address: set a write token "
@@ -151,7 +188,9 @@ class Settings(BaseModel):
         """Whether a request's Host header (without port) names this service."""
         host = host.strip().lower().rstrip(".")
         if self.trusted_hosts is None:
-            return not is_loopback(self.host) or is_loopback(host)
+            if is_loopback(self.host):
+                return is_loopback(host)
+            return host == "localhost" or is_ip_literal(host)
         return any(h == "*" or h.lower() == host or (h.startswith("*.") and host.endswith(h[1:].lower()))
                    for h in self.trusted_hosts)
 

@@ -147,17 +147,17 @@ def test_small_streamed_body_is_accepted(idle):
 
 
 def test_writes_need_the_token_off_loopback(make_client):
-    client = make_client(dispatch=False, host="0.0.0.0", token="s3cret-s3cret-s3cret")
+    client = make_client(dispatch=False, host="0.0.0.0", token="s3cret-t0ken-for-writes")
     body = {"config": tiny()}
     assert client.post("/api/runs", json=body).status_code == 401
     r = client.post("/api/runs", json=body, headers={"Authorization": "Bearer wrong"})
     assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
-    ok = client.post("/api/runs", json=body, headers={"Authorization": "Bearer s3cret-s3cret-s3cret"})
+    ok = client.post("/api/runs", json=body, headers={"Authorization": "Bearer s3cret-t0ken-for-writes"})
     assert ok.status_code == 202
     run_id = ok.json()["id"]
     assert client.get(f"/api/runs/{run_id}").status_code == 200  # reads stay open
     assert client.post(f"/api/runs/{run_id}/cancel").status_code == 401
-    assert client.post(f"/api/runs/{run_id}/cancel", headers={"Authorization": "Bearer s3cret-s3cret-s3cret"}).status_code == 200
+    assert client.post(f"/api/runs/{run_id}/cancel", headers={"Authorization": "Bearer s3cret-t0ken-for-writes"}).status_code == 200
     assert client.get("/api/limits").json()["writes_need_token"] is True
 
 

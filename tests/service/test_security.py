@@ -97,14 +97,14 @@ def test_same_origin_writes_pass(app_factory):
 
 
 # -- 4. token strength and throttling ----------------------------------------------------
-@pytest.mark.parametrize("token", ["short", "fifteen-chars-x", " " * 20, "\t\n" * 10])
+@pytest.mark.parametrize("token", ["short", "fifteen-chars-x"])
 def test_weak_tokens_are_refused_at_start_up(tmp_path, monkeypatch, capsys, token):
     with pytest.raises(ValidationError, match="at least 16 characters"):
         Settings(data_dir=tmp_path, token=token)
     monkeypatch.setenv("BIAXDEM_TOKEN", token)
     assert serve_main(["--data-dir", str(tmp_path)]) == 2
     assert "at least 16 characters" in capsys.readouterr().err
-    assert Settings(data_dir=tmp_path, token="x" * 16).token_value == "x" * 16
+    assert Settings(data_dir=tmp_path, token="0123456789abcdef").token_value == "0123456789abcdef"
 
 
 def test_failed_authentications_are_throttled(app_factory):
@@ -169,3 +169,135 @@ def test_token_for_reads(app_factory, tmp_path):
     # default: reads stay open with a token
     open_reads = local_client(app_factory(token=TOKEN))
     assert open_reads.get("/api/runs").status_code == 200
+
+
+# -- forwarded addresses, the socket peer, tokens that cannot work, Host off loopback ---
+def test_tokenless_writes_ignore_forwarded_addresses(app_factory):
+    # a client relayed by a proxy (or claiming so) is not this machine, whatever it says
+    app = app_factory(trusted_hosts=["*"])
+    client = local_client(app)
+    for header in ({"X-Forwarded-For": "127.0.0.1"}, {"Forwarded": "for=127.0.0.1"}, {"X-Real-IP": "127.0.0.1"}):
+        r = client.post("/api/runs", json={"config": tiny()}, headers=header)
+        assert r.status_code == 403 and "proxy" in r.json()["detail"], header
+    # a loopback client that reached a non-loopback address of the server (a 0.0.0.0 bind)
+    lan = TestClient(app, base_url="http://192.168.1.20:8000", client=("127.0.0.1", 40000))
+    assert lan.post("/api/runs", json={"config": tiny()}).status_code == 403
+    assert client.post("/api/runs", json={"config": tiny()}).status_code == 202
+
+
+def test_app_from_an_asgi_servers_factory_needs_a_token(tmp_path, monkeypatch):
+    monkeypatch.setenv("BIAXDEM_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.setenv("BIAXDEM_DISPATCH", "false")
+    monkeypatch.delenv("BIAXDEM_TOKEN", raising=False)
+    with pytest.raises(RuntimeError, match="BIAXDEM_TOKEN"):
+        create_app()
+    monkeypatch.setenv("BIAXDEM_TOKEN", TOKEN)
+    assert create_app().state.settings.token_value == TOKEN
+
+
+def _uvicorn(tmp_path, *args, env=()):
+    """``uvicorn service.app:create_app --factory`` with ``args`` in a subprocess."""
+    import os
+    import subprocess
+    import sys
+
+    from svc_helpers import _import_path, free_port
+
+    port = free_port()
+    environ = {**os.environ, "PYTHONPATH": _import_path(), "BIAXDEM_DATA_DIR": str(tmp_path / "data"),
+               "BIAXDEM_DISPATCH": "false", **dict(env)}
+    environ.pop("BIAXDEM_TOKEN", None)
+    environ.update(dict(env))
+    log = open(tmp_path / "uvicorn.log", "ab")
+    process = subprocess.Popen([sys.executable, "-m", "uvicorn", "service.app:create_app", "--factory",
+                                "--port", str(port), *args], env=environ, stdout=log, stderr=subprocess.STDOUT)
+    log.close()
+    return process, port
+
+
+def _wait_listening(process, port, log, timeout=30.0):
+    import socket
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            return False
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+            return True
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError(f"uvicorn not listening after {timeout} s:\n{log.read_text()}")
+
+
+def test_proxy_headers_server_without_token_does_not_start(tmp_path):
+    # the reviewer's command: a public bind that trusts every forwarded address, no token
+    process, port = _uvicorn(tmp_path, "--host", "0.0.0.0", "--proxy-headers", "--forwarded-allow-ips", "*")
+    try:
+        assert not _wait_listening(process, port, tmp_path / "uvicorn.log")
+        assert process.wait(20) != 0
+        assert "BIAXDEM_TOKEN" in (tmp_path / "uvicorn.log").read_text()
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10)
+
+
+def test_throttle_counts_the_socket_peer_behind_proxy_headers(tmp_path):
+    # uvicorn rewrites the client address from X-Forwarded-For (it trusts 127.0.0.1 by
+    # default): varying it must not reset the failed-authentication count
+    import httpx
+
+    process, port = _uvicorn(tmp_path, "--host", "127.0.0.1", "--proxy-headers",
+                             env={"BIAXDEM_TOKEN": TOKEN, "BIAXDEM_AUTH_MAX_FAILURES": "3"})
+    try:
+        assert _wait_listening(process, port, tmp_path / "uvicorn.log")
+        url = f"http://127.0.0.1:{port}/api/runs"
+        codes = []
+        for k in range(6):
+            r = httpx.post(url, json={"config": tiny()}, timeout=10,
+                           headers={"Authorization": "Bearer wrong-token-wrong-token", "X-Forwarded-For": f"10.9.8.{k}"})
+            codes.append(r.status_code)
+        assert codes == [401, 401, 401, 429, 429, 429], codes
+        # a forwarded loopback address does not make a tokenless-looking write local either
+        r = httpx.post(url, json={"config": tiny()}, timeout=10,
+                       headers={"Authorization": f"Bearer {TOKEN}", "X-Forwarded-For": "127.0.0.1"})
+        assert r.status_code == 429
+    finally:
+        process.terminate()
+        process.wait(20)
+
+
+@pytest.mark.parametrize("token, why", [
+    (f" {TOKEN} ", "printable ASCII"), (f"{TOKEN}\n", "printable ASCII"), ("tökén-with-ümläuts-xyz", "printable ASCII"),
+    ("x" * 16, "trivially guessable"), ("abababababababababab", "trivially guessable"), ("change-me", "at least 16"),
+])
+def test_tokens_that_cannot_work_are_refused_at_start_up(tmp_path, monkeypatch, capsys, token, why):
+    with pytest.raises(ValidationError, match=why):
+        Settings(data_dir=tmp_path, token=token)
+    monkeypatch.setenv("BIAXDEM_TOKEN", token)
+    assert serve_main(["--data-dir", str(tmp_path)]) == 2
+    assert "secrets.token_urlsafe(32)" in capsys.readouterr().err
+
+
+def test_a_generated_token_authenticates(app_factory):
+    import secrets
+
+    token = secrets.token_urlsafe(32)
+    client = local_client(app_factory(token=token))
+    assert client.post("/api/runs", json={"config": tiny()},
+                       headers={"Authorization": f"Bearer {token}"}).status_code == 202
+
+
+@pytest.mark.parametrize("host, ok", [("localhost:8000", True), ("192.168.1.20:8000", True), ("[fe80::1]:8000", True),
+                                      ("attacker.example:8000", False), ("biaxdem.lan", False)])
+def test_off_loopback_default_answers_addresses_not_names(app_factory, host, ok):
+    # with a token and no BIAXDEM_TRUSTED_HOSTS, a rebound name must not read the API
+    client = TestClient(app_factory(host="0.0.0.0", token=TOKEN), base_url="http://192.168.1.20:8000",
+                        client=("192.168.1.99", 40000))
+    r = client.get("/api/runs", headers={"Host": host})
+    assert r.status_code == (200 if ok else 400), r.text
+    named = TestClient(app_factory(host="0.0.0.0", token=TOKEN, trusted_hosts=["biaxdem.lan"]),
+                       base_url="http://biaxdem.lan", client=("192.168.1.99", 40000))
+    assert named.get("/api/runs").status_code == 200

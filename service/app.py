@@ -22,7 +22,7 @@ from solver import __version__
 
 from . import page, routes
 from .dispatcher import Dispatcher
-from .limits import refine_validation_errors
+from .limits import non_finite_errors, refine_validation_errors
 from .rundir import DamagedResult, MissingResult
 from .schemas import RunRequest, StudyRequest
 from .security import SecurityGuard
@@ -81,10 +81,14 @@ class BodySizeLimit:
                 break
         body = b"".join(chunks)
         try:
-            body.decode("utf-8")
+            text = body.decode("utf-8")
         except UnicodeDecodeError as exc:
             await self._reject(send, 422, [{"type": "json_invalid", "loc": ["body", exc.start],
                                             "msg": f"the body is not UTF-8 text (byte {exc.start})"}])
+            return
+        errors = _non_finite(text)
+        if errors:
+            await self._reject(send, 422, errors)
             return
         replayed = False
 
@@ -96,6 +100,18 @@ class BodySizeLimit:
             return await receive()
 
         await self.app(scope, replay, send)
+
+
+def _non_finite(text: str) -> list:
+    """``non_finite_errors`` of a JSON body; none for a body that is not JSON
+    (FastAPI answers that one in its own way)."""
+    if not text.strip():
+        return []
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError):
+        return []
+    return non_finite_errors(doc)
 
 
 def create_app(settings: Optional[Settings] = None) -> FastAPI:

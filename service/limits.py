@@ -21,7 +21,7 @@ from pydantic import BaseModel
 from .schemas import ExperimentConfig
 from .settings import Settings
 
-__all__ = ["cap_errors", "study_cap_errors", "particle_steps", "refine_validation_errors"]
+__all__ = ["cap_errors", "study_cap_errors", "particle_steps", "refine_validation_errors", "non_finite_errors"]
 
 _BODY = ("body", "config")
 #: the ExperimentConfig field that counts the realizations of each test
@@ -164,6 +164,28 @@ def study_cap_errors(study, settings: Settings) -> list[dict]:
                               f"x realizations x steps, summed over every point's tests and validation paths), "
                               f"above this service's cap of {settings.max_particle_steps:.3g}; use fewer points, "
                               "particles, realizations or shorter tests"})
+    return errors
+
+
+def non_finite_errors(doc: Any, limit: int = 20) -> list[dict]:
+    """422 errors for every non-finite number in the decoded JSON body
+    ``doc`` (``Infinity``, ``NaN``, or a literal such as ``1e999`` that
+    overflows to infinity), at its location; at most ``limit``.  No field of
+    an experiment or a study takes one, and a model that converted it to an
+    integer would fail with an OverflowError instead of naming the field.
+    The walk is iterative: a deeply nested body is no recursion risk."""
+    errors, todo = [], [((), doc)]
+    while todo and len(errors) < limit:
+        loc, value = todo.pop()
+        if isinstance(value, float) and not math.isfinite(value):
+            where = ".".join(map(str, loc)) or "the body"
+            errors.append({"type": "finite_number", "loc": ["body", *loc], "input": str(value),
+                           "msg": f"{where} must be a finite number (got {value}: JSON's Infinity, NaN or a "
+                                  "number beyond the float range)"})
+        elif isinstance(value, dict):
+            todo.extend(((*loc, _text(str(k))), v) for k, v in reversed(value.items()))
+        elif isinstance(value, list):
+            todo.extend(((*loc, i), v) for i, v in reversed(list(enumerate(value))))
     return errors
 
 

@@ -21,14 +21,19 @@ In order, for every HTTP request:
    socket peer in ``auth_window_seconds`` make its further requests 429
    until the window has passed (forwarding headers cannot spread one
    client over many addresses).
-4. **Security headers** on every answer: ``X-Content-Type-Options: nosniff``,
-   a ``Content-Security-Policy`` with ``frame-ancestors 'none'``,
+4. **Security headers** on every answer, the crash handler's 500 too (an
+   exception of the app is answered here and logged, so the connection
+   stays usable): ``X-Content-Type-Options: nosniff``,
+   a ``Content-Security-Policy`` (``CONTENT_SECURITY_POLICY``: everything
+   from this service only, ``frame-ancestors 'none'``; ``/docs`` alone may
+   load Swagger UI from its CDN),
    ``X-Frame-Options: DENY``, ``Referrer-Policy: no-referrer``,
    ``Cross-Origin-Opener-Policy`` and ``-Resource-Policy: same-origin``.
 """
 from __future__ import annotations
 
 import json
+import logging
 import secrets
 import threading
 import time
@@ -38,15 +43,29 @@ from urllib.parse import urlsplit
 
 from .settings import Settings, is_loopback
 
-__all__ = ["SecurityGuard", "SECURITY_HEADERS", "FailedAuthThrottle"]
+__all__ = ["SecurityGuard", "SECURITY_HEADERS", "CONTENT_SECURITY_POLICY", "FailedAuthThrottle", "socket_peer"]
+
+log = logging.getLogger("biaxdem.service")
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 #: headers by which a proxy says for whom it relays a request
 FORWARDING_HEADERS = (b"x-forwarded-for", b"forwarded", b"x-real-ip")
 
+#: the page's policy: its scripts, styles and data come from this service only; plotly sets inline
+#: styles (style-src 'unsafe-inline' is for those, scripts never run inline) and draws images from data: URIs
+CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
+                           b"img-src 'self' data: blob:; font-src 'self' data:; connect-src 'self'; "
+                           b"frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'")
+#: the interactive API documentation (/docs) alone: FastAPI's Swagger UI page loads its script and style
+#: from the jsDelivr CDN and starts it with an inline script; it shows no stored data
+DOCS_CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
+                                b"style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
+                                b"img-src 'self' data: https://fastapi.tiangolo.com; connect-src 'self'; "
+                                b"frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'")
+_DOCS_PATHS = ("/docs", "/docs/oauth2-redirect")
 SECURITY_HEADERS = (
     (b"x-content-type-options", b"nosniff"),
-    (b"content-security-policy", b"frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'"),
+    (b"content-security-policy", CONTENT_SECURITY_POLICY),
     (b"x-frame-options", b"DENY"),
     (b"referrer-policy", b"no-referrer"),
     (b"cross-origin-opener-policy", b"same-origin"),
@@ -232,11 +251,27 @@ class SecurityGuard:
                                               "from elsewhere or through a proxy")
                 return
 
+        started = False
+
         async def send_with_headers(message):
+            nonlocal started
             if message["type"] == "http.response.start":
+                started = True
                 present = {key.lower() for key, _ in message.get("headers", ())}
+                extra = SECURITY_HEADERS
+                if path in _DOCS_PATHS:
+                    extra = [(b"content-security-policy", DOCS_CONTENT_SECURITY_POLICY),
+                             *(h for h in SECURITY_HEADERS if h[0] != b"content-security-policy")]
                 message = {**message, "headers": [*message.get("headers", ()),
-                                                  *(h for h in SECURITY_HEADERS if h[0] not in present)]}
+                                                  *(h for h in extra if h[0] not in present)]}
             await send(message)
 
-        await self.app(scope, receive, send_with_headers)
+        try:
+            await self.app(scope, receive, send_with_headers)
+        except Exception as exc:  # noqa: BLE001 - the crash handler: an answer, never a reset connection
+            # handled here, inside Starlette's ServerErrorMiddleware, which would answer without these
+            # headers and re-raise, making the ASGI server drop the keep-alive connection
+            log.error("%s %s failed", scope["method"], path, exc_info=exc)
+            if not started:
+                await self._answer(send, 500, {"type": type(exc).__name__,
+                                               "msg": "internal error; the server's log has the details"})

@@ -5,6 +5,7 @@
 // offered are those of /api/schema (curve_units).
 
 import { api } from "./api.js";
+import { plotText } from "./escape.js";
 import { COLORS, PLOT_CONFIG } from "./plots.js";
 import { bracket, curveUnit } from "./units.js";
 
@@ -54,9 +55,10 @@ export async function drawOverlay() {
     const upper = mean.map((m, i) => (m == null || std[i] == null ? null : m + std[i]));
     const lower = mean.map((m, i) => (m == null || std[i] == null ? null : m - std[i]));
     const band = { x, mode: "lines", line: { width: 0 }, hoverinfo: "skip", showlegend: false, meta: "band" };
-    traces.push({ ...band, y: lower, name: `${name} lower` });
-    traces.push({ ...band, y: upper, name: `${name} upper`, fill: "tonexty", fillcolor: rgba(color, 0.15) });
-    traces.push({ x, y: mean, mode: "lines", name: `${name} (mean of ${ens.n_ok})`, meta: "mean",
+    const label = plotText(name);
+    traces.push({ ...band, y: lower, name: `${label} lower` });
+    traces.push({ ...band, y: upper, name: `${label} upper`, fill: "tonexty", fillcolor: rgba(color, 0.15) });
+    traces.push({ x, y: mean, mode: "lines", name: `${label} (mean of ${ens.n_ok})`, meta: "mean",
       customdata: x.map(() => id), line: { color, width: 2 } });
   });
   if (skipped.length) note.textContent = `left out: ${skipped.join("; ")}`;

@@ -8,6 +8,7 @@
 
 import { api, ApiError } from "./api.js";
 import { askForToken, clearErrors, readForm, showError, token } from "./form.js";
+import { plotText } from "./escape.js";
 import { PLOT_CONFIG } from "./plots.js";
 import { bracket, field, fmt, parameterUnit } from "./units.js";
 
@@ -242,7 +243,7 @@ function drawFits(study) {
     const traces = [];
     fit.series.forEach((series, k) => {
       const color = SERIES_COLORS[k % SERIES_COLORS.length];
-      const fixed = Object.entries(series.fixed).map(([f, v]) => `${f} = ${fmt(v)}`).join(", ");
+      const fixed = plotText(Object.entries(series.fixed).map(([f, v]) => `${f} = ${fmt(v)}`).join(", "));
       const runIds = series.x.map((x) => {
         const point = study.points.find((p) => p.values[against] === x
           && Object.entries(series.fixed).every(([f, v]) => p.values[f] === v));

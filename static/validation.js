@@ -7,6 +7,7 @@
 // d sigma_v/d gamma beside the tensor A_c and the model's A, and the numbers in
 // words (the wording of diagnosis_text in solver/report_validation.py).
 
+import { plotText } from "./escape.js";
 import { COLORS, PLOT_CONFIG, stressTraces, strainLabel } from "./plots.js";
 import { bracket, builtinPath, curveUnit, fmt } from "./units.js";
 
@@ -63,7 +64,7 @@ function drawPath(name, path, box) {
     layout[`yaxis${suffix}`] = { title: { text: `${LABEL[curve] || curve}${bracket(curveUnit(curve))}` } };
   });
   const about = builtinPath(name);
-  layout.title = { text: `Validation: ${name}${about ? ` (${about.description})` : ""}, ${ens.n_ok} `
+  layout.title = { text: `Validation: ${plotText(name)}${about ? ` (${about.description})` : ""}, ${ens.n_ok} `
     + `realization${ens.n_ok === 1 ? "" : "s"}` };
   const err = path.error || {};
   const band = path.within_band || {};

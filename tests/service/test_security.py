@@ -301,3 +301,75 @@ def test_off_loopback_default_answers_addresses_not_names(app_factory, host, ok)
     named = TestClient(app_factory(host="0.0.0.0", token=TOKEN, trusted_hosts=["biaxdem.lan"]),
                        base_url="http://biaxdem.lan", client=("192.168.1.99", 40000))
     assert named.get("/api/runs").status_code == 200
+
+
+# -- non-finite numbers, and the crash handler's answer ---------------------------------
+@pytest.mark.parametrize("literal", ["1e999", "Infinity", "-Infinity", "NaN"])
+@pytest.mark.parametrize("field", ["n_particles", "seed", "p0"])
+def test_non_finite_study_values_are_422_naming_the_field(app_factory, literal, field):
+    client = local_client(app_factory())
+    body = ('{"config": {"base": %s, "vary": [{"field": "%s", "values": [%s]}]}}'
+            % (json.dumps(tiny()), field, literal))
+    r = client.post("/api/studies", content=body.encode(), headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == ["body", "config", "vary", 0, "values", 0]
+    assert r.headers["x-content-type-options"] == "nosniff"
+
+
+def test_non_finite_run_field_is_422_naming_it(app_factory):
+    client = local_client(app_factory())
+    body = json.dumps({"config": tiny()}).replace('"strain": 0.15', '"strain": 1e999')
+    r = client.post("/api/runs", content=body.encode(), headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "config", "pure_shear", "strain"]
+
+
+def _crashing_app_module(tmp_path):
+    (tmp_path / "crashing_app.py").write_text(
+        "from service.app import create_app\n"
+        "from service.settings import Settings\n"
+        "import os\n"
+        "app = create_app(Settings(data_dir=os.environ['BIAXDEM_DATA_DIR'], dispatch=False))\n"
+        "@app.get('/api/boom')\n"
+        "def boom():\n"
+        "    raise OverflowError('cannot convert float infinity to integer')\n")
+
+
+def test_crash_answer_carries_security_headers_and_keeps_the_connection(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    import httpx
+
+    from svc_helpers import _import_path, free_port
+
+    _crashing_app_module(tmp_path)
+    port = free_port()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), _import_path()]),
+           "BIAXDEM_DATA_DIR": str(tmp_path / "data")}
+    log = open(tmp_path / "uvicorn.log", "ab")
+    process = subprocess.Popen([sys.executable, "-m", "uvicorn", "crashing_app:app", "--port", str(port)],
+                               env=env, stdout=log, stderr=subprocess.STDOUT)
+    log.close()
+    try:
+        assert _wait_listening(process, port, tmp_path / "uvicorn.log")
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as client:
+            r = client.get("/api/boom")
+            assert r.status_code == 500 and r.json()["detail"]["type"] == "OverflowError"
+            assert r.headers["x-content-type-options"] == "nosniff"
+            assert "default-src 'self'" in r.headers["content-security-policy"]
+            # the same keep-alive connection answers the next request
+            assert client.get("/livez").status_code == 200
+            assert client.get("/api/boom").status_code == 500
+        assert "OverflowError" in (tmp_path / "uvicorn.log").read_text()
+    finally:
+        process.terminate()
+        process.wait(20)
+
+
+def test_content_security_policy_allows_this_service_only(app_factory):
+    client = local_client(app_factory())
+    page = client.get("/").headers["content-security-policy"]
+    assert "default-src 'self'" in page and "script-src 'self';" in page and "http" not in page
+    # the Swagger UI page alone loads from its CDN (it shows no stored data)
+    assert "cdn.jsdelivr.net" in client.get("/docs").headers["content-security-policy"]

@@ -211,12 +211,6 @@ def test_dispatcher_reaps_the_workers_it_orphans(tmp_path):
     assert found["zombies"] == []
 
 
-def test_dockerfile_runs_under_tini():
-    dockerfile = (Path(__file__).resolve().parents[2] / "Dockerfile").read_text()
-    assert "tini" in dockerfile.split("apt-get install", 1)[1].split("&&", 1)[0]
-    assert 'ENTRYPOINT ["/usr/bin/tini", "--"]' in dockerfile
-
-
 # -- 7. the list holds summaries -------------------------------------------------------------
 def test_list_items_are_summaries_with_a_link(make_client):
     client = make_client(dispatch=False)

@@ -66,10 +66,15 @@ def test_install_steps_are_those_of_ci_run():
 
 
 def test_documented_run_command_has_a_token_the_service_accepts():
-    lines = [line.lstrip("# ").rstrip("\\ ").strip() for line in DOCKERFILE.splitlines()[:12]]
-    command = " ".join(line for line in lines if line)
-    start = command.index("docker run")
-    words = shlex.split(command[start:command.index("biaxdem", start + 10) + len("biaxdem")], posix=True)
+    lines = [line.lstrip("#").strip() for line in DOCKERFILE.splitlines()]
+    k = next(i for i, line in enumerate(lines) if line.startswith("docker run"))
+    command = []
+    while True:  # the command and its continuation lines
+        command.append(lines[k].rstrip("\\").strip())
+        if not lines[k].endswith("\\"):
+            break
+        k += 1
+    words = shlex.split(" ".join(command))
     envs = dict(w.split("=", 1) for w, prev in zip(words[1:], words) if prev == "-e")
     token = envs["BIAXDEM_TOKEN"]
     generated = re.fullmatch(r"\$\(python3 -c (.+)\)", token)

@@ -113,7 +113,7 @@ class Dispatcher:
             self._kill(active)
             active.process.join(timeout)
             if active.job == "study":
-                self.store.release_study(active.run_id, self.owner)
+                self.store.studies.release(active.run_id, self.owner)
             else:
                 self.store.release(active.run_id, self.owner)
             self._close(active)
@@ -193,7 +193,7 @@ class Dispatcher:
     def _finish(self, job: str, job_id: str, status: str, etype: Optional[str] = None,
                 message: Optional[str] = None, points: Optional[dict] = None) -> bool:
         if job == "study":
-            return self.store.finish_study(job_id, self.owner, status, etype, message, points)
+            return self.store.studies.finish(job_id, self.owner, status, etype, message, points)
         return self.store.finish(job_id, self.owner, status, etype, message)
 
     def _launch(self, job: str, row: dict) -> None:
@@ -209,7 +209,7 @@ class Dispatcher:
         cancel_event = self._ctx.Event()
         error_recv, error_send = self._ctx.Pipe(duplex=False)
         if study:
-            point_runs = [point["id"] for point in self.store.study_runs(run_id)]
+            point_runs = [point["id"] for point in self.store.studies.runs(run_id)]
             target, args = run_study_child, (run_id, jsonio.dumps(row["config"]), str(self.settings.data_dir),
                                              point_runs, progress, cancel_event, os.getpid())
         else:
@@ -261,7 +261,7 @@ class Dispatcher:
             if now - active.last_beat < self.heartbeat_seconds and active.cancel_sent_at is None:
                 continue
             active.last_beat = now
-            beat = self.store.heartbeat_study if active.job == "study" else self.store.heartbeat
+            beat = self.store.studies.heartbeat if active.job == "study" else self.store.heartbeat
             cancel = beat(active.run_id, self.owner, active.progress.value, self.settings.lease_seconds)
             if cancel is None:
                 log.warning("run %s: lease lost, stopping its process", active.run_id)
@@ -326,7 +326,7 @@ class Dispatcher:
         """Per point run of a study that succeeded: succeeded with its result
         written, else failed."""
         out = {}
-        for point in self.store.study_runs(study_id):
+        for point in self.store.studies.runs(study_id):
             if self.run_dir(point["id"]).complete:
                 out[point["id"]] = (RunStatus.succeeded, None, None)
             else:

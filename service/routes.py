@@ -203,7 +203,7 @@ _NO_STUDY = {"description": "no study with this id"}
 
 
 def _study_or_404(store, study_id: str) -> dict:
-    row = store.get_study(study_id)
+    row = store.studies.get(study_id)
     if row is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no study with id {study_id!r}")
     return row
@@ -213,7 +213,7 @@ def _study_view(request: Request, store, row: dict) -> Study:
     result = None
     if row["status"] == RunStatus.succeeded:
         result = StudyDir(request.app.state.settings.data_dir / "studies", row["id"]).read_study()
-    return study_out(row, store.study_runs(row["id"]), result)
+    return study_out(row, store.studies.runs(row["id"]), result)
 
 
 @studies.post("/studies", status_code=status.HTTP_202_ACCEPTED, response_model=Study,
@@ -227,7 +227,7 @@ def submit_study(body: StudyRequest, request: Request, response: Response, setti
                f"{label}: " + ", ".join(f"{k} = {v:g}" for k, v in values.items()))
               for values, point in body.config.points()]
     row = _admit(study_cap_errors(body.config, settings), settings,
-                 lambda: store.submit_study(body.config.model_dump(mode="json"), points, body.name,
+                 lambda: store.studies.submit(body.config.model_dump(mode="json"), points, body.name,
                                             max_queued=settings.max_queued_runs))
     if isinstance(row, Response):
         return row
@@ -242,7 +242,7 @@ def list_studies(store: StoreDep,
                  limit: Annotated[int, Query(ge=1, le=100)] = 20,
                  status_: Annotated[Optional[RunStatus], Query(alias="status")] = None) -> StudyPage:
     """Studies, newest first: summaries (varied fields, status, progress) with a link to each."""
-    rows, total = store.page_studies(offset, limit, status_)
+    rows, total = store.studies.page(offset, limit, status_)
     nxt = None
     if offset + len(rows) < total:
         nxt = f"/api/studies?offset={offset + limit}&limit={limit}" + (f"&status={status_}" if status_ else "")
@@ -260,7 +260,7 @@ def get_study(study_id: str, request: Request, store: StoreDep) -> Study:
                          404: _NO_STUDY, 409: {"description": "the study has already succeeded or failed"}})
 def cancel_study(study_id: str, request: Request, store: StoreDep) -> Response:
     """Cancel a queued study and its runs now, or ask a running one to stop (202)."""
-    row = store.request_cancel_study(study_id)
+    row = store.studies.request_cancel(study_id)
     if row is None:
         _study_or_404(store, study_id)
     code = status.HTTP_202_ACCEPTED if row["status"] == RunStatus.running else status.HTTP_200_OK

@@ -13,7 +13,8 @@ At-least-once execution with queryable status, in the manner of procrastinate:
 * ``finish`` records the outcome, only for the current lease owner, so a
   dispatcher that lost its lease cannot overwrite a newer attempt.
 
-Studies (``solver.study``) live in a second table, ``studies``, with the
+Studies (``solver.study``) live in a second table, ``studies`` (operated by
+``store.studies``, a ``service.store_studies.StudyStore``), with the
 same statuses, moves and leases: a study is one job (one child process, one
 pool of work) and its points are ordinary rows of ``runs`` carrying the
 study's id (``study_id``, ``study_point``).  Point runs are never leased on
@@ -33,90 +34,37 @@ between the event loop's thread pool and the dispatcher thread.
 from __future__ import annotations
 
 import json
-import sqlite3
 import time
 import uuid
-from contextlib import contextmanager
-from pathlib import Path
-from typing import Iterator, Optional
+from typing import Optional
 
 from .states import TERMINAL, Conflict, InvalidTransition, RunStatus, check_transition
-from .store_schema import (_COLUMNS, _Q, _R, _RUN_COLUMNS_V2, _SCHEMA, _SCHEMA_VERSION, _SOLO, _STUDY_COLUMNS,
-                           STATUSES, QueueFull, _row)
-from .store_studies import StudyQueue
+from .store_db import Database
+from .store_schema import _COLUMNS, _Q, _R, _SOLO, _STUDY_COLUMNS, STATUSES, QueueFull
+from .store_studies import StudyStore
 
 __all__ = ["RunStore", "QueueFull", "STATUSES", "TERMINAL"]
 
-class RunStore(StudyQueue):
-    """The SQLite record of runs at ``path`` (created with its schema if missing)."""
+
+class RunStore:
+    """The SQLite record of runs at ``path`` (created with its schema if
+    missing); its studies are ``self.studies`` (``StudyStore``), on the same
+    database."""
 
     def __init__(self, path, busy_timeout_s: float = 30.0):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.busy_timeout_s = busy_timeout_s
-        with self._connect() as db:
-            # WAL is a property of the database file: set once, kept across connections
-            db.execute("PRAGMA journal_mode=WAL")
-            version = db.execute("PRAGMA user_version").fetchone()[0]
-            if version > _SCHEMA_VERSION:
-                raise RuntimeError(f"{self.path}: store schema version {version} is newer than this "
-                                   f"biaxdem ({_SCHEMA_VERSION}); upgrade biaxdem")
-            db.executescript(_SCHEMA)
-            have = {r[1] for r in db.execute("PRAGMA table_info(runs)").fetchall()}
-            for name, kind in _RUN_COLUMNS_V2:
-                if name not in have:
-                    db.execute(f"ALTER TABLE runs ADD COLUMN {name} {kind}")
-            db.execute("CREATE INDEX IF NOT EXISTS runs_by_study ON runs (study_id, study_point)")
-            db.execute(f"PRAGMA user_version={_SCHEMA_VERSION}")
-
-    @contextmanager
-    def _connect(self) -> Iterator[sqlite3.Connection]:
-        db = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None)
-        try:
-            db.execute("PRAGMA synchronous=NORMAL")
-            db.execute("PRAGMA foreign_keys=ON")
-            yield db
-        finally:
-            db.close()
-
-    @contextmanager
-    def _write(self) -> Iterator[sqlite3.Connection]:
-        """A write transaction that holds the writer lock from its first statement."""
-        with self._connect() as db:
-            db.execute("BEGIN IMMEDIATE")
-            try:
-                yield db
-            except BaseException:
-                db.execute("ROLLBACK")
-                raise
-            db.execute("COMMIT")
-
-    @staticmethod
-    def _select(db, where: str = "", params=(), suffix: str = "", columns=_COLUMNS, table: str = "runs") -> list[dict]:
-        sql = f"SELECT {', '.join(columns)} FROM {table} {where} {suffix}"
-        return [_row(r, columns) for r in db.execute(sql, params).fetchall()]
-
-    def _study(self, db, study_id: str) -> Optional[dict]:
-        rows = self._select(db, "WHERE id = ?", (study_id,), columns=_STUDY_COLUMNS, table="studies")
-        return rows[0] if rows else None
-
-    def _unfinished_study_of(self, db, row: dict) -> Optional[dict]:
-        """The study of point run ``row`` while that study is not finished."""
-        if not row.get("study_id"):
-            return None
-        study = self._study(db, row["study_id"])
-        return study if study is not None and study["status"] not in TERMINAL else None
+        self.db = Database(path, busy_timeout_s)
+        self.path = self.db.path
+        self.studies = StudyStore(self.db)
 
     def _one(self, db, run_id: str) -> Optional[dict]:
-        rows = self._select(db, "WHERE id = ?", (run_id,))
-        return rows[0] if rows else None
+        return self.db.one(db, run_id)
 
     # -- API side -----------------------------------------------------------------
     def submit(self, kind: str, config: dict, name: str = "", max_queued: Optional[int] = None) -> dict:
         """Queue a run; raises ``QueueFull`` when ``max_queued`` runs are queued already."""
         now = time.time()
         run_id = uuid.uuid4().hex
-        with self._write() as db:
+        with self.db.write() as db:
             if max_queued is not None:
                 queued = db.execute("SELECT COUNT(*) FROM runs WHERE status = ?", (_Q,)).fetchone()[0]
                 if queued >= max_queued:
@@ -128,7 +76,7 @@ class RunStore(StudyQueue):
             return self._one(db, run_id)
 
     def get(self, run_id: str) -> Optional[dict]:
-        with self._connect() as db:
+        with self.db.connect() as db:
             return self._one(db, run_id)
 
     def page(self, offset: int = 0, limit: int = 20, status: Optional[str] = None,
@@ -141,15 +89,15 @@ class RunStore(StudyQueue):
         where = ("WHERE " + " AND ".join(c for c, _ in conditions)) if conditions else ""
         params = tuple(v for _, v in conditions)
         columns = _COLUMNS if with_config else tuple(c for c in _COLUMNS if c != "config")
-        with self._connect() as db:
+        with self.db.connect() as db:
             total = db.execute(f"SELECT COUNT(*) FROM runs {where}", params).fetchone()[0]
-            rows = self._select(db, where, params + (limit, offset), "ORDER BY seq DESC LIMIT ? OFFSET ?",
+            rows = self.db.select(db, where, params + (limit, offset), "ORDER BY seq DESC LIMIT ? OFFSET ?",
                                 columns)
         return rows, total
 
     def counts(self) -> dict[str, int]:
         """Number of runs per status."""
-        with self._connect() as db:
+        with self.db.connect() as db:
             found = dict(db.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
         return {status: int(found.get(status, 0)) for status in STATUSES}
 
@@ -161,11 +109,11 @@ class RunStore(StudyQueue):
         that has succeeded or failed.
         """
         now = time.time()
-        with self._write() as db:
+        with self.db.write() as db:
             row = self._one(db, run_id)
             if row is None or row["status"] == RunStatus.cancelled:
                 return row
-            study = self._unfinished_study_of(db, row)
+            study = self.studies.unfinished_of(db, row)
             if study is not None:
                 raise Conflict(row["status"], f"run {run_id} is a point of study {study['id']}: cancel the "
                                               f"study (POST /api/studies/{study['id']}/cancel)")
@@ -183,13 +131,13 @@ class RunStore(StudyQueue):
         """Remove a run that is not running (its row; the caller removes its
         files).  Returns the removed row, None for an unknown id; raises
         ``Conflict`` for a running run (cancel it first)."""
-        with self._write() as db:
+        with self.db.write() as db:
             row = self._one(db, run_id)
             if row is None:
                 return None
             if row["status"] == RunStatus.running:
                 raise Conflict(row["status"], f"run {run_id} is running: cancel it first, then delete it")
-            study = self._unfinished_study_of(db, row)
+            study = self.studies.unfinished_of(db, row)
             if study is not None:
                 raise Conflict(row["status"], f"run {run_id} is a point of study {study['id']}, which is "
                                               f"{study['status']}: delete it once the study has finished")
@@ -197,10 +145,11 @@ class RunStore(StudyQueue):
             return row
 
     def finished_oldest_first(self) -> list[dict]:
-        """The terminal runs (id, status, finished_at), oldest finished first."""
+        """The terminal runs of their own (id, status, finished_at), oldest
+        finished first (a study's point runs go with their study)."""
         marks = ",".join("?" * len(TERMINAL))
-        with self._connect() as db:
-            rows = db.execute(f"SELECT id, status, finished_at FROM runs WHERE status IN ({marks}) "
+        with self.db.connect() as db:
+            rows = db.execute(f"SELECT id, status, finished_at FROM runs WHERE status IN ({marks}) AND {_SOLO} "
                               "ORDER BY finished_at, seq", tuple(s.value for s in TERMINAL)).fetchall()
         return [{"id": r[0], "status": RunStatus(r[1]), "finished_at": r[2]} for r in rows]
 
@@ -208,20 +157,28 @@ class RunStore(StudyQueue):
     def lease(self, owner: str, lease_seconds: float) -> Optional[dict]:
         """Move the oldest queued run to running for ``owner``; None if the queue is empty."""
         now = time.time()
-        with self._write() as db:
-            rows = self._select(db, f"WHERE status = ? AND {_SOLO}", (_Q,), "ORDER BY seq LIMIT 1")
+        with self.db.write() as db:
+            rows = self.db.select(db, f"WHERE status = ? AND {_SOLO}", (_Q,), "ORDER BY seq LIMIT 1")
             if not rows:
                 return None
             run_id = rows[0]["id"]
-            self._lease_row(db, "runs", rows[0], owner, lease_seconds, now)
+            self.db.lease_row(db, "runs", rows[0], owner, lease_seconds, now)
             return self._one(db, run_id)
 
-    @staticmethod
-    def _lease_row(db, table: str, row: dict, owner: str, lease_seconds: float, now: float) -> None:
-        check_transition(row["id"], row["status"], RunStatus.running)
-        db.execute(f"UPDATE {table} SET status = ?, lease_owner = ?, lease_expires = ?, "
-                   "attempts = attempts + 1, progress = 0, started_at = ?, updated_at = ? WHERE id = ?",
-                   (_R, owner, now + lease_seconds, now, now, row["id"]))
+    def lease_job(self, owner: str, lease_seconds: float) -> Optional[tuple[str, dict]]:
+        """Lease the oldest queued job, a run of its own or a study (with its
+        point runs): ``("run" | "study", row)``, or None when nothing is queued."""
+        now = time.time()
+        with self.db.write() as db:
+            runs = self.db.select(db, f"WHERE status = ? AND {_SOLO}", (_Q,), "ORDER BY seq LIMIT 1")
+            studies = self.db.select(db, "WHERE status = ?", (_Q,), "ORDER BY seq LIMIT 1", _STUDY_COLUMNS,
+                                     "studies")
+            if not runs and not studies:
+                return None
+            if runs and (not studies or runs[0]["created_at"] <= studies[0]["created_at"]):
+                self.db.lease_row(db, "runs", runs[0], owner, lease_seconds, now)
+                return "run", self._one(db, runs[0]["id"])
+            return "study", self.studies.lease_in(db, studies[0], owner, lease_seconds, now)
 
     def heartbeat(self, run_id: str, owner: str, progress: float, lease_seconds: float) -> Optional[bool]:
         """Renew the lease and record progress.
@@ -229,25 +186,7 @@ class RunStore(StudyQueue):
         Returns whether cancellation was requested, or None when ``owner`` no
         longer holds the run (its lease expired and it was requeued).
         """
-        return self._renew("runs", run_id, owner, progress, lease_seconds)
-
-    def _renew(self, table: str, job_id: str, owner: str, progress: float,
-               lease_seconds: float) -> Optional[bool]:
-        """Renew the lease of a run or study held by ``owner`` and record its
-        progress (a study's running point runs too); whether cancellation was
-        requested, None when ``owner`` no longer holds it."""
-        now = time.time()
-        progress = min(max(float(progress), 0.0), 1.0)
-        lease = (now + lease_seconds, progress, now)
-        with self._write() as db:
-            cur = db.execute(f"UPDATE {table} SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
-                             "WHERE id = ? AND status = ? AND lease_owner = ?", (*lease, job_id, _R, owner))
-            if cur.rowcount == 0:
-                return None
-            if table == "studies":
-                db.execute("UPDATE runs SET lease_expires = ?, progress = MAX(progress, ?), updated_at = ? "
-                           "WHERE study_id = ? AND status = ?", (*lease, job_id, _R))
-            return bool(db.execute(f"SELECT cancel_requested FROM {table} WHERE id = ?", (job_id,)).fetchone()[0])
+        return self.db.renew("runs", run_id, owner, progress, lease_seconds)
 
     def _owned(self, db, run_id: str, owner: str) -> Optional[dict]:
         """The row if ``owner`` holds its lease (it is running), else None."""
@@ -264,7 +203,7 @@ class RunStore(StudyQueue):
                                     f"{sorted(s.value for s in TERMINAL)}, got {str(status)!r}")
         now = time.time()
         progress_sql = ", progress = 1" if status == RunStatus.succeeded else ""
-        with self._write() as db:
+        with self.db.write() as db:
             row = self._owned(db, run_id, owner)
             if row is None:
                 return False
@@ -279,7 +218,7 @@ class RunStore(StudyQueue):
         """Give a running run back to the queue without counting the attempt
         (graceful shutdown: the run will start again after the restart)."""
         now = time.time()
-        with self._write() as db:
+        with self.db.write() as db:
             row = self._owned(db, run_id, owner)
             if row is None:
                 return False
@@ -301,8 +240,8 @@ class RunStore(StudyQueue):
         now_wall = time.time()
         cutoff = now_wall if now is None else now
         changed = []
-        with self._write() as db:
-            for row in self._select(db, f"WHERE status = ? AND {_SOLO} AND (lease_expires IS NULL OR "
+        with self.db.write() as db:
+            for row in self.db.select(db, f"WHERE status = ? AND {_SOLO} AND (lease_expires IS NULL OR "
                                     "lease_expires < ?)", (_R, cutoff)):
                 new, etype, msg = _stalled_outcome(row, "run", max_attempts)
                 check_transition(row["id"], row["status"], new)
@@ -313,10 +252,10 @@ class RunStore(StudyQueue):
                     "error_type = ?, error_message = ? WHERE id = ?",
                     (new.value, new.value, _Q, finished, now_wall, etype, msg, row["id"]))
                 changed.append((row["id"], new.value))
-            for row in self._select(db, "WHERE status = ? AND (lease_expires IS NULL OR lease_expires < ?)",
+            for row in self.db.select(db, "WHERE status = ? AND (lease_expires IS NULL OR lease_expires < ?)",
                                     (_R, cutoff), columns=_STUDY_COLUMNS, table="studies"):
                 new, etype, msg = _stalled_outcome(row, "study", max_attempts)
-                self._move_study(db, row, new, etype, msg, now_wall)
+                self.studies.move(db, row, new, etype, msg, now_wall)
                 changed.append((row["id"], new.value))
         return changed
 

@@ -22,7 +22,7 @@ def store(tmp_path):
 def test_the_sql_check_is_the_enum(store):
     assert STATUSES == tuple(s.value for s in RunStatus)
     run_id = store.submit("isotropic", {})["id"]
-    with store._connect() as db:
+    with store.db.connect() as db:
         for status in RunStatus:
             db.execute("UPDATE runs SET status = ? WHERE id = ?", (status.value, run_id))
         with pytest.raises(sqlite3.IntegrityError, match="CHECK"):
@@ -57,7 +57,7 @@ def test_cancel_of_a_finished_run_is_one_409(client, tmp_path):
     store = client.app.state.store
     run_id = store.submit("isotropic", {})["id"]
     store.request_cancel(run_id)
-    with store._connect() as db:
+    with store.db.connect() as db:
         db.execute("UPDATE runs SET status = 'succeeded' WHERE id = ?", (run_id,))
     r = client.post(f"/api/runs/{run_id}/cancel")
     assert r.status_code == 409 and r.json()["detail"]["status"] == "succeeded"

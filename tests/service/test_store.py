@@ -21,7 +21,7 @@ def test_wal_mode_and_schema_survive_reopening(store, tmp_path):
     ids = _submit(store, 2)
     again = RunStore(tmp_path / "runs.sqlite3")
     assert [r["id"] for r in again.page()[0]] == ids[::-1]
-    with again._connect() as db:
+    with again.db.connect() as db:
         assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
 
 

@@ -210,4 +210,4 @@ def test_a_version_1_store_gains_the_study_columns(tmp_path):
     row = store.get("a1")
     assert row["study_id"] is None and row["study_point"] is None
     assert store.lease_job("owner", 60.0)[1]["id"] == "a1"
-    assert store.page_studies() == ([], 0)
+    assert store.studies.page() == ([], 0)

@@ -38,7 +38,7 @@ from typing import Optional
 from solver import jsonio
 
 from . import procs
-from .rundir import RunDir, StudyDir, delete_run
+from .rundir import RunDir, StudyDir, delete_run, delete_study, study_size
 from .settings import Settings
 from .states import RunStatus
 from .store import RunStore
@@ -188,7 +188,7 @@ class Dispatcher:
         return RunDir(self.settings.runs_dir, run_id)
 
     def study_dir(self, study_id: str) -> StudyDir:
-        return StudyDir(self.settings.data_dir / "studies", study_id)
+        return StudyDir(self.settings.studies_dir, study_id)
 
     def _finish(self, job: str, job_id: str, status: str, etype: Optional[str] = None,
                 message: Optional[str] = None, points: Optional[dict] = None) -> bool:
@@ -273,21 +273,41 @@ class Dispatcher:
                 active.cancel_sent_at = now
 
     def retain(self) -> list[str]:
-        """Delete the oldest finished runs beyond the retention settings
-        (``keep_runs`` runs, ``keep_bytes`` bytes of their files); returns their ids."""
+        """Delete the oldest finished jobs beyond the retention settings
+        (``keep_runs`` jobs, ``keep_bytes`` bytes of their files); returns their ids.
+
+        A job is a run of its own or a study with its point runs: a study
+        counts once towards ``keep_runs`` and with all its files towards
+        ``keep_bytes``, and is deleted whole."""
         keep_runs, keep_bytes = self.settings.keep_runs, self.settings.keep_bytes
         if keep_runs is None and keep_bytes is None:
             return []
-        finished = self.store.finished_oldest_first()
-        sizes = [self.run_dir(row["id"]).size_bytes() if keep_bytes is not None else 0 for row in finished]
+        settings = self.settings
+        finished = [("run", row) for row in self.store.finished_oldest_first()]
+        finished += [("study", row) for row in self.store.studies.finished_oldest_first()]
+        finished.sort(key=lambda job: job[1]["finished_at"] or 0.0)
+
+        def size(job, row) -> int:
+            if keep_bytes is None:
+                return 0
+            if job == "run":
+                return self.run_dir(row["id"]).size_bytes()
+            points = [p["id"] for p in self.store.studies.runs(row["id"])]
+            return study_size(settings.studies_dir, settings.runs_dir, row["id"], points)
+
+        sizes = [size(job, row) for job, row in finished]
         count, total, removed = len(finished), sum(sizes), []
-        for row, size in zip(finished, sizes):
+        for (job, row), nbytes in zip(finished, sizes):
             if not ((keep_runs is not None and count > keep_runs) or (keep_bytes is not None and total > keep_bytes)):
                 break
-            if delete_run(self.store, self.settings.runs_dir, row["id"]) is not None:
+            if job == "run":
+                gone = delete_run(self.store, settings.runs_dir, row["id"])
+            else:
+                gone = delete_study(self.store, settings.studies_dir, settings.runs_dir, row["id"])
+            if gone is not None:
                 removed.append(row["id"])
-                log.info("run %s: deleted by the retention rule", row["id"])
-            count, total = count - 1, total - size
+                log.info("%s %s: deleted by the retention rule", job, row["id"])
+            count, total = count - 1, total - nbytes
         return removed
 
     def _reap(self) -> None:

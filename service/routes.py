@@ -4,7 +4,7 @@ from __future__ import annotations
 import shutil
 from typing import Annotated, Optional
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Response, status
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Response, status
 from fastapi.responses import JSONResponse
 
 from solver import jsonio
@@ -12,7 +12,7 @@ from solver import jsonio
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors, study_cap_errors
-from .rundir import RunDir, StudyDir, delete_run
+from .rundir import RunDir, StudyDir, delete_run, delete_study, study_size
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
                       RunStatus, SnapshotList, SnapshotOut, Study, StudyPage, StudyRequest, ValidationOut, run_out,
                       run_summary, study_out, study_summary)
@@ -43,15 +43,15 @@ def _run_or_404(store, run_id: str) -> dict:
     return row
 
 
-def _result_dir(request: Request, store, run_id: str, part: str) -> RunDir:
+def _result_dir(settings, store, run_id: str, part: str) -> RunDir:
     row = _run_or_404(store, run_id)
     if row["status"] != RunStatus.succeeded:
         raise Conflict(row["status"], f"run {run_id} is {row['status']}: its {part} exist once it has succeeded")
-    return RunDir(request.app.state.settings.runs_dir, run_id)
+    return RunDir(settings.runs_dir, run_id)
 
 
-def _result_bytes(request: Request, store, run_id: str, part: str) -> bytes:
-    return _result_dir(request, store, run_id, part).read_part(part)
+def _result_bytes(settings, store, run_id: str, part: str) -> bytes:
+    return _result_dir(settings, store, run_id, part).read_part(part)
 
 
 def _check_free_space(settings) -> None:
@@ -95,7 +95,7 @@ def _with_run_id(run_id: str, data: bytes) -> Response:
 @router.post("/runs", status_code=status.HTTP_202_ACCEPTED, response_model=Run,
              dependencies=[Depends(require_writer)],
              responses=_SUBMIT)
-def submit_run(body: RunRequest, request: Request, response: Response, settings: SettingsDep,
+def submit_run(body: RunRequest, response: Response, settings: SettingsDep,
                store: StoreDep) -> Run:
     """Queue an experiment; 202 with the run and its Location."""
     row = _admit(cap_errors(body.config, settings), settings,
@@ -153,45 +153,45 @@ def delete_run_route(run_id: str, settings: SettingsDep, store: StoreDep) -> Res
 
 
 @router.get("/runs/{run_id}/curves", response_model=CurvesOut, responses=_RESULT)
-def get_curves(run_id: str, request: Request, store: StoreDep) -> Response:
+def get_curves(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     """Ensemble curves per test: one realization, mean and standard deviation."""
-    return _with_run_id(run_id, _result_bytes(request, store, run_id, "curves"))
+    return _with_run_id(run_id, _result_bytes(settings, store, run_id, "curves"))
 
 
 @router.get("/runs/{run_id}/fit", response_model=FitOut, responses=_RESULT)
-def get_fit(run_id: str, request: Request, store: StoreDep) -> Response:
+def get_fit(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     """Identified model parameters with uncertainties."""
-    return _with_run_id(run_id, _result_bytes(request, store, run_id, "fit"))
+    return _with_run_id(run_id, _result_bytes(settings, store, run_id, "fit"))
 
 
 @router.get("/runs/{run_id}/model", response_model=ModelOut, responses=_RESULT)
-def get_model(run_id: str, request: Request, store: StoreDep) -> Response:
+def get_model(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     """The model prediction on each test's strain grid."""
-    return _with_run_id(run_id, _result_bytes(request, store, run_id, "model"))
+    return _with_run_id(run_id, _result_bytes(settings, store, run_id, "model"))
 
 
 @router.get("/runs/{run_id}/validation", response_model=ValidationOut, responses=_RESULT)
-def get_validation(run_id: str, request: Request, store: StoreDep) -> Response:
+def get_validation(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     """The validation paths: simulated ensembles, the model under the same control, error figures."""
-    run_dir = _result_dir(request, store, run_id, "validation")
+    run_dir = _result_dir(settings, store, run_id, "validation")
     if not run_dir.stored("validation"):  # stored before the part existed
         return JSONResponse(ValidationOut(run_id=run_id).model_dump(mode="json"))
     return _with_run_id(run_id, run_dir.read_part("validation"))
 
 
 @router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses=_RESULT)
-def list_snapshots(run_id: str, request: Request, store: StoreDep) -> SnapshotList:
+def list_snapshots(run_id: str, settings: SettingsDep, store: StoreDep) -> SnapshotList:
     """Packing snapshots of realization 0: test, record, strain, counts and stress of each."""
-    entries = _result_dir(request, store, run_id, "snapshots").snapshot_index() or []
+    entries = _result_dir(settings, store, run_id, "snapshots").snapshot_index() or []
     return SnapshotList(run_id=run_id, snapshots=[public_entry(entry) for entry in entries])
 
 
 @router.get("/runs/{run_id}/snapshots/{k}", response_model=SnapshotOut,
             responses={**_RESULT, 404: {"description": "no run with this id, or no snapshot k"}})
-def get_snapshot(run_id: str, k: Annotated[int, Path(ge=0, le=10_000)], request: Request,
+def get_snapshot(run_id: str, k: Annotated[int, Path(ge=0, le=10_000)], settings: SettingsDep,
                  store: StoreDep) -> Response:
     """Snapshot k: box, stress, particles (positions, radii, rattlers) and contacts (branch, force)."""
-    run_dir = _result_dir(request, store, run_id, "snapshots")
+    run_dir = _result_dir(settings, store, run_id, "snapshots")
     entries = run_dir.snapshot_index() or []
     if k >= len(entries):
         have = f"k = 0..{len(entries) - 1}" if entries else "it has none"
@@ -209,17 +209,17 @@ def _study_or_404(store, study_id: str) -> dict:
     return row
 
 
-def _study_view(request: Request, store, row: dict) -> Study:
+def _study_view(settings, store, row: dict) -> Study:
     result = None
     if row["status"] == RunStatus.succeeded:
-        result = StudyDir(request.app.state.settings.data_dir / "studies", row["id"]).read_study()
+        result = StudyDir(settings.studies_dir, row["id"]).read_study()
     return study_out(row, store.studies.runs(row["id"]), result)
 
 
 @studies.post("/studies", status_code=status.HTTP_202_ACCEPTED, response_model=Study,
               dependencies=[Depends(require_writer)],
               responses=_SUBMIT)
-def submit_study(body: StudyRequest, request: Request, response: Response, settings: SettingsDep,
+def submit_study(body: StudyRequest, response: Response, settings: SettingsDep,
                  store: StoreDep) -> Study:
     """Queue a parameter study (one job, one pool of work) and its point runs; 202 with its Location."""
     label = body.name or "study"
@@ -231,13 +231,13 @@ def submit_study(body: StudyRequest, request: Request, response: Response, setti
                                             max_queued=settings.max_queued_runs))
     if isinstance(row, Response):
         return row
-    study = _study_view(request, store, row)
+    study = _study_view(settings, store, row)
     response.headers["Location"] = study.links["self"]
     return study
 
 
 @studies.get("/studies", response_model=StudyPage)
-def list_studies(store: StoreDep,
+def list_studies(store: StoreDep, settings: SettingsDep,
                  offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
                  limit: Annotated[int, Query(ge=1, le=100)] = 20,
                  status_: Annotated[Optional[RunStatus], Query(alias="status")] = None) -> StudyPage:
@@ -246,25 +246,38 @@ def list_studies(store: StoreDep,
     nxt = None
     if offset + len(rows) < total:
         nxt = f"/api/studies?offset={offset + limit}&limit={limit}" + (f"&status={status_}" if status_ else "")
-    return StudyPage(items=[study_summary(r) for r in rows], total=total, offset=offset, limit=limit, next=nxt)
+    items = [study_summary(r, size_bytes=study_size(settings.studies_dir, settings.runs_dir, r["id"],
+                                                    [p["id"] for p in store.studies.runs(r["id"])]))
+             for r in rows]
+    return StudyPage(items=items, total=total, offset=offset, limit=limit, next=nxt)
 
 
 @studies.get("/studies/{study_id}", response_model=Study, responses={404: _NO_STUDY, 500: _DAMAGED})
-def get_study(study_id: str, request: Request, store: StoreDep) -> Study:
+def get_study(study_id: str, settings: SettingsDep, store: StoreDep) -> Study:
     """A study's status and progress, its points with their runs, and (once succeeded) the fits."""
-    return _study_view(request, store, _study_or_404(store, study_id))
+    return _study_view(settings, store, _study_or_404(store, study_id))
 
 
 @studies.post("/studies/{study_id}/cancel", response_model=Study, dependencies=[Depends(require_writer)],
               responses={**_WRITE, 202: {"model": Study, "description": "running: it stops at its next check"},
                          404: _NO_STUDY, 409: {"description": "the study has already succeeded or failed"}})
-def cancel_study(study_id: str, request: Request, store: StoreDep) -> Response:
+def cancel_study(study_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     """Cancel a queued study and its runs now, or ask a running one to stop (202)."""
     row = store.studies.request_cancel(study_id)
     if row is None:
         _study_or_404(store, study_id)
     code = status.HTTP_202_ACCEPTED if row["status"] == RunStatus.running else status.HTTP_200_OK
-    return JSONResponse(status_code=code, content=_study_view(request, store, row).model_dump(mode="json"))
+    return JSONResponse(status_code=code, content=_study_view(settings, store, row).model_dump(mode="json"))
+
+
+@studies.delete("/studies/{study_id}", status_code=status.HTTP_204_NO_CONTENT,
+                dependencies=[Depends(require_writer)],
+                responses={**_WRITE, 404: _NO_STUDY, 409: {"description": "the study is running: cancel it first"}})
+def delete_study_route(study_id: str, settings: SettingsDep, store: StoreDep) -> Response:
+    """Delete a study that is not running, with its point runs and all their files."""
+    if delete_study(store, settings.studies_dir, settings.runs_dir, study_id) is None:
+        _study_or_404(store, study_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.get("/defaults", tags=["experiment"])

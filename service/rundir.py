@@ -38,7 +38,8 @@ from solver import jsonio
 
 from . import snapshots
 
-__all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
+__all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run",
+           "delete_study", "study_size"]
 
 #: Result parts, in write order; the manifest follows them.
 PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary")
@@ -211,16 +212,18 @@ class RunDir:
 
     def snapshot_index(self) -> Optional[list[dict]]:
         """The snapshots' index entries, checked (size of the file, hash of the
-        index line); None for a run stored without a snapshots part."""
-        path = self.part_path("snapshots")
-        if not path.exists():
+        index line); None for a run stored before the snapshots part existed
+        (its manifest does not list it).  A listed part whose file is gone is
+        ``MissingResult``, as for every other part."""
+        if not self.stored("snapshots"):
             return None
+        path = self.part_path("snapshots")
         expected = self._expected("snapshots")
         try:
             size = path.stat().st_size
             entries = snapshots.read_index(path, expected.get("index_sha256"))
         except FileNotFoundError:
-            return None
+            raise self._missing("snapshots") from None
         except (OSError, ValueError) as exc:
             raise DamagedResult(f"the snapshot index of run {self.run_id} is damaged ({exc}); "
                                 "resubmit the run") from None
@@ -267,6 +270,26 @@ class StudyDir(RunDir):
         if len(data) != expected["size"] or _digest(data) != expected["sha256"]:
             raise DamagedResult(f"the stored result of study {self.run_id} is damaged; resubmit the study")
         return json.loads(data)
+
+
+def study_size(studies_dir, runs_dir, study_id: str, point_ids) -> int:
+    """Bytes on disk of a study's directory and of its point runs' directories."""
+    return StudyDir(studies_dir, study_id).size_bytes() + sum(RunDir(runs_dir, run_id).size_bytes()
+                                                             for run_id in point_ids)
+
+
+def delete_study(store, studies_dir, runs_dir, study_id: str) -> Optional[dict]:
+    """Remove a study that is not running with its point runs: the store rows,
+    then the directories.  Returns the removed study row, None for an unknown
+    id; ``store.studies.delete`` raises ``Conflict`` while it runs."""
+    removed = store.studies.delete(study_id)
+    if removed is None:
+        return None
+    row, point_ids = removed
+    for run_id in point_ids:
+        RunDir(runs_dir, run_id).remove()
+    StudyDir(studies_dir, study_id).remove()
+    return row
 
 
 def delete_run(store, runs_dir, run_id: str) -> Optional[dict]:

@@ -142,6 +142,8 @@ class StudySummary(BaseModel):
     finished_at: Optional[datetime] = None
     updated_at: datetime
     error: Optional[RunError] = None
+    size_bytes: Optional[int] = Field(None, ge=0, description="bytes on disk of the study's files and of its "
+                                                               "point runs' files [B]")
     links: dict[str, str]
 
 
@@ -374,9 +376,9 @@ def _study_fields(row: dict, base: str) -> dict:
     )
 
 
-def study_summary(row: dict, base: str = "/api/studies") -> StudySummary:
-    """The list view of a study row."""
-    return StudySummary(**_study_fields(row, base))
+def study_summary(row: dict, base: str = "/api/studies", size_bytes: Optional[int] = None) -> StudySummary:
+    """The list view of a study row (with its files' size when given)."""
+    return StudySummary(**_study_fields(row, base), size_bytes=size_bytes)
 
 
 def study_out(row: dict, runs: list[dict], result: Optional[dict], base: str = "/api/studies") -> Study:

@@ -126,10 +126,11 @@ class Settings(BaseModel):
                                 "TimeLimitExceeded (default: none)")
     max_queued_runs: int = Field(100, ge=1, description="queued runs beyond which POST /api/runs answers 429")
     keep_runs: Optional[int] = Field(
-        None, ge=0, description="finished runs kept; beyond, the oldest finished are deleted (default: all)")
+        None, ge=0, description="finished jobs kept (runs of their own, and studies, each with its point runs); "
+                                "beyond, the oldest finished are deleted (default: all)")
     keep_bytes: Optional[int] = Field(
-        None, ge=0, description="bytes of finished runs' files kept on disk; beyond, the oldest finished are "
-                                "deleted (default: no limit)")
+        None, ge=0, description="bytes of finished jobs' files kept on disk (a study with its point runs); "
+                                "beyond, the oldest finished are deleted (default: no limit)")
     min_free_bytes: int = Field(
         100_000_000, ge=0, description="free disk space under the data directory below which new runs are "
                                        "refused (507)")
@@ -201,6 +202,10 @@ class Settings(BaseModel):
     @property
     def runs_dir(self) -> Path:
         return self.data_dir / "runs"
+
+    @property
+    def studies_dir(self) -> Path:
+        return self.data_dir / "studies"
 
     @classmethod
     def from_env(cls, environ=None, **overrides) -> "Settings":

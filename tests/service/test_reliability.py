@@ -219,3 +219,13 @@ def test_list_items_are_summaries_with_a_link(make_client):
     assert "config" not in item and item["links"]["self"] == f"/api/runs/{run_id}"
     assert item["name"] == "big" and item["status"] == "queued"
     assert client.get(item["links"]["self"]).json()["config"]["kind"] == "isotropic"
+
+
+def test_deleted_snapshots_file_is_a_missing_result_not_no_snapshots(finished):
+    # the manifest lists the snapshots: their file gone is a missing part, as for every other part
+    client, run_id, run_dir = finished
+    assert len(client.get(f"/api/runs/{run_id}/snapshots").json()["snapshots"]) == 3
+    run_dir.part_path("snapshots").unlink()
+    for path in (f"/api/runs/{run_id}/snapshots", f"/api/runs/{run_id}/snapshots/0"):
+        r = client.get(path)
+        assert r.status_code == 404 and "snapshots" in r.json()["detail"] and "missing" in r.json()["detail"]

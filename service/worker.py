@@ -3,9 +3,11 @@ result atomically.
 
 A study (``run_study_child``) is one job: ``solver.study.run_study`` puts all
 realizations of all its points in one pool of work, keeps every computed point
-in the data directory's shared point cache (``<data_dir>/points/<key>.json``,
-so a later study reuses it), then gives each point run its ordinary result
-parts (``RunDir.write_result`` of the point's ``ExperimentResult`` document)
+in the data directory's shared point cache (its layout is the solver's, so a
+later study reuses it), keeps the finished realizations in the study
+directory's realization store (so an attempt after a crash computes only the
+others), then gives each point run its ordinary result parts
+(``RunDir.write_result`` of the point's document, ``StudyResult.documents``)
 and writes the study's ``study.json`` (with ``.csv`` and ``.html``) last.
 
 ``run_child`` is the target of a spawned process (a fresh interpreter: no
@@ -30,7 +32,6 @@ not keep computing.
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import sys
@@ -94,16 +95,15 @@ def run_study_child(study_id: str, config_json: str, data_dir: str, run_ids: lis
         study_dir.path.mkdir(parents=True, exist_ok=True)
         config = StudyConfig.model_validate_json(config_json)
         result = run_study(config, out_dir=data, workers=workers, dask_address=dask_address,
-                           progress=progress, cancel=cancel)
-        doc = result.to_json()
-        for point, run_id in zip(doc["points"], run_ids):
-            point_doc = json.loads((data / "points" / f"{point['key']}.json").read_bytes())
-            _write(RunDir(data / "runs", run_id).prepare(), point_doc)
+                           progress=progress, cancel=cancel, realization_store=study_dir.realizations_path)
+        for point, run_id in zip(result.points, run_ids):
+            _write(RunDir(data / "runs", run_id).prepare(), result.documents[point["key"]])
         try:
             study_dir.write_study(result)
         except OSError as exc:
             raise ResultWriteError(exc.errno, f"could not write the study's result in {study_dir.path}: "
                                               f"{exc.strerror or exc}") from exc
+        study_dir.drop_realizations()
 
     _as_child(study_dir, body, progress_value, cancel_event, ppid, error_conn)
 

@@ -18,10 +18,13 @@ never taken for this one.  Each file is an ``.npz`` without pickles
 (``allow_pickle=False`` on reading): the arrays of the curves and snapshots
 under ``c/<test>/<curve>`` and ``s/<test>/<k>/<field>``, and one ``meta``
 string of JSON (index, seed, key, failures, packing diagnostics, wall time,
-the scalar fields of each snapshot).  Floats in JSON are written with
-``repr`` and read back exactly; NaN is allowed there.  Files are written
-atomically (``solver.jsonio.write_bytes_atomic``), so a crash leaves a whole
-file or none; a file that cannot be read back is ignored (and recomputed).
+the scalar fields of each snapshot, and ``sha256``: the checksum of the rest
+of ``meta`` and of every array, name, dtype, shape and bytes).  Floats in
+JSON are written with ``repr`` and read back exactly; NaN is allowed there.
+Files are written atomically (``solver.jsonio.write_bytes_atomic``), so a
+crash leaves a whole file or none; a file that cannot be read back, or whose
+content differs from its checksum (an edited value), is ignored (and
+recomputed).
 
 Only realizations that returned are saved: a realization lost with its
 worker (``stage="worker"``) is not deterministic data and is run again.
@@ -42,7 +45,19 @@ from .jsonio import write_bytes_atomic
 
 __all__ = ["RealizationStore", "task_key"]
 
-_FORMAT = 1
+_FORMAT = 2
+
+
+def _checksum(meta: dict, arrays) -> str:
+    """SHA-256 of ``meta`` (without its own checksum) and of each array's
+    name, dtype, shape and bytes, in name order."""
+    digest = hashlib.sha256(json.dumps({k: v for k, v in meta.items() if k != "sha256"}, sort_keys=True,
+                                       default=_plain).encode())
+    for name in sorted(arrays):
+        value = np.ascontiguousarray(arrays[name])
+        digest.update(f"\0{name}\0{value.dtype.str}\0{value.shape}\0".encode())
+        digest.update(value.tobytes())
+    return digest.hexdigest()
 
 
 def task_key(task) -> str:
@@ -98,6 +113,7 @@ class RealizationStore:
                 "curves": {test: list(curves) for test, curves in result.curves.items()},
                 "snapshots": snapshots, "failures": [f.to_json() for f in result.failures],
                 "packing": result.packing, "wall_seconds": result.wall_seconds}
+        meta["sha256"] = _checksum(json.loads(json.dumps(meta, default=_plain)), arrays)
         buffer = io.BytesIO()
         np.savez(buffer, meta=np.array(json.dumps(meta, default=_plain)), **arrays)
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -127,6 +143,9 @@ class RealizationStore:
                                           else npz[f"s/{test}/{k}/{field}"]) for field in snap["order"]}
                         snapshots[test].append(fields)
                 failures = [Failure(**f) for f in meta["failures"]]
+                arrays = {name: npz[name] for name in npz.files if name != "meta"}
+                if meta.get("sha256") != _checksum(meta, arrays):
+                    return None  # edited or damaged: computed again
         except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile):
             return None  # damaged or foreign: computed again
         return RealizationResult(index=meta["index"], seed=meta["seed"], curves=curves, snapshots=snapshots,

@@ -41,6 +41,7 @@ from . import __version__
 from .config import PARAMETER_NAMES, ExperimentConfig
 from .errors import ConfigError
 from .jsonio import clean, write_json_atomic, write_text_atomic
+from .point_cache import PointCache
 
 __all__ = ["StudyAxis", "StudyConfig", "StudyResult", "run_study", "power_law_fit", "POWER_LAW_FIELDS",
            "STATE_NAMES", "write_study"]
@@ -182,12 +183,16 @@ def power_law_fit(x, y, yerr=None) -> Optional[dict]:
 
 @dataclass
 class StudyResult:
-    """The points of a study and the fits along its first varied field."""
+    """The points of a study and the fits along its first varied field;
+    ``documents``: each point's result document (``ExperimentResult.to_json``
+    without snapshots) by point key, computed or reused (not part of
+    ``to_json``: the points' own results)."""
 
     config: StudyConfig
     points: list[dict]
     fits: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    documents: dict = field(default_factory=dict, repr=False)
 
     def to_json(self) -> dict:
         return clean({"config": self.config.model_dump(mode="json"), "points": self.points, "fits": self.fits,
@@ -251,9 +256,14 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
     return out
 
 
+def point_cache(out_dir) -> PointCache:
+    """The cache of computed points of the studies run with ``out_dir``."""
+    return PointCache(Path(out_dir) / "points")
+
+
 def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
               dask_address: Optional[str] = None, progress: Optional[Callable[[float], None]] = None,
-              cancel: Optional[Callable[[], bool]] = None) -> StudyResult:
+              cancel: Optional[Callable[[], bool]] = None, realization_store=None) -> StudyResult:
     """Run every point of ``config`` (all realizations in one pool of work).
 
     Parameters
@@ -261,26 +271,30 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
     config : StudyConfig
     out_dir : path, optional
         the study's directory: computed points are cached in
-        ``out_dir/points/<key>.json`` and reused by a later study (or a
-        restart) asking for the same point.
+        ``out_dir/points/`` (``point_cache``, checksummed: a damaged entry is
+        computed again) and reused by a later study (or a restart) asking for
+        the same point.
     workers, dask_address, progress, cancel
         as ``solver.experiment.run_experiment``.
+    realization_store : solver.resume.RealizationStore, directory path or None
+        where the finished realizations of the points still to compute are
+        kept, so that a study interrupted and run again with the same store
+        computes only the realizations it had not finished (each point's
+        result the same as uninterrupted).
     """
     from .ensemble import make_tasks, run_ensemble
     from .executors import make_executor
     from .experiment import assemble_experiment
 
     wall = time.perf_counter()
-    cache = Path(out_dir) / "points" if out_dir is not None else None
-    if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
+    cache = point_cache(out_dir) if out_dir is not None else None
     grid = config.points()
     keys = [point_key(point) for _, point in grid]
     done = {}
     for key in keys:
-        path = cache / f"{key}.json" if cache is not None else None
-        if path is not None and path.is_file():
-            done[key] = json.loads(path.read_text())
+        doc = cache.load(key) if cache is not None else None
+        if doc is not None:
+            done[key] = doc
     todo = [(k, values, point) for k, ((values, point), key) in enumerate(zip(grid, keys)) if key not in done]
     point_tasks = [(k, make_tasks(point)) for k, _, point in todo]
     all_tasks = [task for _, tasks in point_tasks for task in tasks]
@@ -297,7 +311,8 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
 
         with make_executor(n_workers, dask_address) as executor:
             described = executor.describe()
-            results = run_ensemble(all_tasks, executor, progress=ensemble_progress, cancel=cancel)
+            results = run_ensemble(all_tasks, executor, progress=ensemble_progress, cancel=cancel,
+                                   store=realization_store)
         start = 0
         for (k, tasks), (_, values, point) in zip(point_tasks, todo):
             own = results[start:start + len(tasks)]
@@ -310,7 +325,7 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
             doc.pop("snapshots", None)
             computed[keys[k]] = doc
             if cache is not None:
-                write_json_atomic(cache / f"{keys[k]}.json", doc)
+                cache.save(keys[k], doc)
     else:
         described = {"kind": "none: every point reused"}
     points = []
@@ -318,9 +333,11 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
         doc = done.get(key) or computed[key]
         points.append(_point_summary(values, key, doc, float(doc["provenance"].get("wall_seconds") or 0.0),
                                      reused=key in done))
+    resumed = sum(r.resumed for r in results) if all_tasks else 0
     result = StudyResult(config=config, points=points, fits=_fits(config, points), provenance={
         "biaxdem_version": __version__, "executor": described, "wall_seconds": time.perf_counter() - wall,
-        "points": len(points), "reused_points": len(done), "realizations_run": len(all_tasks)})
+        "points": len(points), "reused_points": len(done), "realizations_run": len(all_tasks) - resumed,
+        "resumed_realizations": resumed}, documents={**done, **computed})
     if progress is not None:
         progress(1.0)
     return result

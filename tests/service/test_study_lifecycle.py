@@ -61,3 +61,26 @@ def test_retention_deletes_the_oldest_finished_study_whole(make_client, tmp_path
     assert not (tmp_path / "data" / "studies" / first["id"]).exists()
     assert not (tmp_path / "data" / "runs" / first_run).exists()
     assert client.get(f"/api/studies/{second['id']}").json()["status"] == "succeeded"
+
+
+def test_an_interrupted_study_resumes_per_realization(make_client):
+    # stopped mid-study (the server's shutdown kills its process), then served again:
+    # the realizations finished before are read back, not recomputed
+    from test_studies import BASE
+
+    slow = {**BASE, "pure_shear": {**BASE["pure_shear"], "duration": 1.5}}
+    first = make_client()
+    study = first.post("/api/studies", json=study_body([50.0, 100.0], base=slow)).json()
+    wait_study(first, study["id"], ("running",), timeout=60, predicate=lambda s: s["progress"] >= 0.3)
+    first.__exit__(None, None, None)
+    again = make_client()
+    done = wait_study(again, study["id"], timeout=120)
+    assert done["status"] == "succeeded", done
+    provenance = done["provenance"]
+    assert provenance["resumed_realizations"] >= 1, provenance
+    from solver.ensemble import make_tasks
+    from solver.study import StudyConfig
+
+    points = StudyConfig.model_validate(study["config"]).points()
+    total = sum(len(make_tasks(point)) for _, point in points)
+    assert provenance["resumed_realizations"] + provenance["realizations_run"] == total

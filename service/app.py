@@ -22,11 +22,11 @@ from solver import __version__
 
 from . import page, routes
 from .dispatcher import Dispatcher
-from .limits import refine_validation_errors
+from .limits import non_finite_errors, refine_validation_errors
 from .rundir import DamagedResult, MissingResult
 from .schemas import RunRequest, StudyRequest
 from .security import SecurityGuard
-from .settings import Settings
+from .settings import ENV_PREFIX, Settings
 from .states import Conflict
 from .store import RunStore
 
@@ -81,10 +81,14 @@ class BodySizeLimit:
                 break
         body = b"".join(chunks)
         try:
-            body.decode("utf-8")
+            text = body.decode("utf-8")
         except UnicodeDecodeError as exc:
             await self._reject(send, 422, [{"type": "json_invalid", "loc": ["body", exc.start],
                                             "msg": f"the body is not UTF-8 text (byte {exc.start})"}])
+            return
+        errors = _non_finite(text)
+        if errors:
+            await self._reject(send, 422, errors)
             return
         replayed = False
 
@@ -98,9 +102,35 @@ class BodySizeLimit:
         await self.app(scope, replay, send)
 
 
+def _non_finite(text: str) -> list:
+    """``non_finite_errors`` of a JSON body; none for a body that is not JSON
+    (FastAPI answers that one in its own way)."""
+    if not text.strip():
+        return []
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError):
+        return []
+    return non_finite_errors(doc)
+
+
 def create_app(settings: Optional[Settings] = None) -> FastAPI:
-    """The service app for ``settings`` (default: ``Settings.from_env()``)."""
-    settings = settings if settings is not None else Settings.from_env()
+    """The service app for ``settings``.
+
+    Without ``settings`` (an ASGI server's factory: ``uvicorn
+    service.app:create_app --factory``) they come from the environment, and
+    the address that server binds is its own command line's, which these
+    settings cannot see: such an app needs a token (``BIAXDEM_TOKEN``), as
+    any app whose bind is not provably loopback.  ``biaxdem serve`` binds
+    the address it checks.
+    """
+    if settings is None:
+        settings = Settings.from_env()
+        if settings.token_value is None:
+            raise RuntimeError(
+                "create_app() without settings serves an ASGI server's own bind address, which the settings "
+                f"cannot check for loopback: set {ENV_PREFIX}TOKEN (and BIAXDEM_TRUSTED_HOSTS), or start the "
+                "service with `biaxdem serve`, which binds the address it checks")
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     store = RunStore(settings.db_path)
     dispatcher = Dispatcher(settings, store) if settings.dispatch else None

@@ -11,6 +11,7 @@
 // puts the chosen variant's curve over the band on every model-vs-simulation
 // figure.
 
+import { plotText } from "./escape.js";
 import { COLORS, PLOT_CONFIG, stressTraces, strainLabel } from "./plots.js";
 import { bracket, builtinPath, curveUnit, fmt } from "./units.js";
 
@@ -79,8 +80,8 @@ function drawPath(name, path, box) {
     layout[`yaxis${suffix}`] = { title: { text: `${LABEL[curve] || curve}${bracket(curveUnit(curve))}` } };
   });
   const about = builtinPath(name);
-  layout.title = { text: `Validation: ${name}${about ? ` (${about.description})` : ""}, ${ens.n_ok} `
-    + `realization${ens.n_ok === 1 ? "" : "s"}${shown && shown.variant ? `; model: ${shown.variant}` : ""}` };
+  layout.title = { text: `Validation: ${plotText(name)}${about ? ` (${about.description})` : ""}, ${ens.n_ok} `
+    + `realization${ens.n_ok === 1 ? "" : "s"}${shown && shown.variant ? `; model: ${plotText(shown.variant)}` : ""}` };
   const err = path.error || {};
   const band = path.within_band || {};
   const ranked = shown && shown.variant && shown.models ? shown.models.variants[shown.variant].errors[name] : null;

@@ -27,8 +27,7 @@ import platform
 import threading
 from typing import Optional
 
-from solver.config import ExperimentConfig, TestConfig
-from solver.outputs import QUICK
+from solver.config import DEFAULT_SNAPSHOTS, QUICK, ExperimentConfig, experiment_config
 from solver.present import duration, number
 
 from .limits import cap_errors, particle_steps
@@ -36,15 +35,13 @@ from .settings import Settings
 
 __all__ = ["PRESETS", "measured_rate", "estimate", "presets"]
 
-#: name -> (description, the experiment's fields)
+#: name -> (description, the experiment: solver.config.experiment_config's arguments)
 PRESETS = {
-    "quick": ("quick look: 500 disks, 2 + 8 realizations, shorter tests (biaxdem reproduce --quick)", dict(
-        n_particles=QUICK["particles"], iso_realizations=QUICK["iso_realizations"],
-        shear_realizations=QUICK["shear_realizations"],
-        isotropic=TestConfig(test="isotropic", duration=QUICK["iso_duration"], snapshots=5),
-        pure_shear=TestConfig(test="pure_shear", duration=QUICK["shear_duration"], snapshots=11))),
-    "standard": ("standard: 1000 disks, 4 + 20 realizations, the paper's tests", dict(
-        n_particles=1000, iso_realizations=4, shear_realizations=20)),
+    "quick": (f"quick look: {QUICK['n_particles']} disks, {QUICK['iso_realizations']} + "
+              f"{QUICK['shear_realizations']} realizations, tests at twice the rate (biaxdem reproduce --quick)",
+              {"quick": True}),
+    "standard": ("standard: 1000 disks, 4 + 20 realizations, the paper's tests",
+                 {"n_particles": 1000, "iso_realizations": 4, "shear_realizations": 20}),
     "paper": ("the paper's full experiment: 1000 disks, 10 + 100 realizations", {}),
 }
 #: preparation cost in seconds of simulated test time (as solver.ensemble counts progress)
@@ -101,7 +98,10 @@ def presets(settings: Settings) -> dict:
     rate = measured_rate()
     out = {}
     for name, (description, fields) in PRESETS.items():
-        config = ExperimentConfig(**fields)
+        config = experiment_config(**fields)
+        # the page's packing view wants the default snapshots, which the quick experiment leaves out
+        config = config.model_copy(update={test: getattr(config, test).model_copy(
+            update={"snapshots": DEFAULT_SNAPSHOTS[test]}) for test in DEFAULT_SNAPSHOTS})
         errors = cap_errors(config, settings)
         out[name] = {"description": description, "config": config.model_dump(mode="json"),
                      "estimate": estimate(config, settings, rate), "fits": not errors,

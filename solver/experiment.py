@@ -1,5 +1,5 @@
 """One experiment: ensembles, then the identification and the model
-prediction (METHOD.md sections 6-7).
+prediction (docs/physics.md sections 7-9).
 
 One job: run the realizations of an ``ExperimentConfig`` (``solver.ensemble``
 on an executor of ``solver.executors``), fit the constitutive model to the
@@ -18,13 +18,17 @@ import numpy as np
 
 from . import __version__
 from .config import TEST_NAMES, ExperimentConfig
-from .ensemble import EnsembleCurves, Failure, ensemble_curves, make_tasks, run_ensemble
+from .ensemble import EnsembleCurves, ensemble_curves, make_tasks, run_ensemble
 from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
 from .executors import make_executor
+from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
 from .jsonio import clean
+from .model import anisotropy_closed_form
+from .realization import Failure
+from .validation import validate_path, within_band
 
 __all__ = ["ExperimentResult", "run_experiment", "assemble_experiment", "identify_experiment",
-           "validate_experiment", "keep_unvalidated", "identification_failure"]
+           "validate_experiment", "variants_experiment", "keep_unvalidated", "identification_failure"]
 
 
 @dataclass
@@ -46,6 +50,9 @@ class ExperimentResult:
     validation: dict[str, Any] = field(default_factory=dict)
     #: validation paths whose every realization failed: name -> error
     validation_errors: dict[str, dict] = field(default_factory=dict)
+    #: every model variant's parameters, predictions and error table
+    #: (``solver.fit_variants.identify_variants``); None without identification
+    models: Optional[dict] = None
 
     def to_json(self, include_realizations: bool = False) -> dict:
         """Plain JSON-safe dict (lists, not arrays; non-finite numbers as None).
@@ -62,8 +69,10 @@ class ExperimentResult:
         validation (per path: legs, curves, model, error, within_band,
         model_error; or error_type/message when no realization finished;
         without an identified model the ensembles are kept, model_error
-        "NoModel"), presentation (``solver.present.presentation``: the
-        tables and sentences shown by the page and the report).
+        "NoModel"), models (``solver.fit_variants.identify_variants``: every
+        variant's parameters, predictions per curve set and error table; or
+        None), presentation (``solver.present.presentation``: the tables and
+        sentences shown by the page and the report).
         ``include_realizations`` adds every realization's curves (large:
         R x 28 x (n_records + 1) numbers).
         """
@@ -83,6 +92,7 @@ class ExperimentResult:
                           for name in TEST_NAMES},
             "validation": {**{name: path.to_json(include_realizations) for name, path in self.validation.items()},
                            **self.validation_errors},
+            "models": clean(self.models),
         }
         # every figure the page and the report show, formatted once (solver.present)
         doc["presentation"] = presentation(doc)
@@ -94,7 +104,7 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
                    cancel: Optional[Callable[[], bool]] = None,
                    realization_store=None, stage: Optional[Callable[[str], None]] = None) -> ExperimentResult:
     """Run an ensemble experiment (and, for ``kind="identification"``, the
-    identification and the model prediction of METHOD.md section 7).
+    identification and the model prediction of docs/physics.md sections 8-9).
 
     Parameters
     ----------
@@ -194,9 +204,10 @@ def assemble_experiment(config: ExperimentConfig, tasks, results, executor_descr
     if config.kind == "identification":
         if cancel is not None and cancel():
             raise Cancelled("cancelled before the identification")
-        identify_experiment(result, cancel=cancel)
+        resamples = identify_experiment(result, cancel=cancel)
         if result.fit is not None:
             validate_experiment(result, validation_curves)
+            variants_experiment(result, resamples, cancel=cancel)
         else:
             keep_unvalidated(result, validation_curves)
     result.provenance = {
@@ -212,29 +223,28 @@ def assemble_experiment(config: ExperimentConfig, tasks, results, executor_descr
     return result
 
 
-def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], bool]] = None) -> None:
+def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], bool]] = None) -> list:
     """Fit the model to the ensembles, then integrate it along the simulated
     mean strain paths from the simulated initial mean stresses.
 
     ``cancel`` is polled by the fit's bootstrap (``solver.fit.identify``);
-    True raises ``Cancelled``."""
-    from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
-    from .model import anisotropy_closed_form
-    from .validation import within_band
-
+    True raises ``Cancelled``.  Returns the bootstrap's resamples (for
+    ``variants_experiment``)."""
     iso, shear = result.curves["isotropic"], result.curves["pure_shear"]
     iso_data = IsotropicData(eps_v=iso.strain, sigma_v=iso.realizations["sigma_v"],
                              sigma_dev=iso.realizations["sigma_dev"])
     shear_data = PureShearData(gamma=shear.strain, sigma_v=shear.realizations["sigma_v"],
                                sigma_dev=shear.realizations["sigma_dev"],
                                A_over_2B=shear.realizations["A_over_2B"], B_c=shear.realizations["B_c"])
+    resamples = []
     try:
-        fit = identify(iso_data, shear_data, result.config.fit, cancel=cancel)
+        fit = identify(iso_data, shear_data, result.config.fit, cancel=cancel,
+                       on_resample=lambda *sample: resamples.append(sample))
     except Cancelled:
         raise
     except BiaxdemError as exc:
         result.fit_error = identification_failure(exc)
-        return
+        return []
     result.fit = fit
     model, errors = {}, {}
     for name, ens in (("isotropic", iso), ("pure_shear", shear)):
@@ -263,6 +273,18 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
                                        for key in ("sigma_v", "sigma_dev")}
     result.model = model
     result.prediction_error = errors
+    return resamples
+
+
+def variants_experiment(result: ExperimentResult, resamples: list,
+                        cancel: Optional[Callable[[], bool]] = None) -> None:
+    """Every model variant on every curve set (``result.models``), then the
+    selected variant's predictions in ``model``, ``prediction_error`` and the
+    validation paths (``solver.fit_variants``)."""
+    from .fit_variants import curve_sets, identify_variants, select_variant
+
+    result.models = identify_variants(result.fit, curve_sets(result), result.config.fit, resamples, cancel=cancel)
+    select_variant(result, result.models)
 
 
 def identification_failure(exc: BaseException) -> dict:
@@ -291,8 +313,6 @@ def keep_unvalidated(result: ExperimentResult, curves: dict[str, EnsembleCurves]
 def validate_experiment(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:
     """The identified model on each validation path (``solver.validation``),
     under the path's own control, on its record grid."""
-    from .validation import validate_path
-
     config = result.config
     params = result.fit.model_parameters()
     dt = config.numerics.time_step(config.material)

@@ -1,9 +1,10 @@
 """Parameter studies: how the model's parameters depend on the state.
 
-One job: a base ``ExperimentConfig`` and one or two varied fields (any
-numeric field by its dotted path: ``p0``, ``n_particles``, ``material.r_max``,
-``material.mu`` ...), each with a list of values, make a grid of points; each
-point is an identification experiment.  All realizations of all points go
+One job: run a ``StudyConfig`` (``solver.config.study``, re-exported here: a
+base ``ExperimentConfig`` and one or two varied fields, any numeric field by
+its dotted path: ``p0``, ``n_particles``, ``material.r_max``, ``material.mu``
+...; each with a list of values, they make a grid of points); each point is
+an identification experiment.  All realizations of all points go
 into **one pool of work** (one executor, ``solver.executors``), so a study
 keeps every worker busy instead of running point after point.  A point whose
 exact config was computed before (same config, same seeds, same biaxdem
@@ -42,29 +43,30 @@ G ~ p^(1/2) for harmonic contacts).
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import os
 import time
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from . import __version__
-from .config import PARAMETER_NAMES, ExperimentConfig
-from .errors import ConfigError
+from .config import PARAMETER_NAMES, ExperimentConfig, StudyAxis, StudyConfig
+from .config.study import ISO_STRAIN_PER_P_OVER_K, POWER_LAW_FIELDS
+from .ensemble import make_tasks, run_ensemble
+from .executors import make_executor
+from .experiment import assemble_experiment
 from .jsonio import clean, write_json_atomic, write_text_atomic
+from .report_study import render_study
+from .point_cache import PointCache
 
 __all__ = ["StudyAxis", "StudyConfig", "StudyResult", "run_study", "power_law_fit", "POWER_LAW_FIELDS",
+           "ISO_STRAIN_PER_P_OVER_K",
            "STATE_NAMES", "TANGENT_NAMES", "MIN_POWER_LAW_POINTS", "tangent_moduli", "write_study"]
 
-#: Fields along which a power law is meaningful (pressure-like: p/k).
-POWER_LAW_FIELDS = ("p0", "material.k")
 #: Prepared-state variables recorded per point.
 STATE_NAMES = ("packing_fraction", "coordination", "coordination_nonrattler", "rattler_fraction")
 #: The isostatic coordination of frictionless disks (2 d) and of frictional ones (d + 1).
@@ -72,117 +74,10 @@ Z_ISOSTATIC = 4.0
 Z_ISOSTATIC_FRICTIONAL = 3.0
 #: Fewest points of a power-law fit (two points fix a line exactly).
 MIN_POWER_LAW_POINTS = 3
-#: Isotropic strain per unit p0/k in pressure studies (module docstring):
-#: the default eps_v = 0.01 at the default p0/k = 100/1e4.
-ISO_STRAIN_PER_P_OVER_K = 1.0
 #: Fraction of the isotropic loading range over which B_initial is taken.
 INITIAL_WINDOW = 0.1
 #: Tangent moduli of the initial window, reported beside the fitted parameters.
 TANGENT_NAMES = ("B_initial", "G_initial")
-
-
-def _field_at(path: str):
-    """The pydantic field of ``ExperimentConfig`` at dotted ``path``, or a
-    ConfigError naming the path."""
-    model, info = ExperimentConfig, None
-    parts = path.split(".")
-    for k, part in enumerate(parts):
-        info = model.model_fields.get(part)
-        if info is None:
-            raise ConfigError(f"vary: {path!r} is not a field of the experiment config (no {part!r} in "
-                              f"{model.__name__}: {', '.join(model.model_fields)})")
-        if k < len(parts) - 1:
-            model = info.annotation
-            if not (isinstance(model, type) and issubclass(model, BaseModel)):
-                raise ConfigError(f"vary: {'.'.join(parts[:k + 1])!r} has no sub-fields")
-    if _numeric_type(info.annotation) is None:
-        raise ConfigError(f"vary: {path!r} is not a numeric field (it is {info.annotation})")
-    return info
-
-
-def _numeric_type(annotation):
-    """int or float for an int/float field, also an Optional one; else None."""
-    if annotation in (int, float):
-        return annotation
-    args = [a for a in typing.get_args(annotation) if a is not type(None)]
-    return args[0] if len(args) == 1 and args[0] in (int, float) else None
-
-
-class StudyAxis(BaseModel):
-    """One varied field: its dotted path in ``ExperimentConfig`` and values."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    field: str = Field(..., min_length=1, max_length=100,
-                       description="dotted path of a numeric ExperimentConfig field, e.g. p0, n_particles, "
-                                   "material.r_max")
-    values: list[float] = Field(..., min_length=1, max_length=50, description="values of the field, in order")
-
-    @model_validator(mode="after")
-    def _numeric_field(self):
-        info = _field_at(self.field)
-        if _numeric_type(info.annotation) is int and any(float(v) != int(v) for v in self.values):
-            raise ValueError(f"vary {self.field}: integer field, got {self.values}")
-        if len(set(self.values)) != len(self.values):
-            raise ValueError(f"vary {self.field}: values must be distinct, got {self.values}")
-        return self
-
-
-class StudyConfig(BaseModel):
-    """A parameter study: a base experiment and one or two varied fields."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    base: ExperimentConfig = Field(default_factory=ExperimentConfig, description="the experiment at every point")
-    vary: list[StudyAxis] = Field(..., min_length=1, max_length=2, description="one or two varied fields")
-
-    @model_validator(mode="after")
-    def _grid(self):
-        if self.base.kind != "identification":
-            raise ValueError("a study identifies the model at every point: base.kind must be 'identification'")
-        if len({axis.field for axis in self.vary}) != len(self.vary):
-            raise ValueError("the varied fields must differ")
-        self.points()  # every point must be a valid experiment
-        return self
-
-    @property
-    def scales_amplitudes(self) -> bool:
-        """True when the isotropic strain follows p0/k (module docstring):
-        a pressure-like field is varied and ``base.isotropic.strain`` is null."""
-        return (any(axis.field in POWER_LAW_FIELDS for axis in self.vary) and self.base.isotropic.strain is None
-                and self.base.isotropic.legs is None)
-
-    def points(self) -> list[tuple[dict, ExperimentConfig]]:
-        """The grid: (values by field, the point's ExperimentConfig), the
-        last varied field fastest; in a pressure study the isotropic strain
-        of each point is ``ISO_STRAIN_PER_P_OVER_K`` p0/k (``scales_amplitudes``)."""
-        out = []
-        scaled = self.scales_amplitudes
-        base_leg = self.base.isotropic.resolved_legs()[0]
-        for combo in itertools.product(*(axis.values for axis in self.vary)):
-            data = self.base.model_dump(mode="json")
-            values = {}
-            for axis, value in zip(self.vary, combo):
-                info = _field_at(axis.field)
-                value = int(value) if _numeric_type(info.annotation) is int else float(value)
-                values[axis.field] = value
-                target = data
-                *head, last = axis.field.split(".")
-                for part in head:
-                    target = target[part]
-                    if target is None:
-                        raise ConfigError(f"vary {axis.field}: {part} is not set in the base config")
-                target[last] = value
-            if scaled:
-                strain = ISO_STRAIN_PER_P_OVER_K * data["p0"] / data["material"]["k"]
-                # the base's strain rate is kept: the duration scales with the strain
-                data["isotropic"]["strain"] = strain
-                data["isotropic"]["duration"] = base_leg.duration * strain / base_leg.d_eps_xx
-            try:
-                out.append((values, ExperimentConfig.model_validate(data)))
-            except ValueError as exc:
-                raise ConfigError(f"study point {values}: {exc}") from None
-        return out
 
 
 def point_key(config: ExperimentConfig) -> str:
@@ -224,12 +119,16 @@ def power_law_fit(x, y, yerr=None) -> Optional[dict]:
 
 @dataclass
 class StudyResult:
-    """The points of a study and the fits along its first varied field."""
+    """The points of a study and the fits along its first varied field;
+    ``documents``: each point's result document (``ExperimentResult.to_json``
+    without snapshots) by point key, computed or reused (not part of
+    ``to_json``: the points' own results)."""
 
     config: StudyConfig
     points: list[dict]
     fits: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    documents: dict = field(default_factory=dict, repr=False)
 
     def to_json(self) -> dict:
         return clean({"config": self.config.model_dump(mode="json"), "points": self.points, "fits": self.fits,
@@ -344,9 +243,14 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
     return out
 
 
+def point_cache(out_dir) -> PointCache:
+    """The cache of computed points of the studies run with ``out_dir``."""
+    return PointCache(Path(out_dir) / "points")
+
+
 def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
               dask_address: Optional[str] = None, progress: Optional[Callable[[float], None]] = None,
-              cancel: Optional[Callable[[], bool]] = None) -> StudyResult:
+              cancel: Optional[Callable[[], bool]] = None, realization_store=None) -> StudyResult:
     """Run every point of ``config`` (all realizations in one pool of work).
 
     Parameters
@@ -354,26 +258,26 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
     config : StudyConfig
     out_dir : path, optional
         the study's directory: computed points are cached in
-        ``out_dir/points/<key>.json`` and reused by a later study (or a
-        restart) asking for the same point.
+        ``out_dir/points/`` (``point_cache``, checksummed: a damaged entry is
+        computed again) and reused by a later study (or a restart) asking for
+        the same point.
     workers, dask_address, progress, cancel
         as ``solver.experiment.run_experiment``.
+    realization_store : solver.resume.RealizationStore, directory path or None
+        where the finished realizations of the points still to compute are
+        kept, so that a study interrupted and run again with the same store
+        computes only the realizations it had not finished (each point's
+        result the same as uninterrupted).
     """
-    from .ensemble import make_tasks, run_ensemble
-    from .executors import make_executor
-    from .experiment import assemble_experiment
-
     wall = time.perf_counter()
-    cache = Path(out_dir) / "points" if out_dir is not None else None
-    if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
+    cache = point_cache(out_dir) if out_dir is not None else None
     grid = config.points()
     keys = [point_key(point) for _, point in grid]
     done = {}
     for key in keys:
-        path = cache / f"{key}.json" if cache is not None else None
-        if path is not None and path.is_file():
-            done[key] = json.loads(path.read_text())
+        doc = cache.load(key) if cache is not None else None
+        if doc is not None:
+            done[key] = doc
     todo = [(k, values, point) for k, ((values, point), key) in enumerate(zip(grid, keys)) if key not in done]
     point_tasks = [(k, make_tasks(point)) for k, _, point in todo]
     all_tasks = [task for _, tasks in point_tasks for task in tasks]
@@ -390,7 +294,8 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
 
         with make_executor(n_workers, dask_address) as executor:
             described = executor.describe()
-            results = run_ensemble(all_tasks, executor, progress=ensemble_progress, cancel=cancel)
+            results = run_ensemble(all_tasks, executor, progress=ensemble_progress, cancel=cancel,
+                                   store=realization_store)
         start = 0
         for (k, tasks), (_, values, point) in zip(point_tasks, todo):
             own = results[start:start + len(tasks)]
@@ -403,7 +308,7 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
             doc.pop("snapshots", None)
             computed[keys[k]] = doc
             if cache is not None:
-                write_json_atomic(cache / f"{keys[k]}.json", doc)
+                cache.save(keys[k], doc)
     else:
         described = {"kind": "none: every point reused"}
     points = []
@@ -411,9 +316,11 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
         doc = done.get(key) or computed[key]
         points.append(_point_summary(values, key, doc, float(doc["provenance"].get("wall_seconds") or 0.0),
                                      reused=key in done))
+    resumed = sum(r.resumed for r in results) if all_tasks else 0
     result = StudyResult(config=config, points=points, fits=_fits(config, points), provenance={
         "biaxdem_version": __version__, "executor": described, "wall_seconds": time.perf_counter() - wall,
-        "points": len(points), "reused_points": len(done), "realizations_run": len(all_tasks)})
+        "points": len(points), "reused_points": len(done), "realizations_run": len(all_tasks) - resumed,
+        "resumed_realizations": resumed}, documents={**done, **computed})
     if progress is not None:
         progress(1.0)
     return result
@@ -422,8 +329,6 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
 def write_study(result: StudyResult, out_dir) -> dict:
     """``study.json``, ``study.csv`` (one row per point) and the
     self-contained ``study.html`` in ``out_dir``; returns the paths."""
-    from .report_study import render_study
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_json()

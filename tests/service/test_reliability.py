@@ -1,4 +1,4 @@
-"""Issue 11, reliability (service): wall-clock limit and bootstrap cap, DELETE
+"""Reliability (service): wall-clock limit and bootstrap cap, DELETE
 and retention, free-space threshold, failed writes as the run's error, result
 files checked when served, orphaned workers reaped, list summaries."""
 from __future__ import annotations
@@ -211,12 +211,6 @@ def test_dispatcher_reaps_the_workers_it_orphans(tmp_path):
     assert found["zombies"] == []
 
 
-def test_dockerfile_runs_under_tini():
-    dockerfile = (Path(__file__).resolve().parents[2] / "Dockerfile").read_text()
-    assert "tini" in dockerfile.split("apt-get install", 1)[1].split("&&", 1)[0]
-    assert 'ENTRYPOINT ["/usr/bin/tini", "--"]' in dockerfile
-
-
 # -- 7. the list holds summaries -------------------------------------------------------------
 def test_list_items_are_summaries_with_a_link(make_client):
     client = make_client(dispatch=False)
@@ -225,3 +219,13 @@ def test_list_items_are_summaries_with_a_link(make_client):
     assert "config" not in item and item["links"]["self"] == f"/api/runs/{run_id}"
     assert item["name"] == "big" and item["status"] == "queued"
     assert client.get(item["links"]["self"]).json()["config"]["kind"] == "isotropic"
+
+
+def test_deleted_snapshots_file_is_a_missing_result_not_no_snapshots(finished):
+    # the manifest lists the snapshots: their file gone is a missing part, as for every other part
+    client, run_id, run_dir = finished
+    assert len(client.get(f"/api/runs/{run_id}/snapshots").json()["snapshots"]) == 3
+    run_dir.part_path("snapshots").unlink()
+    for path in (f"/api/runs/{run_id}/snapshots", f"/api/runs/{run_id}/snapshots/0"):
+        r = client.get(path)
+        assert r.status_code == 404 and "snapshots" in r.json()["detail"] and "missing" in r.json()["detail"]

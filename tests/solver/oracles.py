@@ -83,8 +83,9 @@ def rattlers_from_contacts(n: int, contact_i, contact_j, min_contacts: int = 3) 
 
 
 def coordination_nonrattler_from_contacts(n: int, contact_i, contact_j, min_contacts: int = 3) -> float:
-    """2 x (contacts between two non-rattlers) / (number of non-rattlers); 0 without any."""
+    """2 x (contacts between two non-rattlers) / (number of non-rattlers); NaN
+    without any (an empty backbone has no coordination)."""
     rattler = rattlers_from_contacts(n, contact_i, contact_j, min_contacts)
     kept = ~rattler[np.asarray(contact_i)] & ~rattler[np.asarray(contact_j)]
     n_kept = int((~rattler).sum())
-    return 2.0 * int(kept.sum()) / n_kept if n_kept else 0.0
+    return 2.0 * int(kept.sum()) / n_kept if n_kept else float("nan")

@@ -154,3 +154,17 @@ def test_power_law_only_with_at_least_three_points():
                "state": {}} for p0, b in ((10.0, 1.0), (100.0, 3.0))]
     entry = _fits(config, points)["B"]["series"][0]
     assert entry["power_law"] is None and "needs at least 3" in entry["power_law_note"]
+
+
+def test_reproduce_help_documents_out_workers_and_one_quick_figure(capsys):
+    """reproduce --help had no help for --out and --workers, and three
+    durations were claimed for --quick."""
+    from solver.cli import main
+    from solver.config import QUICK_WALL_SECONDS
+
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--out DIR output directory: results.json" in text
+    assert "--workers W local worker processes" in text
+    assert f"measured {QUICK_WALL_SECONDS} s" in text and "minute" not in text

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -71,10 +71,18 @@ def wait_for(client, run_id: str, statuses=("succeeded", "failed", "cancelled"),
         time.sleep(0.05)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def poll(condition, what: str, timeout: float = 60.0, interval: float = 0.05):
+    """Wait until ``condition()`` is true and return its value; AssertionError
+    naming ``what`` if it is still false after ``timeout`` seconds (a bound on
+    a hang, never a claim about speed)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"still waiting for {what} after {timeout} s")
+        time.sleep(interval)
 
 
 def _import_path() -> str:
@@ -89,13 +97,15 @@ def _import_path() -> str:
 
 
 class ServerProcess:
-    """``python -m service`` in a subprocess on 127.0.0.1 and a free port."""
+    """``python -m service`` in a subprocess on 127.0.0.1 and a port the
+    system picks (``--port 0``: the server binds it and logs it, so no other
+    process can take it between choosing and binding)."""
 
     def __init__(self, data_dir: Path, log_path: Path, **env):
         self.data_dir = data_dir
         self.log_path = log_path
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
+        self.port = None
+        self.url = None
         self.env = {**os.environ, "PYTHONPATH": _import_path(),
                     "BIAXDEM_WORKERS_PER_RUN": "0", "BIAXDEM_TICK_SECONDS": "0.05",
                     **{f"BIAXDEM_{k.upper()}": str(v) for k, v in env.items()}}
@@ -105,8 +115,9 @@ class ServerProcess:
     def start(self, timeout: float = 30.0) -> "ServerProcess":
         self.data_dir.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")
+        start = log.tell()  # the log may hold earlier servers' lines
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "service", "--host", "127.0.0.1", "--port", str(self.port),
+            [sys.executable, "-m", "service", "--host", "127.0.0.1", "--port", "0",
              "--data-dir", str(self.data_dir), "--log-level", "info"],
             cwd=str(self.data_dir.parent), env=self.env, stdout=log, stderr=subprocess.STDOUT)
         log.close()
@@ -114,14 +125,24 @@ class ServerProcess:
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
                 raise RuntimeError(f"server exited with {self.process.returncode}:\n{self.log()}")
+            if self.url is None:
+                self._read_port(start)
             try:
-                if httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
+                if self.url is not None and httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
                     return self
             except httpx.HTTPError:
                 pass
             time.sleep(0.1)
         self.stop()
         raise RuntimeError(f"server not ready after {timeout} s:\n{self.log()}")
+
+    def _read_port(self, start: int) -> None:
+        """The port uvicorn bound, from its start line in the log after byte ``start``."""
+        text = self.log_path.read_bytes()[start:].decode(errors="replace")
+        bound = re.search(r"Uvicorn running on http://127\.0\.0\.1:(\d+)", text)
+        if bound:
+            self.port = int(bound.group(1))
+            self.url = f"http://127.0.0.1:{self.port}"
 
     def log(self) -> str:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""

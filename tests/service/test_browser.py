@@ -8,19 +8,20 @@ from __future__ import annotations
 
 import json
 import math
-import os
+import shutil
 
 import httpx
 import pytest
 
 from svc_helpers import TINY
 
-CHROMIUM = "/usr/bin/chromium"
+#: found on PATH as .ci/run finds it (`command -v chromium`), wherever the system installs it
+CHROMIUM = shutil.which("chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]
 
-pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM),
-                                reason=f"{CHROMIUM} is missing: install Debian's chromium package "
+pytestmark = pytest.mark.skipif(CHROMIUM is None,
+                                reason="chromium is not on PATH: install Debian's chromium package "
                                        "(apt-get install chromium) to run the browser test")
 
 

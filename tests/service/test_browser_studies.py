@@ -9,10 +9,8 @@ import json
 
 import httpx
 
-from test_browser import CHROMIUM, browser_page  # noqa: F401 - the fixture
+from test_browser import browser_page, pytestmark  # noqa: F401 - the fixture, and its skip without chromium
 from test_studies import BASE
-
-assert CHROMIUM
 
 
 def test_page_runs_a_tiny_study_and_overlays_its_runs(server_factory, browser_page, tmp_path):  # noqa: F811

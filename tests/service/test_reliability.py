@@ -8,13 +8,12 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
 
 from service.rundir import RunDir
-from svc_helpers import _import_path, tiny, wait_for
+from svc_helpers import _import_path, poll, tiny, wait_for
 
 LONG = tiny(kind="pure_shear", pure_shear={"test": "pure_shear", "strain": 0.1, "duration": 60.0, "n_records": 20})
 QUICK = tiny(kind="isotropic")
@@ -67,11 +66,8 @@ def test_retention_keeps_the_newest_finished_runs(make_client):
     # the dispatcher applies the retention rule after it has marked the run
     # finished, and removes a run's row before its files: wait for both
     old_dir = client.app.state.settings.runs_dir / ids[0]
-    deadline = time.monotonic() + 10.0
-    while (client.get(f"/api/runs/{ids[0]}").status_code != 404 or old_dir.exists()) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert client.get(f"/api/runs/{ids[0]}").status_code == 404
-    assert not old_dir.exists()
+    poll(lambda: client.get(f"/api/runs/{ids[0]}").status_code == 404 and not old_dir.exists(),
+         "the retention rule to remove the older run")
     assert client.get("/api/runs").json()["total"] == 1
 
 
@@ -172,27 +168,43 @@ def test_damaged_snapshot_index_is_a_clear_error(finished):
 
 # -- 6. orphaned workers are reaped -----------------------------------------------------------
 _SUBREAPER = textwrap.dedent('''
-    import ctypes, json, os, sys, time
+    import ctypes, json, os, signal, sys, time
     libc = ctypes.CDLL(None, use_errno=True)
     assert libc.prctl(36, 1, 0, 0, 0) == 0  # PR_SET_CHILD_SUBREAPER: orphans become our children
-    from service import procs
     from service.dispatcher import Dispatcher
     from service.settings import Settings
     from service.store import RunStore
+
+    def poll(condition, what, timeout=60.0):
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+        return True
+
+    def stat(pid):  # (parent, process group) of a live or zombie process, None once reaped
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            return int(fields[1]), int(fields[2])
+        except (OSError, IndexError):
+            return None
+
     settings = Settings(data_dir=sys.argv[1], workers_per_run=2, tick_seconds=0.05)
     store = RunStore(settings.db_path)
     dispatcher = Dispatcher(settings, store)
     run_id = store.submit("pure_shear", json.loads(sys.argv[2]))["id"]
     dispatcher.start()
-    deadline = time.monotonic() + 60
-    while store.get(run_id)["progress"] <= 0 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    child = dispatcher._active[run_id].process.pid
-    group = [int(p) for p in os.listdir("/proc") if p.isdigit() and p != str(child)
-             and os.path.exists(f"/proc/{p}/stat") and os.getpgid(int(p)) == child]
-    dispatcher._kill(dispatcher._active[run_id])  # as when a lease is lost or a cancel times out
-    time.sleep(2.0)
-    print(json.dumps({"group": group, "zombies": procs.zombie_children()}))
+    assert poll(lambda: store.get(run_id)["progress"] > 0, "the run's progress")
+    # the run's child is the child of ours that leads its own process group
+    pids = [int(p) for p in os.listdir("/proc") if p.isdigit()]
+    (child,) = [p for p in pids if stat(p) == (os.getpid(), p)]
+    group = [p for p in pids if p != child and (stat(p) or (0, 0))[1] == child]
+    os.killpg(child, signal.SIGKILL)  # as the dispatcher does when a lease is lost or a cancel times out
+    # orphaned by the kill, the workers are ours (the subreaper's) until the dispatcher reaps them
+    poll(lambda: not any(stat(p) for p in group), "the orphaned workers to be reaped")
+    print(json.dumps({"group": group, "left": [p for p in group if stat(p)]}))
     dispatcher.stop()
 ''')
 
@@ -208,7 +220,7 @@ def test_dispatcher_reaps_the_workers_it_orphans(tmp_path):
     assert out.returncode == 0, out.stderr
     found = json.loads(out.stdout.strip().splitlines()[-1])
     assert found["group"], "the run had no worker processes to orphan"
-    assert found["zombies"] == []
+    assert found["left"] == [], "orphaned workers were not reaped"
 
 
 def test_dockerfile_runs_under_tini():

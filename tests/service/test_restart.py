@@ -7,13 +7,12 @@ from __future__ import annotations
 import json
 import os
 import re
-import time
 
 import httpx
 import pytest
 
 from service.rundir import RunDir
-from svc_helpers import tiny, wait_for
+from svc_helpers import poll, tiny, wait_for
 
 # a few seconds of computing: long enough to be killed in the middle, with
 # realization 1 (about 1 s) longer than the run's watchdog period (0.5 s)
@@ -43,18 +42,14 @@ def test_sigkill_mid_run_then_restart(server_factory, tmp_path):
         assert api.get(f"/api/runs/{reference['id']}").json()["status"] == "queued"
         # killed just after realization 0 (of 2, run one after the other) is stored
         run_dir = RunDir(data_dir / "runs", interrupted["id"])
-        deadline = time.monotonic() + 60
-        while not list(run_dir.realizations_path.glob("*.npz")) and time.monotonic() < deadline:
-            time.sleep(0.02)
+        poll(lambda: list(run_dir.realizations_path.glob("*.npz")), "realization 0 on disk")
     server.kill()
 
-    # the run's process group dies with the server (no orphan keeps computing)
+    # the run's process group dies with the server (no orphan keeps computing);
+    # until it has, it may still store realization 1, so count only after
     pids = [int(p) for p in re.findall(r"run \w+: started \(attempt 1, pid (\d+)\)", server.log())]
     assert pids, server.log()
-    deadline = time.monotonic() + 5
-    while _alive(pids[0]) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(pids[0]), "the run's process outlived the killed server"
+    poll(lambda: not _alive(pids[0]), "the run's process to die with the killed server")
     # realization 0 was stored (realization 1 too, if it finished within the
     # watchdog's period; deterministic either way), the result was not written
     stored = len(list(run_dir.realizations_path.glob("*.npz")))

@@ -3,7 +3,7 @@ progress and cancel.  Tiny systems (100 disks, short tests) keep this fast."""
 from __future__ import annotations
 
 import json
-import time
+import re
 
 import numpy as np
 import pytest
@@ -223,19 +223,58 @@ def test_progress_is_monotonic_and_reaches_one():
     assert 0.0 <= fractions[0] < 1.0
 
 
-@pytest.mark.parametrize("workers", [0, 2])
-def test_cancel_stops_the_ensemble(workers):
-    config = tiny_config(kind="pure_shear", shear_realizations=4,
-                         pure_shear=TestConfig(test="pure_shear", strain=0.05, duration=20.0, n_records=50))
-    start = time.monotonic()
+#: four realizations of a 20 s pure shear: about a minute of work, so that
+#: nothing can finish in the moments between the cancel and the stop
+_LONG_SHEAR = dict(kind="pure_shear", shear_realizations=4,
+                   pure_shear=TestConfig(test="pure_shear", strain=0.05, duration=20.0, n_records=50))
+
+
+def test_cancel_stops_the_serial_ensemble_within_a_chunk():
+    """Cancel pressed as soon as the first realization reports progress: the
+    run raises Cancelled at the next chunk, long before that realization's
+    test is done (progress counts simulated time, so this holds on any
+    machine)."""
+    config = tiny_config(**_LONG_SHEAR)
+    fractions = []
     with pytest.raises(Cancelled):
-        run_experiment(config, workers=workers, cancel=lambda: time.monotonic() - start > 1.0)
-    # four 20 s shear tests would take about a minute; cancel returns within a few seconds
-    assert time.monotonic() - start < 10.0
+        run_experiment(config, workers=0, progress=fractions.append, cancel=lambda: any(f > 0 for f in fractions))
+    # one realization is a quarter of the work; its preparation alone is 0.5 of 20.5 s of cost
+    assert fractions and max(fractions) < 0.25 * 0.5
+
+
+class _RecordingExecutor(ProcessExecutor):
+    """Local processes that keep the futures they hand out."""
+
+    def __init__(self, workers):
+        super().__init__(workers)
+        self.futures = []
+
+    def submit(self, fn, task):
+        future = super().submit(fn, task)
+        self.futures.append(future)
+        return future
+
+
+def test_cancel_stops_the_worker_processes():
+    """Cancel pressed once a worker reports progress: every realization
+    ends by Cancelled inside its worker (or never starts); none runs on to
+    its result, which would take the whole minute of simulation."""
+    tasks = make_tasks(tiny_config(**_LONG_SHEAR))
+    fractions = []
+    with _RecordingExecutor(2) as executor:
+        with pytest.raises(Cancelled):
+            run_ensemble(tasks, executor, progress=fractions.append, cancel=lambda: any(f > 0 for f in fractions),
+                         poll_interval=0.01)
+    # the pool is shut down (waited for) here: every future is settled
+    assert len(executor.futures) == len(tasks)
+    for future in executor.futures:
+        assert future.cancelled() or isinstance(future.exception(), Cancelled), future
 
 
 def test_cancel_during_the_fit_stops_the_bootstrap():
-    """Issue 11, reliability 2: the cancel reaches the bootstrap of the identification."""
+    """The cancel reaches the bootstrap of the identification: pressed at
+    the tenth poll after the ensemble is done, it stops the resampling at
+    once, out of 100 000 resamples (minutes of work)."""
     from solver.fit import FitOptions
 
     config = ExperimentConfig(
@@ -243,19 +282,23 @@ def test_cancel_during_the_fit_stops_the_bootstrap():
         isotropic=TestConfig(test="isotropic", strain=0.005, duration=0.1, n_records=20),
         pure_shear=TestConfig(test="pure_shear", strain=0.15, duration=0.5, n_records=40),
         fit=FitOptions(plateau_tolerance=100.0, anisotropy_min_saturation=0.0, min_window_points=3,
-                       shear_initial_window=0.01, n_bootstrap=100_000))  # minutes of resamples
-    fitting = []
+                       shear_initial_window=0.01, n_bootstrap=100_000))
+    fitting, polls = [], []
 
     def progress(fraction: float) -> None:
         if fraction >= 0.95:  # the ensemble is done
-            fitting.append(time.monotonic())
+            fitting.append(fraction)
 
-    def cancel() -> bool:  # pressed 0.3 s into the fit
-        return bool(fitting) and time.monotonic() - fitting[0] > 0.3
+    def cancel() -> bool:
+        if fitting:
+            polls.append(1)
+        return len(polls) >= 10
 
-    with pytest.raises(Cancelled, match="bootstrap resamples"):
+    with pytest.raises(Cancelled, match="bootstrap resamples") as caught:
         run_experiment(config, workers=0, progress=progress, cancel=cancel)
-    assert time.monotonic() - fitting[0] < 2.0
+    done = int(re.search(r"after (\d+) of 100000", str(caught.value)).group(1))
+    # the bootstrap polls before each resample: it stopped at the poll that said cancel
+    assert 0 < done < 10
 
 
 # ----------------------------------------------------------------------------- Dask

@@ -43,6 +43,20 @@ def _experiment_config(args):
                              **_fields(args, ExperimentConfig))
 
 
+def _read_config(path: Path) -> ExperimentConfig:
+    """An ``ExperimentConfig`` from a JSON file (a bare config, or a
+    results.json whose ``config`` it takes)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--config {path}: cannot read it as JSON ({exc})") from None
+    if isinstance(data, dict) and "config" in data and "kind" not in data:
+        data = data["config"]
+    if not isinstance(data, dict):
+        raise ConfigError(f"--config {path}: expected a JSON object (an ExperimentConfig)")
+    return validate(ExperimentConfig, **data)
+
+
 def _cmd_prepare(args) -> int:
     material = validate(Material, **_fields(args, Material))
     numerics = validate(Numerics, **_fields(args, Numerics))
@@ -119,7 +133,13 @@ def _cmd_bench(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .outputs import reproduce  # deferred: the identification imports scipy (about 2 s)
 
-    config = _experiment_config(args)
+    if args.config is not None:
+        given = [flag for name, flag in args.experiment_options if getattr(args, name) not in (None, False)]
+        if given:
+            raise ConfigError(f"--config is the whole experiment: give it without {', '.join(given)}")
+        config = _read_config(args.config)
+    else:
+        config = _experiment_config(args)
     results = reproduce(args.out, config, workers=args.workers, dask_address=args.dask, progress=True)
     for name, path in (results.get("validation") or {}).items():
         err, band = path.get("error") or {}, path.get("within_band") or {}
@@ -177,28 +197,32 @@ def _option_help(field, quick=None) -> str:
     return field.description + (f" ({'; '.join(notes)})" if notes else "")
 
 
-def _model_options(parser, model, names, flags=None, quick=None) -> None:
+def _model_options(parser, model, names, flags=None, quick=None) -> list[tuple[str, str]]:
     """Options ``--name`` (or ``flags[name]``) for numeric fields of a config
     model, type, help, default and range from the model itself (the one
     source of truth); unset options stay None so that the model's default
-    (or ``quick``'s, shown in the help) applies."""
+    (or ``quick``'s, shown in the help) applies.  Returns (name, flag) of each."""
+    added = []
     for name in names:
         field = model.model_fields[name]
-        parser.add_argument((flags or {}).get(name, "--" + name.replace("_", "-")), dest=name,
-                            type=numeric_type(field.annotation), default=None,
+        flag = (flags or {}).get(name, "--" + name.replace("_", "-"))
+        parser.add_argument(flag, dest=name, type=numeric_type(field.annotation), default=None,
                             help=_option_help(field, (quick or {}).get(name)))
+        added.append((name, flag))
+    return added
 
 
 def _fields(args, model) -> dict:
     return {name: getattr(args, name) for name in model.model_fields if getattr(args, name, None) is not None}
 
 
-def _experiment_options(parser) -> None:
+def _experiment_options(parser) -> list[tuple[str, str]]:
     """The options of an identification experiment (``reproduce``, and every
     point of a ``study``): its sizes, the quick preset, validation paths and
-    where the realizations run."""
-    _model_options(parser, ExperimentConfig, ("n_particles", "iso_realizations", "shear_realizations"),
-                   flags={"n_particles": "--particles"}, quick=QUICK)
+    where the realizations run.  Returns the names of those that make the
+    experiment (not where it runs)."""
+    names = _model_options(parser, ExperimentConfig, ("n_particles", "iso_realizations", "shear_realizations"),
+                           flags={"n_particles": "--particles"}, quick=QUICK)
     parser.add_argument("--quick", action="store_true",
                         help="the quick experiment (solver.config.QUICK: about a minute on two cores)")
     parser.add_argument("--validate", default=None, metavar="NAMES",
@@ -206,6 +230,7 @@ def _experiment_options(parser) -> None:
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default one per core; 0: in this process)")
     parser.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    return names + [("quick", "--quick"), ("validate", "--validate")]
 
 
 #: every numeric field of the particles and the contact law
@@ -247,10 +272,12 @@ def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.
 
     px = sub.add_parser("reproduce", help="the paper's whole experiment, with report")
     px.add_argument("--out", type=Path, required=True)
-    _experiment_options(px)
-    _model_options(px, Material, FRICTION_FIELDS)
-    _model_options(px, ExperimentConfig, ("prepare_mu",))
-    px.set_defaults(func=_cmd_reproduce)
+    px.add_argument("--config", type=Path, default=None, metavar="JSON",
+                    help="the whole experiment as an ExperimentConfig in JSON (or a results.json, whose config it "
+                         "takes), instead of the options that make one")
+    made_of = (_experiment_options(px) + _model_options(px, Material, FRICTION_FIELDS)
+               + _model_options(px, ExperimentConfig, ("prepare_mu",)))
+    px.set_defaults(func=_cmd_reproduce, experiment_options=made_of)
 
     ps = sub.add_parser("study", help="a parameter study: identifications over a grid of one or two fields")
     axes = next(m.max_length for m in StudyConfig.model_fields["vary"].metadata if hasattr(m, "max_length"))

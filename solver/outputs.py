@@ -1,5 +1,5 @@
 """The outputs of an experiment on disk, and the paper's whole experiment in
-one call (METHOD.md section 7).
+one call (docs/physics.md section 9).
 
 One job: write an ``ExperimentResult`` (``solver.experiment``) to a directory,
 and ``reproduce``, which runs the paper's experiment and writes it:

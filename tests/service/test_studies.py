@@ -1,4 +1,4 @@
-"""Parameter studies through the REST API (issue 12): a study is one job whose
+"""Parameter studies through the REST API: a study is one job whose
 points are ordinary runs, linked both ways; its result is
 ``solver.study.run_study``'s; caps count over the whole study; cancelling it
 cancels its runs; a queued study survives a restart; a computed point is
@@ -210,4 +210,4 @@ def test_a_version_1_store_gains_the_study_columns(tmp_path):
     row = store.get("a1")
     assert row["study_id"] is None and row["study_point"] is None
     assert store.lease_job("owner", 60.0)[1]["id"] == "a1"
-    assert store.page_studies() == ([], 0)
+    assert store.studies.page() == ([], 0)

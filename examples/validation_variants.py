@@ -1,7 +1,7 @@
 """Validation: identify the model from isotropic compression and pure shear,
 then ask whether it predicts paths it was not fitted to.
 
-    python examples/validation_variants.py [--particles N] [--paths shear_reversal,biaxial]
+    python examples/validation_variants.py [--particles N] [--paths shear_reversal,biaxial] [--out DIR]
 
 Ends in the error table of every curve set: the two calibration tests, then
 each validation path (the model integrated under the DEM's own control,
@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 
 from solver import ExperimentConfig, FitOptions, TestConfig, run_experiment
 from solver.config import ValidationPath
+from solver.outputs import write_outputs
 
 #: Quick-experiment sizes: 2 + 8 realizations, the tests at twice the default
 #: rate (still quasi-static, docs/physics.md eq. (8c)), 2 per validation path.
@@ -28,6 +30,8 @@ def parse(argv=None) -> argparse.Namespace:
                         help="disks per packing (default 500, or BIAXDEM_EXAMPLE_N)")
     parser.add_argument("--paths", default="shear_reversal,biaxial,iso_after_shear",
                         help="built-in validation paths, comma-separated")
+    parser.add_argument("--out", default=None,
+                        help="also write results.json, the CSVs and report.html here (one folder per model)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     return parser.parse_args(argv)
 
@@ -86,7 +90,11 @@ def main(argv=None) -> int:
     # ------------------------------------------------------------------------------------
 
     for variant, fit in VARIANTS.items():
-        data = run_experiment(config(args.particles, paths, fit), workers=args.workers).to_json()
+        result = run_experiment(config(args.particles, paths, fit), workers=args.workers)
+        if args.out:
+            files = write_outputs(result, Path(args.out) / variant)["files"]
+            print(f"model {variant}: wrote {', '.join(str(f) for f in files.values())}")
+        data = result.to_json()
         if data.get("fit_error"):
             print(f"\nmodel {variant}: identification failed: {data['fit_error']['message']}")
             return 1

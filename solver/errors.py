@@ -8,6 +8,8 @@ __all__ = [
     "SimulationError",
     "PackingFileError",
     "Cancelled",
+    "FitError",
+    "ModelError",
     "raise_for_status",
 ]
 
@@ -45,6 +47,14 @@ class Cancelled(BiaxdemError):
     """The run was cancelled through its cancel hook."""
 
 
+class FitError(BiaxdemError, ValueError):
+    """The curves cannot be fitted; the message says what to change."""
+
+
+class ModelError(BiaxdemError, ValueError):
+    """The model cannot be integrated along the given path (e.g. sigma_v <= 0)."""
+
+
 def raise_for_status(status: int, step: int, dt: float, detail: str = "") -> None:
     """Turn kernel status bits into a SimulationError (no-op for STATUS_OK).
 
@@ -52,6 +62,7 @@ def raise_for_status(status: int, step: int, dt: float, detail: str = "") -> Non
     rather than at module level so that the parameter models, which raise
     ``ConfigError``, import without the compiled kernel.
     """
+    # deferred: the parameter models raise ConfigError and must import without the compiled kernel
     from ._core import STATUS_BOX_TOO_SMALL, STATUS_NONFINITE, STATUS_OK, STATUS_OVERLAP
 
     if status == STATUS_OK:

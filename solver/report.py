@@ -32,6 +32,9 @@ from typing import Optional
 
 import numpy as np
 
+from .config import Material
+from .jsonio import write_text_atomic
+from .report_models import ranking_section
 from .report_validation import diagnosis_figure, diagnosis_text, error_table, validation_figures
 
 __all__ = ["render_report", "write_report"]
@@ -233,6 +236,7 @@ th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; font-s
 th { background: #f2f2f2; }
 .error { color: #a00; } .note { color: #555; font-size: 0.9em; }
 pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+td.cal { background: #eef3fb; } td.bad { color: #a00; }
 """
 
 
@@ -250,6 +254,7 @@ def render_report(results: dict) -> str:
         one self-contained HTML document (plotly.js inline, no external
         scripts, styles or fonts).
     """
+    # deferred: plotly (about 0.5 s) only when a report is drawn
     import plotly.graph_objects as go
     from plotly.offline import get_plotlyjs
     from plotly.subplots import make_subplots
@@ -302,6 +307,7 @@ def render_report(results: dict) -> str:
         "Curves: one realization (dotted), the ensemble mean (solid) and mean ± one standard deviation "
         "(band).</p>",
         "<h2>Identified parameters</h2>", _parameter_table(results), error_table(results),
+        ranking_section(results),
         *blocks,
         "<h2>Realizations</h2>", _failure_table(results),
         "<h2>Run</h2>", f"<pre>{html.escape(json.dumps(summary, indent=1))}</pre>",
@@ -311,8 +317,6 @@ def render_report(results: dict) -> str:
 
 def _friction(config: dict) -> dict:
     """The friction of the experiment's tests and preparation (resolved defaults)."""
-    from .config import Material
-
     material = Material(**(config.get("material") or {}))
     prepare_mu = config.get("prepare_mu")
     out = {"mu": material.mu, "prepare_mu": material.mu if prepare_mu is None else prepare_mu}
@@ -336,6 +340,4 @@ def _friction_sentence(config: dict) -> str:
 
 def write_report(results: dict, path) -> Path:
     """Write ``render_report(results)`` to ``path`` (UTF-8) and return the path."""
-    from .jsonio import write_text_atomic
-
     return write_text_atomic(path, render_report(results))

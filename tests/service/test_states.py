@@ -22,7 +22,7 @@ def store(tmp_path):
 def test_the_sql_check_is_the_enum(store):
     assert STATUSES == tuple(s.value for s in RunStatus)
     run_id = store.submit("isotropic", {})["id"]
-    with store._connect() as db:
+    with store.db.connect() as db:
         for status in RunStatus:
             db.execute("UPDATE runs SET status = ? WHERE id = ?", (status.value, run_id))
         with pytest.raises(sqlite3.IntegrityError, match="CHECK"):
@@ -57,7 +57,7 @@ def test_cancel_of_a_finished_run_is_one_409(client, tmp_path):
     store = client.app.state.store
     run_id = store.submit("isotropic", {})["id"]
     store.request_cancel(run_id)
-    with store._connect() as db:
+    with store.db.connect() as db:
         db.execute("UPDATE runs SET status = 'succeeded' WHERE id = ?", (run_id,))
     r = client.post(f"/api/runs/{run_id}/cancel")
     assert r.status_code == 409 and r.json()["detail"]["status"] == "succeeded"
@@ -73,7 +73,7 @@ def test_the_api_lists_the_enum_and_the_solver_names(client):
 def test_run_dir_layout(tmp_path):
     run_dir = RunDir(tmp_path, "abc")
     assert [RunDir.part_file(p) for p in PARTS] == ["curves.json", "fit.json", "model.json", "validation.json",
-                                                    "snapshots.ndjson", "summary.json"]
+                                                    "snapshots.ndjson", "summary.json", "models.json"]
     run_dir.prepare()
     (run_dir.path / ".curves.json.1.tmp").write_text("x")
     run_dir.write_error("Boom", "it broke")

@@ -3,6 +3,9 @@ site_description: 2D periodic biaxial-box DEM, element tests, and the Magnanimo-
 repo_name: biaxdem
 docs_dir: docs
 strict: true
+# drafts that helpers leave for placement are not pages (yet)
+exclude_docs: |
+  _incoming/
 
 theme:
   name: material
@@ -26,6 +29,7 @@ nav:
       - The service: service.md
       - Security model: security.md
   - Performance: performance.md
+  - The compiled kernel: kernel.md
   - Testing: testing.md
   - API reference:
       - api/index.md

@@ -15,18 +15,20 @@ import argparse
 import os
 import tempfile
 
-from solver import ExperimentConfig, TestConfig
+from solver import ExperimentConfig, FitOptions, TestConfig
 from solver.study import StudyConfig, run_study, write_study
 
 PARAMETERS = ("B", "G", "s_max", "A_max")
 
 
 def parse(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--particles", type=int, default=int(os.environ.get("BIAXDEM_EXAMPLE_N", 500)),
                         help="disks per packing (default 500, or BIAXDEM_EXAMPLE_N)")
     parser.add_argument("--p0", default="30,100,300", help="preparation pressures [N/m], comma-separated")
     parser.add_argument("--shear-realizations", type=int, default=8, help="pure-shear realizations per point")
+    parser.add_argument("--bootstrap", type=int, default=FitOptions().n_bootstrap,
+                        help="bootstrap resamples of the standard errors")
     parser.add_argument("--out", default=None, help="study directory (default: a new temporary one)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     return parser.parse_args(argv)
@@ -37,7 +39,8 @@ def main(argv=None) -> int:
     pressures = [float(v) for v in args.p0.split(",") if v]
     base = ExperimentConfig(n_particles=args.particles, iso_realizations=2, shear_realizations=args.shear_realizations,
                             isotropic=TestConfig(test="isotropic", duration=0.5),
-                            pure_shear=TestConfig(test="pure_shear", duration=2.5))
+                            pure_shear=TestConfig(test="pure_shear", duration=2.5),
+                            fit=FitOptions(n_bootstrap=args.bootstrap))
     config = StudyConfig(base=base, vary=[{"field": "p0", "values": pressures}])
     out = args.out or tempfile.mkdtemp(prefix="biaxdem-study-")
     result = run_study(config, out_dir=out, workers=args.workers)

@@ -21,7 +21,7 @@ from solver.config import STRAIN_NAMES
 
 
 def parse(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--particles", type=int, default=int(os.environ.get("BIAXDEM_EXAMPLE_N", 1000)),
                         help="disks per packing (default 1000, or BIAXDEM_EXAMPLE_N)")
     parser.add_argument("--seed", type=int, default=1)

@@ -20,6 +20,9 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 N = int(os.environ.get("BIAXDEM_EXAMPLE_N", 100))
+#: bootstrap resamples: enough for a standard error, fewer than the default 200 so the
+#: identification of every model variant stays a small part of each example's time
+BOOTSTRAP = 20
 
 
 def run_example(name: str, *args: str, cwd: Path) -> str:
@@ -61,13 +64,14 @@ def test_quickstart_moduli_are_below_the_affine_bound(tmp_path):
         assert 0 < curve < tensor, (test, curve, tensor)
 
 
-def test_validation_table_is_the_run_s_own_errors(tmp_path):
-    """One row per curve set, calibration tests then the validation paths,
-    and each number is the run's results.json figure."""
+def test_validation_tables_are_the_run_s_own_errors(tmp_path):
+    """The selected variant's table: one row per curve set, calibration tests
+    then the validation paths, each number the run's results.json figure; the
+    ranking: one row per model variant, each cell its results.json RMS."""
     paths = ["shear_reversal", "biaxial"]
-    out = run_example("validation_variants.py", "--paths", ",".join(paths), "--out", str(tmp_path / "out"),
-                      cwd=tmp_path)
-    results = json.loads((tmp_path / "out" / "paper" / "results.json").read_text())
+    out = run_example("validation_variants.py", "--paths", ",".join(paths), "--bootstrap", str(BOOTSTRAP),
+                      "--out", str(tmp_path / "out"), cwd=tmp_path)
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
     rows = table(out, "curve set")
     assert [row[0] for row in rows] == ["isotropic", "pure_shear"] + paths
     assert [row[1] for row in rows] == ["calibrated", "calibrated", "predicted", "predicted"]
@@ -94,13 +98,31 @@ def test_validation_table_is_the_run_s_own_errors(tmp_path):
         value = float(re.search(r"=\s*(\S+)", line).group(1))
         assert value == pytest.approx(params[name]["value"], rel=1e-4)
 
+    models = results["models"]
+    ranking = {row[0]: row[1:] for row in table(out, "variant ")}
+    assert list(ranking) == list(models["variants"]) and len(ranking) >= 2
+    for variant, cells in ranking.items():
+        errors = models["variants"][variant]["errors"]
+        # cells: "sv / sdev" per curve set, then the predicted mean
+        values = " ".join(cells).split()
+        triples = [values[i:i + 3] for i in range(0, len(values), 3)]
+        assert len(triples) == len(models["curve_sets"]) + 1, cells
+        for name, (sv, slash, sdev) in zip(models["curve_sets"], triples):
+            assert slash == "/"
+            assert float(sv) == pytest.approx(100 * errors[name]["sigma_v"]["rms"], abs=0.006), (variant, name)
+            assert float(sdev) == pytest.approx(100 * errors[name]["sigma_dev"]["rms"], abs=0.006), (variant, name)
+        summary = models["variants"][variant]["summary"]["predicted"]
+        sv, _, sdev = triples[-1]
+        assert float(sv) == pytest.approx(100 * summary["sigma_v"], abs=0.006)
+        assert float(sdev) == pytest.approx(100 * summary["sigma_dev"], abs=0.006)
+
 
 def test_pressure_study_table_is_the_study_s_own(tmp_path):
     """One row per p0, in order, with the study.json parameters and state, and
     the printed exponents are study.json's fits."""
     pressures = [30.0, 100.0, 300.0]
     out = run_example("pressure_study.py", "--p0", ",".join(f"{p:g}" for p in pressures),
-                      "--shear-realizations", "4", "--out", str(tmp_path / "study"), cwd=tmp_path)
+                      "--shear-realizations", "4", "--bootstrap", str(BOOTSTRAP), "--out", str(tmp_path / "study"), cwd=tmp_path)
     study = json.loads((tmp_path / "study" / "study.json").read_text())
     rows = table(out, "p0 [N/m]")
     assert [float(row[0]) for row in rows] == pressures

@@ -35,10 +35,14 @@ def test_installed_metadata_is_the_declared_version():
 
 
 def test_cli_version_prints_the_declared_version(capsys):
-    with pytest.raises(SystemExit) as stop:
-        main(["--version"])
-    assert stop.value.code == 0
-    assert capsys.readouterr().out.strip() == f"biaxdem {solver.__version__}"
+    """The installed ``biaxdem`` command (its console-script entry point) and
+    ``python -m solver`` both print the declared version."""
+    (script,) = importlib.metadata.entry_points(group="console_scripts", name="biaxdem")
+    for command in (script.load(), main):
+        with pytest.raises(SystemExit) as stop:
+            command(["--version"])
+        assert stop.value.code == 0
+        assert capsys.readouterr().out.strip() == f"biaxdem {solver.__version__}"
     run = subprocess.run([sys.executable, "-m", "solver", "--version"], capture_output=True, text=True,
                          timeout=60)
     assert run.returncode == 0, run.stderr

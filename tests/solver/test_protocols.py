@@ -104,7 +104,7 @@ def test_isotropic_compression_raises_pressure(small_packing):
 
 def test_shear_of_lammps_packing_matches_lammps(tmp_path):
     """Golden file from another code: the LAMMPS anchor's packed state
-    (``tests/benchmarks/lammps/packed.dump``, kept gzipped in ``golden/`` with the
+    (the ``packed.dump`` that ``tests/benchmarks/lammps/pack.in`` writes, kept gzipped in ``golden/`` with the
     LAMMPS thermo rows, so that it runs on any clone), sheared at true strain
     rate 0.2/s with LAMMPS's dt = 1.3e-5 s.
 

@@ -48,6 +48,8 @@ _BOUNDS = {"B": (1e-12, np.inf), "G": (1e-12, np.inf), "s_max": (1e-12, np.inf),
            "beta_a": (0.0, np.inf), "D": (-1e9, 1e9), "gamma_cs": (1e-3, 10.0)}
 #: starting values of the variants' own parameters (no plastic pressure rate)
 _OWN_START = {"D": 0.0, "gamma_cs": 1.0}
+#: fixed-Jacobian Gauss-Newton steps tried per bootstrap resample (``calibrate``)
+_CHORD_STEPS = 10
 _PREDICTION_KEYS = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy", "sigma_v", "sigma_dev", "A", "S")
 
 
@@ -129,7 +131,8 @@ def _residuals(variant: str, values: dict, sets: list, means: dict, options: Fit
 
 
 def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitOptions,
-              start: Optional[dict] = None) -> tuple[dict, Optional[np.ndarray], float]:
+              start: Optional[dict] = None,
+              jacobian: Optional[np.ndarray] = None) -> tuple[dict, Optional[np.ndarray], float]:
     """Least squares of the variant's integrated prediction on ``sets``.
 
     Parameters
@@ -145,6 +148,12 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
     start : dict, optional
         starting values of the calibrated parameters (default: the shared
         values, 0 for a variant's own).
+    jacobian : ndarray, optional
+        the Jacobian at a nearby solution (a bootstrap resample's point
+        estimate): Gauss-Newton steps with it held fixed (the chord method,
+        two to four integrations instead of tens) until a step moves no
+        parameter by more than 1e-7 of its size; the full least squares if
+        they do not converge in ``_CHORD_STEPS``.
 
     Returns
     -------
@@ -191,8 +200,29 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
     lower = [max(_BOUNDS[n][0], -np.inf) for n in names]
     upper = [_BOUNDS[n][1] for n in names]
     x0 = np.clip(x0, lower, upper)
+    if jacobian is not None:
+        # parameters the point estimate left on a bound stay there (a
+        # direction the data do not determine, e.g. gamma_cs of a curve that
+        # never reaches the critical state): steps move the free ones only
+        span = np.maximum(np.abs(x0), 1e-12)
+        free = np.flatnonzero((x0 - np.asarray(lower) > 1e-9 * span) & (np.asarray(upper) - x0 > 1e-9 * span))
+        x, r = x0, r0
+        for _ in range(_CHORD_STEPS if free.size else 0):
+            step = np.zeros_like(x)
+            step[free] = np.linalg.lstsq(jacobian[:, free], -r, rcond=None)[0]
+            x_new = np.clip(x + step, lower, upper)
+            r_new = guarded(x_new)
+            if not float(r_new @ r_new) <= float(r @ r) * (1.0 + 1e-12):
+                break   # not contracting: fall back to the full least squares
+            x, r = x_new, r_new
+            # 1e-6 of a parameter: far below any bootstrap spread it feeds
+            if np.all(np.abs(step) <= 1e-6 * (np.abs(x) + 1e-12)):
+                values.update(dict(zip(names, (float(v) for v in x))))
+                return values, jacobian, float(np.sqrt(np.mean(r ** 2)))
+    # a resample (jacobian given) needs the optimum only to far below its spread
+    tol = 1e-10 if jacobian is None else 1e-7
     fit = least_squares(guarded, x0, bounds=(lower, upper), method="trf", x_scale="jac",
-                        diff_step=1e-6, xtol=1e-10, ftol=1e-10, gtol=1e-12, max_nfev=200)
+                        diff_step=1e-6, xtol=tol, ftol=tol, gtol=1e-12, max_nfev=200 if jacobian is None else 40)
     values.update(dict(zip(names, (float(v) for v in fit.x))))
     return values, fit.jac, float(np.sqrt(np.mean(fit.fun ** 2)))
 
@@ -272,7 +302,8 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
                     raise Cancelled("cancelled in the bootstrap of the model variants")
                 means_b = {cs.name: mean_curves(cs, rows[cs.name]) for cs in calibrated_sets}
                 try:
-                    values_b, _, _ = calibrate(variant, shared_b, calibrated_sets, means_b, options, start=values)
+                    values_b, _, _ = calibrate(variant, shared_b, calibrated_sets, means_b, options, start=values,
+                                               jacobian=jac)
                 except FitError:
                     failures += 1
                     continue
@@ -284,7 +315,10 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
                 spread = _covariance_errors(jac, cost, len(names))
                 uncertainty = "covariance"
             errors_of.update(dict(zip(names, (float(x) for x in spread))))
+            at_bound = [n for n in names if min((abs(values[n] - b) for b in _BOUNDS[n] if math.isfinite(b)),
+                                                default=math.inf) <= 1e-9 * max(abs(values[n]), 1e-12)]
             calibration = {"parameters": names, "residual_rms": cost, "uncertainty": uncertainty,
+                           "at_bound": at_bound,
                            "n_resamples": len(samples), "failures": failures, "curves": list(options.calibrate_curves),
                            "missing_curve_sets": missing}
         entry["parameters"] = {

@@ -78,9 +78,11 @@ def _cell(err: dict) -> str:
 
 def _parameters(entry: dict) -> str:
     parts = []
+    bound = set((entry.get("calibration") or {}).get("at_bound") or [])
     for name, p in (entry.get("parameters") or {}).items():
         if p.get("source") == "calibrated":
-            parts.append(f"{name} = {_fmt(p['value'], 4)} ± {_fmt(p['stderr'], 2)} ({p['source']})")
+            parts.append(f"{name} = {_fmt(p['value'], 4)} ± {_fmt(p['stderr'], 2)} (calibrated"
+                         + (", at its bound: the curves do not determine it" if name in bound else "") + ")")
     return "; ".join(parts) or "shared parameters only"
 
 

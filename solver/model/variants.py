@@ -125,12 +125,11 @@ class VariantLaw:
         lam_scale = 2.0 * G * abs_dg / span
         q_shear = 2.0 * G * dg * (s_max / span)
 
-        def isotropy(sd_: float, sv_: float) -> float:
-            return 1.0 - sgn * (sd_ / sv_ - s_r) / span if sgn != 0.0 else 1.0
-
+        # S = 1 - sign(d gamma) (s - s_r)/span, written out (the hot loop of every fit)
+        inv_span = sgn / span
         for _ in range(substeps):
-            S0 = isotropy(sd, sv)
-            Se0 = min(max(S0, 0.0), 1.0)
+            S0 = 1.0 - inv_span * (sd / sv - s_r)
+            Se0 = 0.0 if S0 < 0.0 else (1.0 if S0 > 1.0 else S0)
             r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
             mean_A_half = target + (A - target) * phi(0.5 * r0)
             plastic0 = relax * (sv - p_start - offset - 2.0 * B * eps_v) * (1.0 - Se0) * abs_dg
@@ -141,8 +140,8 @@ class VariantLaw:
             if sv_half <= 0.0:
                 raise ModelError(nonpositive_message(k, sv_half))
 
-            S_half = isotropy(sd_half, sv_half)
-            Se = min(max(S_half, 0.0), 1.0)
+            S_half = 1.0 - inv_span * (sd_half / sv_half - s_r)
+            Se = 0.0 if S_half < 0.0 else (1.0 if S_half > 1.0 else S_half)
             r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
             mean_A = target + (A - target) * phi(r)
             lam = lam_scale / sv_half
@@ -154,7 +153,7 @@ class VariantLaw:
             A = target + (A - target) * math.exp(-r)
             if sv <= 0.0:
                 raise ModelError(nonpositive_message(k, sv))
-        return (sv, sd, A, s_r, last, eps_v, p_start), isotropy(sd, sv)
+        return (sv, sd, A, s_r, last, eps_v, p_start), 1.0 - inv_span * (sd / sv - s_r)
 
 
 ELASTIC_COUPLING = VariantLaw(

@@ -17,7 +17,7 @@ from typing import Optional
 
 import numpy as np
 
-from .config import TEST_NAMES, ExperimentConfig, FitOptions
+from .config import TEST_NAMES, ExperimentConfig, FitOptions, validate
 from .ensemble import EnsembleCurves, Failure
 from .errors import ConfigError
 from .experiment import ExperimentResult, identify_experiment, validate_experiment, variants_experiment
@@ -69,7 +69,7 @@ def identify_from_results(directory, fit: Optional[FitOptions] = None) -> Experi
     config_fields = dict(saved["config"])
     if fit is not None:
         config_fields["fit"] = fit.model_dump()
-    config = ExperimentConfig(**config_fields)
+    config = validate(ExperimentConfig, **config_fields)
     if config.kind != "identification":
         raise ConfigError(f"{directory}: kind {config.kind!r} has no identification to redo")
     wall = time.perf_counter()

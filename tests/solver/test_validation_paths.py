@@ -142,3 +142,57 @@ def test_path_names_and_custom_paths_are_validated():
         miniature(kind="pure_shear")
     config = miniature(validation=[custom])
     assert config.tests[-1] == "my_path" and config.test_config("my_path").legs == custom.legs
+
+
+def test_every_variant_is_ranked_on_every_curve_set(reproduced):
+    """results.json ``models``: each variant's parameters, prediction and
+    error figures on the two identification tests and all five paths; the
+    selected variant (paper, the default) is the one in ``model`` and
+    ``validation``; the report carries the ranking and every variant's curve."""
+    from solver.config import MODEL_VARIANTS
+
+    out, _ = reproduced
+    data = json.loads((out / "results.json").read_text())
+    models = data["models"]
+    sets = ["isotropic", "pure_shear", *VALIDATION_NAMES]
+    assert models["selected"] == "paper" and models["curve_sets"] == sets
+    assert list(models["variants"]) == list(MODEL_VARIANTS)
+    for name, entry in models["variants"].items():
+        assert set(entry["errors"]) == set(sets), name
+        assert entry["errors"]["pure_shear"]["calibrated"] and not entry["errors"]["biaxial"]["calibrated"]
+        assert "sign_agrees" in entry["errors"]["biaxial"]["eps_v"]
+        assert "eps_v" not in entry["errors"]["shear_reversal"]
+    paper = models["variants"]["paper"]
+    assert paper["predictions"]["shear_reversal"]["sigma_v"] == data["validation"]["shear_reversal"]["model"]["sigma_v"]
+    assert paper["predictions"]["pure_shear"]["sigma_v"] == data["model"]["pure_shear"]["sigma_v"]
+    # every variant but paper starts each curve set from its own first A_c record
+    for name in sets:
+        first = (data["validation"].get(name) or {}).get("curves") or data["curves"][name]
+        assert models["variants"]["elastic_coupling"]["A0"][name] == first["mean"]["A_c"][0]
+        assert paper["A0"][name] == data["fit"]["parameters"]["A0"]["value"]
+    dil = models["variants"]["dilatancy"]["parameters"]
+    assert dil["D"]["source"] == "calibrated" and dil["D"]["stderr"] is not None
+    report = (out / "report.html").read_text()
+    assert "Model variants: ranking on every curve set" in report and "variant dilatancy" in report
+
+
+def test_refit_from_the_saved_curves_reproduces_the_experiment(reproduced, tmp_path):
+    """``biaxdem refit DIR``: the saved realizations identified again give the
+    same parameters and the same ranking; ``--model`` selects another variant
+    for ``model`` and ``validation`` without simulating."""
+    from solver.cli import main
+
+    out, _ = reproduced
+    saved = json.loads((out / "results.json").read_text())
+    assert main(["refit", str(out), "--out", str(tmp_path / "same")]) == 0
+    again = json.loads((tmp_path / "same" / "results.json").read_text())
+    assert again["fit"] == saved["fit"]
+    for name, entry in saved["models"]["variants"].items():
+        assert again["models"]["variants"][name]["parameters"] == entry["parameters"], name
+        assert again["models"]["variants"][name]["errors"] == entry["errors"], name
+    assert main(["refit", str(out), "--out", str(tmp_path / "dil"), "--model", "dilatancy"]) == 0
+    dil = json.loads((tmp_path / "dil" / "results.json").read_text())
+    assert dil["models"]["selected"] == "dilatancy" and dil["config"]["fit"]["model"] == "dilatancy"
+    assert (dil["validation"]["biaxial"]["model"]["sigma_v"]
+            == saved["models"]["variants"]["dilatancy"]["predictions"]["biaxial"]["sigma_v"])
+    assert main(["refit", str(out), "--out", str(tmp_path / "bad"), "--calibrate-on", "nowhere"]) == 2

@@ -255,6 +255,23 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     assert {t["meta"] for t in _traces(page, "fig-diagnosis")} == {"dsigma_v_dgamma_sim", "A_c_sim", "model"}
     assert "d σ_v = A d γ" in page.text_content("#diagnosis-note")
 
+    # the model variants: the ranking table (a row per variant, a cell per curve
+    # set, the biaxial one with eps_v and its sign) and the selector, which puts
+    # the chosen variant's curve on the validation figures
+    models = httpx.get(f"{server.url}/api/runs/{run_id}/models", timeout=10).json()["models"]
+    ranking = page.eval_on_selector_all("#ranking-table tbody tr",
+                                        "els => els.map(el => [el.dataset.variant, el.children.length])")
+    assert ranking == [[name, 1 + len(models["curve_sets"]) + 2] for name in models["variants"]]
+    assert "eps_v" in page.text_content("#ranking-table tbody tr[data-variant='dilatancy'] td[data-set='biaxial']")
+    page.select_option("#variant-select", "dilatancy")
+    page.wait_for_function("document.getElementById('fig-validation-biaxial').layout.title.text.includes('dilatancy')",
+                           timeout=20_000)
+    shown = page.evaluate("""() => document.getElementById('fig-validation-biaxial').data
+        .filter((t) => t.meta === 'model').map((t) => Array.from(t.y))""")
+    want = models["variants"]["dilatancy"]["predictions"]["biaxial"]
+    assert shown[0] == pytest.approx(want["sigma_v"], rel=1e-12)
+    page.select_option("#variant-select", models["selected"])
+
     # the packing view: the last pure-shear snapshot first, then the slider and the test selector
     listing = httpx.get(f"{server.url}/api/runs/{run_id}/snapshots", timeout=10).json()["snapshots"]
     assert [s["test"] for s in listing] == ["isotropic"] * 3 + ["pure_shear"] * 5

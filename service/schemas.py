@@ -284,6 +284,7 @@ class ModelsDoc(BaseModel):
     curve_sets: list[str] = Field(..., description="every curve set, identification tests first")
     variants: dict[str, VariantOut]
     seconds: Optional[float] = Field(None, description="wall time of identifying and integrating all variants [s]")
+    cpu_seconds: Optional[float] = Field(None, description="CPU time of the same step [s]")
 
 
 class ModelsOut(BaseModel):

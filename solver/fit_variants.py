@@ -260,9 +260,10 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
         ``equations``, ``parameters`` {name: value, stderr, source},
         ``A0`` {curve set: A at its start}, ``calibration`` (or None),
         ``predictions`` {curve set: curves}, ``errors`` {curve set: figures
-        with ``calibrated``, or error_type/message}, ``summary``), ``seconds``.
+        with ``calibrated``, or error_type/message}, ``summary``), ``seconds``
+        and ``cpu_seconds`` (wall and CPU time of this step).
     """
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     shared = {name: getattr(fit, name).value for name in PARAMETER_NAMES}
     shared_err = {name: getattr(fit, name).stderr for name in PARAMETER_NAMES}
     calibrated_sets = [sets[name] for name in options.calibrate_on if name in sets]
@@ -346,7 +347,8 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
     return {"selected": options.model, "calibrate_on": list(options.calibrate_on),
             "calibrate_parameters": list(options.calibrate_parameters),
             "calibrate_curves": list(options.calibrate_curves), "curve_sets": list(sets),
-            "variants": variants, "seconds": time.perf_counter() - wall}
+            "variants": variants, "seconds": time.perf_counter() - wall,
+            "cpu_seconds": time.process_time() - cpu}
 
 
 def _covariance_errors(jac: np.ndarray, cost: float, n: int) -> np.ndarray:

@@ -149,16 +149,36 @@ def variant_traces(go, results: dict, path_name: str, curve: str, x, legend: boo
     return traces
 
 
+def _leg_reversals(legs: list) -> int:
+    """Reversals of the prescribed shear: consecutive strain-controlled legs
+    whose d eps_xx - d eps_yy have opposite signs (isotropic and
+    stress-controlled legs do not count)."""
+    count, last = 0, 0.0
+    for leg in legs or []:
+        dxx, dyy = leg.get("d_eps_xx"), leg.get("d_eps_yy")
+        if dxx is None or dyy is None or dxx == dyy:
+            continue
+        sign = math.copysign(1.0, dxx - dyy)
+        if last and sign != last:
+            count += 1
+        last = sign
+    return count
+
+
 def _reversals(gamma: np.ndarray) -> list[int]:
-    """Indices where the recorded shear strain turns (sign of d gamma changes)."""
+    """Indices where the recorded shear strain turns: the sign of d gamma
+    changes, ignoring increments below 1e-3 of the path's gamma range."""
     d = np.diff(gamma)
-    scale = float(np.max(np.abs(d))) if d.size else 0.0
-    sign = np.where(np.abs(d) > 1e-6 * scale, np.sign(d), 0.0)
-    turns, last = [], 0.0
-    for k, s in enumerate(sign):
-        if s != 0.0:
+    scale = 1e-3 * float(np.ptp(gamma)) if gamma.size else 0.0
+    turns, last, start = [], 0.0, 0
+    for k, step in enumerate(d):
+        if abs(step) > scale:
+            s = math.copysign(1.0, step)
             if last != 0.0 and s != last:
-                turns.append(k)
+                # the turning point: the extreme of the run that just ended
+                run = gamma[start:k + 1]
+                start += int(np.argmax(run) if last > 0 else np.argmin(run))
+                turns.append(start)
             last = s
     return turns
 
@@ -191,6 +211,8 @@ def misses(results: dict) -> list[str]:
     for name, path in (results.get("validation") or {}).items():
         curves, pred = path.get("curves"), (entry.get("predictions") or {}).get(name)
         if not curves or not pred or "gamma" not in curves["mean"]:
+            continue
+        if not _leg_reversals(path.get("legs")):
             continue
         gamma, sv = _arr(curves["mean"]["gamma"]), _arr(curves["mean"]["sigma_v"])
         model_sv = _arr(pred["sigma_v"])

@@ -68,12 +68,18 @@ def _cell(err: dict) -> str:
     sv, sd = err["sigma_v"], err["sigma_dev"]
     text = (f"{_pct(sv['rms'])} / {_pct(sd['rms'])}<br><small>in band {_pct(sv['within_band'], 2)} / "
             f"{_pct(sd['within_band'], 2)}</small>")
-    if "eps_v" in err:
-        ev = err["eps_v"]
-        mark = "✓" if ev["sign_agrees"] else "✗ wrong sign"
-        text += (f"<br><small>ε_v {_pct(ev['rms'])} of its change; end {_fmt(ev['end_model'])} vs "
-                 f"{_fmt(ev['end_sim'])} {mark}</small>")
     return f"<td{' class=cal' if err.get('calibrated') else ''}>{text}</td>"
+
+
+def _eps_cell(err: dict) -> str:
+    """eps_v of a stress-controlled path: RMS relative to the simulated change,
+    the end values and whether their signs agree."""
+    ev = (err or {}).get("eps_v")
+    if not ev:
+        return "<td>–</td>"
+    mark = "✓ same sign" if ev["sign_agrees"] else "<b>✗ wrong sign</b>"
+    return (f"<td{' class=cal' if err.get('calibrated') else ''}>{_pct(ev['rms'])} of its change<br><small>end "
+            f"{_fmt(ev['end_model'])} vs {_fmt(ev['end_sim'])} {mark}</small></td>")
 
 
 def _parameters(entry: dict) -> str:
@@ -93,17 +99,22 @@ def ranking_section(results: dict) -> str:
         return ""
     sets = models.get("curve_sets") or []
     calibrated = set(models.get("calibrate_on") or [])
-    head = "".join(f"<th>{html.escape(name)}{' (calibrated)' if name in calibrated else ''}</th>" for name in sets)
+    # stress-controlled sets get a second column: eps_v, which they predict
+    volumetric = [name for name in sets if any("eps_v" in (entry.get("errors") or {}).get(name, {})
+                                               for entry in models["variants"].values())]
+    head = "".join(f"<th>{html.escape(name)}{' (calibrated)' if name in calibrated else ''}</th>"
+                   + (f"<th>{html.escape(name)} ε_v</th>" if name in volumetric else "") for name in sets)
     rows = []
     best = best_variant(models)
     for name, entry in models["variants"].items():
         label = html.escape(name) + (" (selected)" if name == models.get("selected") else "") + (
             " (best)" if name == best else "")
         if "error" in entry:
-            rows.append(f"<tr><td>{label}</td><td colspan='{len(sets) + 2}' class='bad'>"
+            rows.append(f"<tr><td>{label}</td><td colspan='{len(sets) + len(volumetric) + 2}' class='bad'>"
                         f"{html.escape(entry['error']['message'])}</td></tr>")
             continue
-        cells = "".join(_cell(entry["errors"].get(s)) for s in sets)
+        cells = "".join(_cell(entry["errors"].get(s)) + (_eps_cell(entry["errors"].get(s)) if s in volumetric else "")
+                        for s in sets)
         summary = entry.get("summary") or {}
         pred, cal = summary.get("predicted") or {}, summary.get("calibrated") or {}
         rows.append(f"<tr><td>{label}</td>{cells}<td>{_pct(pred.get('sigma_v'))} / {_pct(pred.get('sigma_dev'))}"

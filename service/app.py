@@ -144,6 +144,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         finally:
             if dispatcher is not None:
                 dispatcher.stop()
+            store.close()
 
     app = FastAPI(
         title="biaxdem",

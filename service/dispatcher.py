@@ -65,6 +65,8 @@ class _Active:
     progress: object
     cancel_event: object
     error_conn: object = None
+    sent_error: Optional[tuple[str, str]] = None
+    outcome: Optional[tuple] = None
     cancel_sent_at: Optional[float] = None
     timed_out: bool = False
     job: str = "run"
@@ -158,15 +160,34 @@ class Dispatcher:
         self._lock_file = handle
 
     # -- the loop -----------------------------------------------------------------------
+    def retry_delay(self, failures: int) -> float:
+        """The wait after ``failures`` consecutive failed steps: the tick,
+        doubled per failure, at most a quarter of the lease (so leases are
+        still renewed in time once the store answers again)."""
+        if failures <= 0:
+            return self.settings.tick_seconds
+        cap = max(self.settings.tick_seconds, min(5.0, self.settings.lease_seconds / 4.0))
+        return min(cap, self.settings.tick_seconds * 2.0 ** min(failures, 30))
+
     def _loop(self) -> None:
+        failures = 0
         while not self._stop.is_set():
             try:
                 self._step()
-                self.error = None
+                if failures:
+                    log.warning("dispatcher: working again after %d failed steps", failures)
+                self.error, failures = None, 0
             except Exception as exc:  # noqa: BLE001 - keep dispatching; /readyz shows the error
+                failures += 1
+                # a full disk or a broken store fails every step the same way: one traceback per
+                # distinct error, then a line now and then, and a growing wait instead of a spin
+                same = self.error is not None and (type(exc), str(exc)) == (type(self.error), str(self.error))
                 self.error = exc
-                log.exception("dispatcher step failed")
-            self._stop.wait(self.settings.tick_seconds)
+                if not same:
+                    log.exception("dispatcher step failed")
+                elif failures % 20 == 0:
+                    log.warning("dispatcher: still failing (%d steps): %s: %s", failures, type(exc).__name__, exc)
+            self._stop.wait(self.retry_delay(failures))
 
     def _step(self) -> None:
         self._reap()
@@ -318,7 +339,9 @@ class Dispatcher:
                 continue
             process.join()
             code = process.exitcode
-            status, etype, message = self._outcome(active, code)
+            if active.outcome is None:  # decided once: the store may refuse to record it (a full disk)
+                active.outcome = self._outcome(active, code)
+            status, etype, message = active.outcome
             points = self._point_outcomes(active.run_id) if active.job == "study" and status == RunStatus.succeeded \
                 else None
             if not self._finish(active.job, active.run_id, status, etype, message, points):
@@ -333,14 +356,16 @@ class Dispatcher:
 
     @staticmethod
     def _sent_error(active: _Active) -> Optional[tuple[str, str]]:
-        """The ``(type, message)`` the child sent before exiting, if any."""
-        try:
-            if active.error_conn is not None and active.error_conn.poll():
-                etype, message = active.error_conn.recv()
-                return str(etype), str(message)
-        except (EOFError, OSError, ValueError, TypeError):
-            pass
-        return None
+        """The ``(type, message)`` the child sent before exiting, if any (read
+        once and kept: a reap whose store write fails is repeated)."""
+        if active.sent_error is None:
+            try:
+                if active.error_conn is not None and active.error_conn.poll():
+                    etype, message = active.error_conn.recv()
+                    active.sent_error = (str(etype), str(message))
+            except (EOFError, OSError, ValueError, TypeError):
+                pass
+        return active.sent_error
 
     def _point_outcomes(self, study_id: str) -> dict:
         """Per point run of a study that succeeded: succeeded with its result

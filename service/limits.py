@@ -16,12 +16,28 @@ import math
 import re
 from typing import Any, Optional
 
-from pydantic import BaseModel
+from fastapi import HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from pydantic import BaseModel, ValidationError
+from starlette.concurrency import run_in_threadpool
 
-from .schemas import ExperimentConfig
+from .deps import SettingsDep, StoreDep
+from .schemas import ExperimentConfig, StudyConfig
 from .settings import Settings
+from .store import QueueFull
 
-__all__ = ["cap_errors", "study_cap_errors", "particle_steps", "refine_validation_errors", "non_finite_errors"]
+__all__ = ["cap_errors", "study_cap_errors", "particle_steps", "refine_validation_errors", "non_finite_errors",
+           "estimated_output_bytes"]
+
+#: Disk bytes at the peak of a run's result write (the realization files and the
+#: result parts exist together for a moment), measured on a 60-disk run
+#: (tests/service/svc_helpers.TINY with 4 snapshots): 361 B per particle-snapshot
+#: in snapshots.ndjson plus 264 B in the realization file, rounded up; ~1.0 kB per
+#: realization-record in curves.json plus ~0.64 kB in the realization files; the
+#: rest (fit, model, summary, manifest) under 16 kB.
+BYTES_PER_PARTICLE_SNAPSHOT = 640
+BYTES_PER_REALIZATION_RECORD = 1_700
+BYTES_PER_RUN = 64_000
 
 _BODY = ("body", "config")
 #: the ExperimentConfig field that counts the realizations of each test
@@ -66,6 +82,14 @@ def particle_steps(config: ExperimentConfig, stage_steps: Optional[dict] = None)
     its tests and validation paths (the preparation apart)."""
     stage_steps = _stage_steps(config) if stage_steps is None else stage_steps
     return float(sum(config.n_particles * config.realizations(test) * stage_steps[test] for test in config.tests))
+
+
+def estimated_output_bytes(config: ExperimentConfig) -> int:
+    """Disk bytes a run of ``config`` may need at its peak (the constants above)."""
+    snapshots = sum(config.test_config(test).snapshots for test in config.tests)
+    records = sum(config.realizations(test) * (config.test_config(test).n_records + 1) for test in config.tests)
+    return (BYTES_PER_RUN + BYTES_PER_PARTICLE_SNAPSHOT * config.n_particles * snapshots
+            + BYTES_PER_REALIZATION_RECORD * records)
 
 
 def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
@@ -131,15 +155,15 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
     return errors
 
 
-def study_cap_errors(study, settings: Settings) -> list[dict]:
+def study_cap_errors(study, settings: Settings, points: Optional[list] = None) -> list[dict]:
     """The caps that the study ``study`` (a ``solver.study.StudyConfig``)
     exceeds, counted over the whole study: each point's own caps
     (``cap_errors``, reported once per field, at ``vary.<i>.values.<j>`` when
     the field is varied, else at ``base.<field>``), then the particle-steps
-    summed over all points."""
+    summed over all points (``points``: ``study.points()`` when already made)."""
     varied = {axis.field: i for i, axis in enumerate(study.vary)}
     errors, seen, work = [], set(), 0.0
-    points = study.points()
+    points = study.points() if points is None else points
     for values, point in points:
         work += particle_steps(point)
         for err in cap_errors(point, settings):
@@ -165,6 +189,43 @@ def study_cap_errors(study, settings: Settings) -> list[dict]:
                               f"above this service's cap of {settings.max_particle_steps:.3g}; use fewer points, "
                               "particles, realizations or shorter tests"})
     return errors
+
+
+async def study_grid_room(request: Request, settings: SettingsDep, store: StoreDep) -> None:
+    """The cheap checks of a study submission, before its body is parsed and
+    its grid expanded: the number of points (the product of the lengths of
+    the ``vary`` value lists, read from the raw body) must fit the queue at
+    all (422 at ``vary``) and its room now (429).  A body of another shape is
+    left to the validation that follows."""
+    try:
+        vary = (await request.json())["config"]["vary"]
+        n_points = math.prod(len(axis["values"]) for axis in vary)
+    except (ValueError, KeyError, TypeError, RecursionError):
+        return
+    if not isinstance(vary, list) or not vary:
+        return
+    if n_points > settings.max_queued_runs:
+        lengths = " x ".join(str(len(axis["values"])) for axis in vary)
+        raise RequestValidationError([{
+            "type": "cap_exceeded", "loc": ["body", "config", "vary"], "input": n_points,
+            "ctx": {"limit": settings.max_queued_runs},
+            "msg": f"the study has {lengths} = {n_points} points, above this service's queue of "
+                   f"{settings.max_queued_runs} runs (one per point); vary fewer values"}])
+    try:
+        await run_in_threadpool(store.studies.queue_room, n_points, settings.max_queued_runs)
+    except QueueFull as exc:
+        raise HTTPException(429, detail=str(exc), headers={"Retry-After": "30"}) from None
+
+
+def expand_study(grid: BaseModel):
+    """The ``StudyConfig`` of a parsed study body (``schemas.StudyGrid``): its
+    grid expanded and every point validated; a ValidationError becomes the
+    usual 422 at ``body.config``."""
+    try:
+        return StudyConfig.model_validate(grid.model_dump(mode="json"))
+    except ValidationError as exc:
+        raise RequestValidationError([{**err, "loc": ("body", "config", *err["loc"])}
+                                      for err in exc.errors()]) from None
 
 
 def non_finite_errors(doc: Any, limit: int = 20) -> list[dict]:

@@ -11,7 +11,7 @@ from solver import jsonio
 
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
-from .limits import cap_errors, study_cap_errors
+from .limits import cap_errors, estimated_output_bytes, expand_study, study_cap_errors, study_grid_room
 from .rundir import RunDir, StudyDir, delete_run, delete_study, study_size
 from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, Readiness, Run, RunPage, RunRequest,
                       RunStatus, SnapshotList, SnapshotOut, Study, StudyPage, StudyRequest, ValidationOut, run_out,
@@ -54,13 +54,14 @@ def _result_bytes(settings, store, run_id: str, part: str) -> bytes:
     return _result_dir(settings, store, run_id, part).read_part(part)
 
 
-def _check_free_space(settings) -> None:
+def _check_free_space(settings, output_bytes: int = 0) -> None:
     free = shutil.disk_usage(settings.data_dir).free
-    if free < settings.min_free_bytes:
+    if free < settings.min_free_bytes + output_bytes:
         raise HTTPException(status.HTTP_507_INSUFFICIENT_STORAGE,
-                            detail=f"only {free / 1e6:.0f} MB free under the data directory, below this service's "
-                                   f"threshold of {settings.min_free_bytes / 1e6:.0f} MB (BIAXDEM_MIN_FREE_BYTES); "
-                                   "delete finished runs (DELETE /api/runs/{id}) or free space")
+                            detail=f"only {free / 1e6:.1f} MB free under the data directory: this submission may "
+                                   f"write about {output_bytes / 1e6:.1f} MB and this service keeps "
+                                   f"{settings.min_free_bytes / 1e6:.0f} MB free (BIAXDEM_MIN_FREE_BYTES); delete "
+                                   "finished runs or studies (DELETE /api/runs/{id}, /api/studies/{id}) or free space")
 
 
 #: the answers of a submission beyond 202 (runs and studies alike)
@@ -69,12 +70,13 @@ _SUBMIT = {**_WRITE, 400: {"description": "the body is not decodable JSON, or th
            507: {"description": "free disk space is below this service's threshold"}}
 
 
-def _admit(errors: list, settings, submit):
+def _admit(errors: list, settings, submit, output_bytes: int = 0):
     """A submission's admission: 422 naming the caps exceeded, 507 when free
-    disk space is short, 429 when the queue is full; else ``submit()``'s row."""
+    disk space is short of its estimated output plus the margin, 429 when the
+    queue is full; else ``submit()``'s row."""
     if errors:
         return JSONResponse(status_code=422, content={"detail": errors})
-    _check_free_space(settings)
+    _check_free_space(settings, output_bytes)
     try:
         return submit()
     except QueueFull as exc:
@@ -100,7 +102,8 @@ def submit_run(body: RunRequest, response: Response, settings: SettingsDep,
     """Queue an experiment; 202 with the run and its Location."""
     row = _admit(cap_errors(body.config, settings), settings,
                  lambda: store.submit(body.config.kind, body.config.model_dump(mode="json"), body.name,
-                                      max_queued=settings.max_queued_runs))
+                                      max_queued=settings.max_queued_runs),
+                 estimated_output_bytes(body.config))
     if isinstance(row, Response):
         return row
     run = run_out(row)
@@ -217,18 +220,22 @@ def _study_view(settings, store, row: dict) -> Study:
 
 
 @studies.post("/studies", status_code=status.HTTP_202_ACCEPTED, response_model=Study,
-              dependencies=[Depends(require_writer)],
+              dependencies=[Depends(require_writer), Depends(study_grid_room)],
               responses=_SUBMIT)
 def submit_study(body: StudyRequest, response: Response, settings: SettingsDep,
                  store: StoreDep) -> Study:
     """Queue a parameter study (one job, one pool of work) and its point runs; 202 with its Location."""
+    # the grid's size and the queue's room were checked before the body was parsed (study_grid_room)
+    config = expand_study(body.config)
+    grid = config.points()
     label = body.name or "study"
     points = [(point.kind, point.model_dump(mode="json"),
                f"{label}: " + ", ".join(f"{k} = {v:g}" for k, v in values.items()))
-              for values, point in body.config.points()]
-    row = _admit(study_cap_errors(body.config, settings), settings,
-                 lambda: store.studies.submit(body.config.model_dump(mode="json"), points, body.name,
-                                            max_queued=settings.max_queued_runs))
+              for values, point in grid]
+    row = _admit(study_cap_errors(config, settings, grid), settings,
+                 lambda: store.studies.submit(config.model_dump(mode="json"), points, body.name,
+                                              max_queued=settings.max_queued_runs),
+                 sum(estimated_output_bytes(point) for _, point in grid))
     if isinstance(row, Response):
         return row
     study = _study_view(settings, store, row)

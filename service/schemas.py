@@ -10,7 +10,7 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from typing import Any, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
 from solver.config import ExperimentConfig, StrainName, TestName
 from solver.study import StudyConfig
@@ -74,11 +74,19 @@ class RunRequest(_TextRequest):
         default_factory=ExperimentConfig, description="the experiment")
 
 
+#: ``StudyConfig``'s fields without its grid check: a request body is parsed on the event loop, and
+#: expanding a grid there (every point validated as an experiment) would stall every other request;
+#: the route expands it (``StudyConfig.model_validate``) in the thread pool, after the cheap checks
+StudyGrid = create_model("StudyGrid", __config__=StudyConfig.model_config, __doc__=StudyConfig.__doc__,
+                         **{name: (field.annotation, field) for name, field in StudyConfig.model_fields.items()})
+
+
 class StudyRequest(_TextRequest):
     """A study to queue: the parameter study and a label for the lists."""
 
     name: str = Field("", max_length=200, description="free label shown in the list of studies (and of its runs)")
-    config: StudyConfig = Field(..., description="the base experiment and the one or two varied fields")
+    config: StudyGrid = Field(..., description="the base experiment and the one or two varied fields "
+                                               "(StudyConfig)")
 
 
 class RunError(BaseModel):

@@ -116,9 +116,10 @@ class Settings(BaseModel):
     max_records: int = Field(10_000, ge=1, description="cap on n_records of each test and validation path")
     max_snapshot_particles: int = Field(
         400_000, ge=0,
-        description="cap on the stored snapshots of a run: n_particles x the snapshots of its tests (about 300 "
-                    "bytes each as JSON at 2.2 contacts per disk; the default, 20 000 disks x the default 16 "
-                    "snapshots, is about 120 MB)")
+        description="cap on the stored snapshots of a run: n_particles x the snapshots of its tests (about 360 "
+                    "bytes each as JSON at 2.2 contacts per disk, about 640 bytes at the peak of the result write; "
+                    "the default, 20 000 disks x 20 snapshots, is about 146 MB of snapshots, 260 MB at that peak: "
+                    "free disk space is checked against each run's own estimate)")
     max_bootstrap: int = Field(
         2_000, ge=2, description="cap on fit.n_bootstrap (each resample refits the model on resampled curves)")
     max_run_seconds: Optional[float] = Field(
@@ -132,8 +133,8 @@ class Settings(BaseModel):
         None, ge=0, description="bytes of finished jobs' files kept on disk (a study with its point runs); "
                                 "beyond, the oldest finished are deleted (default: no limit)")
     min_free_bytes: int = Field(
-        100_000_000, ge=0, description="free disk space under the data directory below which new runs are "
-                                       "refused (507)")
+        100_000_000, ge=0, description="free disk space under the data directory that must remain after a new "
+                                       "run's (or study's) estimated output; below, it is refused (507)")
     max_body_bytes: int = Field(65_536, ge=1024, description="largest accepted request body; beyond: 413")
 
     max_parallel_runs: int = Field(1, ge=1, description="runs executing at the same time (one child process each)")

@@ -59,6 +59,9 @@ class RunStore:
     def _one(self, db, run_id: str) -> Optional[dict]:
         return self.db.one(db, run_id)
 
+    def close(self) -> None:
+        self.db.close()
+
     # -- API side -----------------------------------------------------------------
     def submit(self, kind: str, config: dict, name: str = "", max_queued: Optional[int] = None) -> dict:
         """Queue a run; raises ``QueueFull`` when ``max_queued`` runs are queued already."""

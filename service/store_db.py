@@ -41,6 +41,20 @@ class Database:
                     db.execute(f"ALTER TABLE runs ADD COLUMN {name} {kind}")
             db.execute("CREATE INDEX IF NOT EXISTS runs_by_study ON runs (study_id, study_point)")
             db.execute(f"PRAGMA user_version={_SCHEMA_VERSION}")
+        # One connection kept open for the store's lifetime, idle (never inside a transaction, so
+        # checkpoints are not held back): while a connection is open SQLite keeps the -wal and -shm
+        # files, so a short-lived connection never has to create and size them.  On a full disk that
+        # creation fails ("disk I/O error") and every read with it; with them kept, reads go on and
+        # only writes fail ("database or disk is full").
+        self._keeper = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None,
+                                       check_same_thread=False)
+        self._keeper.execute("SELECT COUNT(*) FROM runs").fetchone()
+
+    def close(self) -> None:
+        """Close the kept connection (the store still works; see ``__init__``)."""
+        keeper, self._keeper = self._keeper, None
+        if keeper is not None:
+            keeper.close()
 
     @contextmanager
     def connect(self) -> Iterator[sqlite3.Connection]:

@@ -105,7 +105,7 @@ def test_a_computed_point_is_reused_by_a_later_study(make_client):
 def test_caps_are_counted_over_the_whole_study(make_client):
     point = ExperimentConfig.model_validate({**BASE, "p0": 100.0})
     work = particle_steps(point)
-    client = make_client(dispatch=False, max_particle_steps=int(2.5 * work))
+    client = make_client(dispatch=False, max_particle_steps=int(2.5 * work), max_queued_runs=6)
     # one run and a study of two points fit; three points together do not
     assert client.post("/api/runs", json={"config": {**BASE, "p0": 100.0}}).status_code == 202
     assert client.post("/api/studies", json=study_body([50.0, 100.0])).status_code == 202
@@ -126,9 +126,9 @@ def test_caps_are_counted_over_the_whole_study(make_client):
     # an invalid study is refused by the solver's model, naming the field
     answer = client.post("/api/studies", json=study_body([1.0], field="material.colour"))
     assert answer.status_code == 422 and "colour" in answer.text
-    # the points count against the queue (2 + 1 queued runs, limit 5)
-    answer = client.post("/api/studies", json=study_body([60, 70, 80], field="n_particles"))
-    assert answer.status_code == 429 and "3 places" in answer.json()["detail"]
+    # the points count against the queue (2 + 1 queued runs, limit 6)
+    answer = client.post("/api/studies", json=study_body([60, 70, 80, 90], field="n_particles"))
+    assert answer.status_code == 429 and "4 places" in answer.json()["detail"]
 
 
 def test_cancelling_a_study_cancels_its_runs(make_client):
@@ -211,3 +211,25 @@ def test_a_version_1_store_gains_the_study_columns(tmp_path):
     assert row["study_id"] is None and row["study_point"] is None
     assert store.lease_job("owner", 60.0)[1]["id"] == "a1"
     assert store.studies.page() == ([], 0)
+
+
+def test_a_grid_larger_than_the_queue_is_refused_before_it_is_expanded(make_client, monkeypatch):
+    # the reviewer's 1,184-byte body: 50 x 50 points; expanding it cost seconds of CPU on
+    # the event loop before its 429.  Now counted from the raw body: 422 at vary, unexpanded.
+    from solver.study import StudyConfig
+
+    client = make_client(dispatch=False)
+    assert client.post("/api/studies", json=study_body([50.0, 100.0, 200.0])).status_code == 202  # 3 of 5 queued
+    expanded = []
+    real = StudyConfig.points
+    monkeypatch.setattr(StudyConfig, "points", lambda self: expanded.append(1) or real(self))
+    body = study_body([float(v) for v in range(10, 60)], seed=list(range(50)))
+    answer = client.post("/api/studies", json=body)
+    assert answer.status_code == 422, answer.text
+    [error] = answer.json()["detail"]
+    assert error["loc"] == ["body", "config", "vary"] and "50 x 50 = 2500 points" in error["msg"]
+    # a grid that fits the queue but not its room now: 429
+    answer = client.post("/api/studies", json=study_body([10.0, 20.0, 30.0]))
+    assert answer.status_code == 429 and "3 places" in answer.json()["detail"]
+    assert expanded == []
+    assert client.post("/api/studies", json=study_body([10.0, 20.0])).status_code == 202 and expanded

@@ -25,6 +25,7 @@ remains the rule for a dispatcher that hangs without dying).
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing
 import os
 import signal
@@ -170,7 +171,7 @@ class Dispatcher:
         return min(cap, self.settings.tick_seconds * 2.0 ** min(failures, 30))
 
     def _loop(self) -> None:
-        failures = 0
+        failures, logged = 0, (None, -math.inf)  # (type and text, when) of the last traceback logged
         while not self._stop.is_set():
             try:
                 self._step()
@@ -179,14 +180,15 @@ class Dispatcher:
                 self.error, failures = None, 0
             except Exception as exc:  # noqa: BLE001 - keep dispatching; /readyz shows the error
                 failures += 1
-                # a full disk or a broken store fails every step the same way: one traceback per
-                # distinct error, then a line now and then, and a growing wait instead of a spin
-                same = self.error is not None and (type(exc), str(exc)) == (type(self.error), str(self.error))
                 self.error = exc
-                if not same:
+                # a full disk or a broken store fails step after step the same way: one traceback per
+                # distinct error a minute, a line now and then, and a growing wait instead of a spin
+                signature, now = (type(exc).__name__, str(exc)), time.monotonic()
+                if signature != logged[0] or now - logged[1] > 60.0:
                     log.exception("dispatcher step failed")
+                    logged = (signature, now)
                 elif failures % 20 == 0:
-                    log.warning("dispatcher: still failing (%d steps): %s: %s", failures, type(exc).__name__, exc)
+                    log.warning("dispatcher: still failing (%d steps): %s: %s", failures, *signature)
             self._stop.wait(self.retry_delay(failures))
 
     def _step(self) -> None:

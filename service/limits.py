@@ -77,11 +77,23 @@ def _stage_steps(config: ExperimentConfig) -> dict:
         return dict.fromkeys(("prepare", *config.tests), math.inf)
 
 
+def preparation_steps(config: ExperimentConfig) -> float:
+    """Expected time steps of one realization's preparation
+    (``PrepareConfig.estimated_time`` / dt, at most max_time / dt)."""
+    try:
+        return math.ceil(config.prepare_config(0).estimated_time() / config.numerics.time_step(config.material))
+    except (OverflowError, ValueError, ZeroDivisionError):
+        return math.inf
+
+
 def particle_steps(config: ExperimentConfig, stage_steps: Optional[dict] = None) -> float:
     """The work of ``config``: particles x realizations x steps, summed over
-    its tests and validation paths (the preparation apart)."""
+    its tests and validation paths, plus the preparation of every realization
+    (each prepares one packing: as many as the test with the most)."""
     stage_steps = _stage_steps(config) if stage_steps is None else stage_steps
-    return float(sum(config.n_particles * config.realizations(test) * stage_steps[test] for test in config.tests))
+    prepared = max(config.realizations(test) for test in config.tests)
+    return float(config.n_particles * prepared * preparation_steps(config)
+                 + sum(config.n_particles * config.realizations(test) * stage_steps[test] for test in config.tests))
 
 
 def estimated_output_bytes(config: ExperimentConfig) -> int:
@@ -149,7 +161,7 @@ def cap_errors(config: ExperimentConfig, settings: Settings) -> list[dict]:
     if not errors and work > settings.max_particle_steps:
         errors.append(_cap(("n_particles",), config.n_particles, settings.max_particle_steps,
                            f"the run needs {work:.3g} particle-steps (particles x realizations x steps, summed "
-                           f"over its tests and validation paths), above this service's cap of "
+                           f"over its preparation, tests and validation paths), above this service's cap of "
                            f"{settings.max_particle_steps:.3g}; use fewer particles, realizations or a shorter "
                            "test"))
     return errors

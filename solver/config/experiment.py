@@ -8,7 +8,7 @@ from typing import Literal, Optional
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import ConfigError
-from .material import Material, Numerics, PrepareConfig, _Frozen
+from .material import Material, Numerics, PrepareConfig, _Frozen, check_p0
 from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig, ValidationPath
 
 __all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS"]
@@ -158,6 +158,7 @@ class ExperimentConfig(_Frozen):
             test = getattr(self, name)
             if test.test != name:
                 raise ValueError(f"{name}.test must be {name!r}, got {test.test!r}")
+        check_p0(self.p0, self.material)
         names = [path.name for path in self.validation]
         if len(set(names)) != len(names):
             raise ValueError(f"validation path names must be unique, got {names}")

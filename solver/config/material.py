@@ -10,7 +10,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import ConfigError
 
-__all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass"]
+__all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass",
+           "P0_OVER_K_MIN", "check_p0"]
 
 
 class _Frozen(BaseModel):
@@ -143,6 +144,20 @@ class Numerics(_Frozen):
             )
 
 
+#: Lowest accepted p0/k, two decades below the lowest pressure at which the preparation was
+#: measured to converge (p0/k = 1e-4, PrepareConfig): the gas closes at most at the rate
+#: p0/gamma_L, so below this the preparation only runs on to max_time and fails.
+P0_OVER_K_MIN = 1e-6
+
+
+def check_p0(p0: float, material: "Material") -> None:
+    """ValueError naming ``p0`` when p0/k is below ``P0_OVER_K_MIN``."""
+    if p0 < P0_OVER_K_MIN * material.k:
+        raise ValueError(f"p0 = {p0:g} N/m is below {P0_OVER_K_MIN:g} k = {P0_OVER_K_MIN * material.k:g} N/m "
+                         f"(k = {material.k:g} N/m): so low a pressure cannot be prepared before max_time; "
+                         "raise p0 or lower k")
+
+
 class PrepareConfig(_Frozen):
     """Preparation of an isotropic packing at pressure p0 (METHOD.md 3.1).
 
@@ -181,6 +196,30 @@ class PrepareConfig(_Frozen):
     max_time: float = Field(30.0, gt=0, le=1e4, description="simulated time [s] after which the preparation fails")
     material: Material = Field(default_factory=Material)
     numerics: Numerics = Field(default_factory=Numerics)
+
+    @model_validator(mode="after")
+    def _pressure_above_floor(self):
+        check_p0(self.p0, self.material)
+        return self
+
+    def estimated_time(self) -> float:
+        """Simulated time the preparation is expected to take [s], at most ``max_time``.
+
+        The gas is compressed from ``gas_packing_fraction`` to jamming
+        (phi_J ~ 0.85 for polydisperse disks): a volumetric strain of
+        ln(phi_J / phi_gas), at the box's rate, which is at most
+        ``max_strain_rate`` and at most the terminal rate p0/gamma_L of the
+        damped box; times 2 for the settling at p0.  This bounds the
+        measured preparations (1000 disks: 1.4e6 steps at p0 = 1 N/m, where
+        p0/gamma_L = 0.1/s; 3-5e4 steps from 100 to 1000 N/m).
+        """
+        rates = [self.p0 / self.gamma_L] if self.gamma_L > 0 else []
+        if self.max_strain_rate > 0:
+            rates.append(self.max_strain_rate)
+        if not rates:
+            return self.max_time
+        strain = math.log(0.85 / self.gas_packing_fraction)
+        return min(self.max_time, 2.0 * strain / min(rates))
 
     def model_post_init(self, __context) -> None:
         self.numerics.check(self.material)

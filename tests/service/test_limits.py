@@ -4,6 +4,8 @@ from __future__ import annotations
 import pytest
 from pydantic import ValidationError
 
+from solver.config import ExperimentConfig
+
 from service.__main__ import main as serve_main
 from service.settings import Settings
 from svc_helpers import tiny
@@ -185,3 +187,37 @@ def test_zero_division_in_material_check_is_422_not_500(idle):
     r = idle.post("/api/runs", json={"config": tiny(material={"r_min": 5e-324})})
     assert r.status_code == 422
     assert r.json()["detail"][0]["loc"][:4] == ["body", "config", "material", "r_min"]
+
+
+# -- the preparation counts in the work, and p0 has a floor relative to k --------------
+def test_preparation_counts_in_the_particle_step_cap(make_client):
+    from service.limits import particle_steps, preparation_steps
+
+    # the reviewer's run: 200 disks at a tiny pressure and a small time step, whose
+    # preparation may run to max_time (about 9e6 steps per realization)
+    config = tiny(n_particles=120, p0=0.011, numerics={"dt_divisor": 200})
+    point = ExperimentConfig.model_validate(config)
+    prep = preparation_steps(point)
+    assert prep == point.stage_steps()["prepare"] > 5e6  # the terminal rate p0/gamma_L is too slow: max_time
+    tests_only = sum(point.n_particles * point.realizations(t) * point.stage_steps()[t] for t in point.tests)
+    assert particle_steps(point) == tests_only + point.n_particles * 2 * prep
+    cap = 1e9
+    assert tests_only < cap < particle_steps(point)
+    client = make_client(dispatch=False, max_particle_steps=cap, max_stage_steps=20_000_000)
+    r = client.post("/api/runs", json={"config": config})
+    assert r.status_code == 422 and "preparation" in r.json()["detail"][0]["msg"], r.text
+
+
+def test_preparation_estimate_follows_the_terminal_rate():
+    from service.limits import preparation_steps
+
+    fast, slow = (ExperimentConfig.model_validate(tiny(p0=p0)) for p0 in (100.0, 1.0))
+    # p0 = 100 N/m: capped by max_strain_rate (5/s); p0 = 1 N/m: by p0/gamma_L = 0.1/s, 50 times slower
+    assert preparation_steps(slow) / preparation_steps(fast) == pytest.approx(50.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("p0", [1e-300, 1e-320, 0.009])
+def test_pressure_below_the_floor_is_422_naming_p0(idle, p0):
+    r = idle.post("/api/runs", json={"config": tiny(p0=p0)})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "config", "p0"], r.text
+    assert "1e-06 k" in r.json()["detail"][0]["msg"]

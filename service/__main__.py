@@ -45,10 +45,9 @@ def main(argv=None) -> int:
             print(f"biaxdem serve: {loc + ': ' if loc else ''}{err['msg']}", file=sys.stderr)
         return 2
 
-    import uvicorn
-
     from .app import create_app
     from .dispatcher import DataDirLocked, Dispatcher
+    from .serving import serve
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
@@ -59,7 +58,7 @@ def main(argv=None) -> int:
         return 1
     app = create_app(settings)
     print(f"biaxdem service: http://{settings.host}:{settings.port}/ (data in {settings.data_dir})", file=sys.stderr)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level)
+    serve(app, settings, log_level=args.log_level)
     return 0
 
 

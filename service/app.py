@@ -9,6 +9,7 @@ Requests pass ``SecurityGuard`` (``service.security``) first.
 """
 from __future__ import annotations
 
+import asyncio
 import json
 from contextlib import asynccontextmanager
 from typing import Optional
@@ -37,11 +38,14 @@ class BodySizeLimit:
     """413 for request bodies above ``max_bytes``: a declared Content-Length is
     checked first, then the bytes actually streamed (chunked uploads have none).
     A body that is not UTF-8 text is a 422 (in the validation-error shape), as
-    any other undecodable JSON, rather than a bare 400."""
+    any other undecodable JSON, rather than a bare 400.  A body still
+    incomplete ``timeout`` seconds after the request's head is answered 408
+    (and the connection closed): a client that trickles it holds no worker."""
 
-    def __init__(self, app, max_bytes: int):
+    def __init__(self, app, max_bytes: int, timeout: Optional[float] = None):
         self.app = app
         self.max_bytes = max_bytes
+        self.timeout = timeout
 
     async def _reject(self, send, status: int, detail) -> None:
         body = json.dumps({"detail": detail}).encode()
@@ -67,8 +71,16 @@ class BodySizeLimit:
                     return
         # read the body here (it is small by construction) and replay it to the app
         chunks, size = [], 0
+        deadline = None if self.timeout is None else asyncio.get_running_loop().time() + self.timeout
         while True:
-            message = await receive()
+            try:
+                if deadline is None:
+                    message = await receive()
+                else:
+                    message = await asyncio.wait_for(receive(), max(0.0, deadline - asyncio.get_running_loop().time()))
+            except asyncio.TimeoutError:
+                await self._reject(send, 408, f"the request body did not arrive within {self.timeout:g} s")
+                return
             if message["type"] == "http.disconnect":
                 return
             chunk = message.get("body", b"")
@@ -181,6 +193,6 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     app.include_router(page.router)
     # level 1: a 0.6 MB curves answer compresses in ~6 ms (level 9: ~70 ms) to nearly the same size
     app.add_middleware(GZipMiddleware, minimum_size=4096, compresslevel=1)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes, timeout=settings.request_timeout_seconds)
     app.add_middleware(SecurityGuard, settings=settings)  # outermost: before anything reads the body
     return app

@@ -136,6 +136,15 @@ class Settings(BaseModel):
         100_000_000, ge=0, description="free disk space under the data directory that must remain after a new "
                                        "run's (or study's) estimated output; below, it is refused (507)")
     max_body_bytes: int = Field(65_536, ge=1024, description="largest accepted request body; beyond: 413")
+    request_timeout_seconds: float = Field(
+        10.0, gt=0, le=600, description="time a client has to send a request's head (from the connection or the "
+                                        "previous response) and, apart, its body (from the head); a slower one "
+                                        "is disconnected (head) or answered 408 (body) [s]")
+    keep_alive_seconds: int = Field(5, ge=1, le=600, description="idle keep-alive connections are closed after "
+                                                                 "this time [s]")
+    max_connections: int = Field(
+        200, ge=1, le=100_000, description="open connections (and requests in flight) beyond which the service "
+                                           "answers 503 at once; keep it well below the open-file limit")
 
     max_parallel_runs: int = Field(1, ge=1, description="runs executing at the same time (one child process each)")
     workers_per_run: Optional[int] = Field(

@@ -42,7 +42,7 @@ __all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "spl
            "delete_study", "study_size"]
 
 #: Result parts, in write order; the manifest follows them.
-PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary")
+PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary", "models")
 
 
 class DamagedResult(Exception):
@@ -63,6 +63,7 @@ def split_result(doc: dict) -> dict[str, dict]:
         "validation": ("validation",),
         "snapshots": ("snapshots",),
         "summary": ("config", "failures", "prediction_error", "provenance"),
+        "models": ("models",),
     }
     return {part: {key: doc.get(key) for key in keys} for part, keys in parts.items()}
 

@@ -1,4 +1,4 @@
-"""The three identification steps on mean curves (METHOD.md section 7) and
+"""The three identification steps on mean curves (docs/physics.md section 8) and
 their least-squares tools, with typed results.
 
 * ``fit_B``: B from the isotropic slope 2B;
@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
 from .config import FitOptions
-from .errors import BiaxdemError
+from .errors import FitError
 from .model import anisotropy_closed_form
 
 __all__ = ["FitError", "Estimate", "ShearFit", "AnisotropyFit", "PointEstimate", "fit_B", "fit_shear", "fit_anisotropy",
@@ -32,10 +32,6 @@ __all__ = ["FitError", "Estimate", "ShearFit", "AnisotropyFit", "PointEstimate",
 # fixed-point iteration contracts fast; the cap only guards against bad data
 _MAX_SHEAR_ITERATIONS = 200
 _SHEAR_RTOL = 1e-13
-
-
-class FitError(BiaxdemError, ValueError):
-    """The curves cannot be fitted; the message says what to change."""
 
 
 @dataclass(frozen=True)
@@ -211,7 +207,7 @@ def fit_shear(gamma: np.ndarray, sigma_v: np.ndarray, sigma_dev: np.ndarray, opt
     (fourth order in the point spacing).
 
     ``"initial_slope"`` method (default, the paper's definition of G,
-    METHOD.md section 7): 2G is the slope of a straight line through
+    docs/physics.md section 8): 2G is the slope of a straight line through
     sigma_dev against gamma over the largest initial window whose halving
     changes that slope by less than ``G_window_rtol`` (``_initial_window``),
     s_max the plain plateau mean of s.  The slopes of 2x and 4x that window

@@ -1,17 +1,20 @@
-"""The experiment: the identification's choices (``FitOptions``) and the
-ensemble experiment with its validation paths (``ExperimentConfig``)."""
+"""The experiment: the identification's choices (``FitOptions``), the
+ensemble experiment with its validation paths (``ExperimentConfig``), and the
+paper's experiment at full size or quick (``experiment_config``, ``QUICK``)."""
 from __future__ import annotations
 
 import math
-from typing import Literal, Optional
+from typing import Literal, Optional, Sequence
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ConfigError
 from .material import Material, Numerics, PrepareConfig, _Frozen, check_p0
-from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig, ValidationPath
+from .model import CALIBRATABLE, VariantName
+from .paths import ValidationPath
+from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig
 
-__all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS"]
+__all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS", "QUICK", "experiment_config"]
 
 
 class FitOptions(BaseModel):
@@ -80,6 +83,32 @@ class FitOptions(BaseModel):
     n_bootstrap: int = Field(200, ge=2, le=100_000, description="bootstrap resamples over realizations")
     seed: int = Field(0, ge=0, description="seed of the bootstrap resampling")
     min_window_points: int = Field(5, ge=3, description="fewest points accepted in any fit window")
+    model: VariantName = Field(
+        "paper",
+        description="the model variant whose predictions fill 'model', 'prediction_error' and the validation "
+                    "paths' model (solver.model); every variant is identified and ranked regardless",
+    )
+    calibrate_on: tuple[str, ...] = Field(
+        ("isotropic", "pure_shear"),
+        min_length=1, max_length=22,
+        description="curve sets (identification tests and/or validation path names) on which each variant's "
+                    "calibrated parameters are fitted by least squares of its integrated prediction; errors on "
+                    "these sets are reported as 'calibrated', on all others as 'predicted'",
+    )
+    calibrate_parameters: tuple[Literal[CALIBRATABLE], ...] = Field(
+        (),
+        description="shared parameters refitted by that least squares for every variant, besides each "
+                    "variant's own (dilatancy: D, gamma_cs), which are always fitted; empty: the shared "
+                    "parameters keep "
+                    "the identification recipe's values (B from isotropic compression, G and s_max from pure "
+                    "shear, A_max and beta_a from eq. 21)",
+    )
+    calibrate_curves: tuple[Literal["sigma_v", "sigma_dev", "eps_v"], ...] = Field(
+        ("sigma_v",),
+        min_length=1,
+        description="curves whose residuals enter that least squares (each relative to its curve set's stress "
+                    "scale, eps_v to its simulated change); eps_v counts only on stress-controlled paths",
+    )
 
     @model_validator(mode="after")
     def _windows(self):
@@ -87,6 +116,10 @@ class FitOptions(BaseModel):
             lo, hi = getattr(self, name)
             if not 0.0 <= lo < hi <= 1.0:
                 raise ValueError(f"{name} must satisfy 0 <= lo < hi <= 1, got ({lo}, {hi})")
+        for name in ("calibrate_on", "calibrate_parameters", "calibrate_curves"):
+            values = getattr(self, name)
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name} must not repeat a name, got {list(values)}")
         return self
 
 
@@ -96,7 +129,7 @@ DEFAULT_SNAPSHOTS = {"isotropic": 5, "pure_shear": 11}
 
 class ExperimentConfig(_Frozen):
     """An ensemble experiment: packings, element tests and (optionally) the
-    identification of the constitutive model (METHOD.md sections 3, 7).
+    identification of the constitutive model (docs/physics.md sections 4, 8).
 
     Realization r prepares packing r (seed derived from ``seed``, see the
     module docstring) and runs the isotropic test on it if
@@ -166,6 +199,10 @@ class ExperimentConfig(_Frozen):
             raise ValueError("a validation path may not be named isotropic or pure_shear")
         if self.validation and self.kind != "identification":
             raise ValueError("validation paths need kind='identification' (the model must be identified first)")
+        unknown = [name for name in self.fit.calibrate_on if name not in TEST_NAMES + tuple(names)]
+        if unknown:
+            raise ValueError(f"fit.calibrate_on: unknown curve set(s) {unknown}; allowed: "
+                             f"{', '.join(TEST_NAMES + tuple(names))}")
         try:
             self.numerics.check(self.material)
         except ConfigError as exc:
@@ -228,3 +265,51 @@ class ExperimentConfig(_Frozen):
         for name in self.tests:
             steps[name] = int(sum(self.test_config(name).steps(dt)))
         return steps
+
+
+#: The ``quick`` experiment, as the ``ExperimentConfig`` fields that differ
+#: from the paper's (the defaults: 1000 disks, 10 + 100 realizations, 10 per
+#: validation path): well under two minutes on two cores (measured 20-30 s
+#: end to end on the project's 2-core machine, 2 worker processes).  500
+#: disks, 2 + 8 realizations, each test at twice the default rate (isotropic
+#: eps_v to 0.01 in 0.5 s, pure shear gamma to 0.1 in 2.5 s: peak inertial
+#: number 3.2e-4, still quasi-static) and without snapshots, validation paths
+#: at twice their default rate.  The default fit options apply.
+QUICK = {
+    "n_particles": 500,
+    "iso_realizations": 2,
+    "shear_realizations": 8,
+    "isotropic": {"test": "isotropic", "duration": 0.5},
+    "pure_shear": {"test": "pure_shear", "duration": 2.5},
+    "validation_realizations": 2,
+    "validation_time_scale": 0.5,
+}
+
+
+def experiment_config(quick: bool = False, validate: Sequence[str] = (), **fields) -> ExperimentConfig:
+    """The paper's experiment (``kind="identification"``).
+
+    Parameters
+    ----------
+    quick : bool
+        start from ``QUICK`` instead of the paper's sizes (the defaults).
+    validate : sequence of str
+        built-in validation paths to run (``solver.config.VALIDATION_NAMES``).
+    **fields
+        any ``ExperimentConfig`` field (``n_particles``, ``iso_realizations``,
+        ``material``, ``prepare_mu`` ...); None leaves the field to ``quick``
+        or the default, and a value given wins over ``quick``'s.
+
+    Raises
+    ------
+    ConfigError
+        a value out of its range or a name that is not a field, named.
+    """
+    data = {"kind": "identification", **(QUICK if quick else {})}
+    data.update({name: value for name, value in fields.items() if value is not None})
+    if validate:
+        data["validation"] = [ValidationPath(name=name) for name in validate]
+    try:
+        return ExperimentConfig(**data)
+    except ValidationError as exc:
+        raise ConfigError.from_validation(exc, "ExperimentConfig") from None

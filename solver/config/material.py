@@ -1,9 +1,10 @@
-"""Particles, contact law, numerics and the preparation (METHOD.md sections
-1-3.1, 5): ``Material``, ``Numerics``, ``PrepareConfig`` and the defaults
+"""Particles, contact law, numerics and the preparation (docs/physics.md
+sections 1-4.2): ``Material``, ``Numerics``, ``PrepareConfig`` and the defaults
 derived from them (contact time, time step, box mass)."""
 from __future__ import annotations
 
 import math
+import typing
 from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -11,15 +12,23 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from ..errors import ConfigError
 
 __all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass",
-           "P0_OVER_K_MIN", "check_p0"]
+           "FRICTION_FIELDS", "numeric_type", "P0_OVER_K_MIN", "check_p0"]
 
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
+def numeric_type(annotation):
+    """int or float for an int/float field annotation, also an Optional one; else None."""
+    if annotation in (int, float):
+        return annotation
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    return args[0] if len(args) == 1 and args[0] in (int, float) else None
+
+
 class Material(_Frozen):
-    """Particles and the normal contact law (METHOD.md sections 1-2, eq. 5)."""
+    """Particles and the normal contact law (docs/physics.md sections 1-3, eq. (5))."""
 
     k: float = Field(1.0e4, gt=0, le=1e12, description="normal contact stiffness k [N/m]")
     gamma_p: float = Field(0.2938, ge=0, le=1e6, description="normal (inter-particle) contact damping gamma_p [N s/m]")
@@ -84,6 +93,12 @@ class Material(_Frozen):
     def d_mean(self) -> float:
         """Mean diameter of the radius distribution [m]."""
         return self.r_min + self.r_max
+
+
+#: The fields of the tangential contact law (Coulomb friction, the
+#: Cundall-Strack spring, rotational damping): what a test may change on a
+#: packing prepared with another friction.
+FRICTION_FIELDS = ("mu", "k_t", "gamma_t", "gamma_r")
 
 
 def contact_time(material: Material) -> float:
@@ -159,7 +174,7 @@ def check_p0(p0: float, material: "Material") -> None:
 
 
 class PrepareConfig(_Frozen):
-    """Preparation of an isotropic packing at pressure p0 (METHOD.md 3.1).
+    """Preparation of an isotropic packing at pressure p0 (docs/physics.md section 4.2).
 
     A random, overlap-free gas at ``gas_packing_fraction`` is compressed by the
     stress-controlled box of eqs. 7-8, its rate |Ldot|/L capped at

@@ -22,6 +22,7 @@ from .ensemble import EnsembleCurves, ensemble_curves, make_tasks, run_ensemble
 from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
 from .executors import make_executor
 from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
+from .fit_variants import curve_sets, identify_variants, select_variant
 from .jsonio import clean
 from .model import anisotropy_closed_form
 from .realization import Failure
@@ -281,8 +282,6 @@ def variants_experiment(result: ExperimentResult, resamples: list,
     """Every model variant on every curve set (``result.models``), then the
     selected variant's predictions in ``model``, ``prediction_error`` and the
     validation paths (``solver.fit_variants``)."""
-    from .fit_variants import curve_sets, identify_variants, select_variant
-
     result.models = identify_variants(result.fit, curve_sets(result), result.config.fit, resamples, cancel=cancel)
     select_variant(result, result.models)
 

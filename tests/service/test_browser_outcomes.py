@@ -14,13 +14,10 @@ import os
 from pathlib import Path
 
 import httpx
-import pytest
 
 from solver.present import number
-from test_browser import CHROMIUM, browser_page  # noqa: F401 - the fixture
+from test_browser import browser_page, pytestmark  # noqa: F401 - the fixture, and its skip without chromium
 from svc_helpers import TINY
-
-assert CHROMIUM
 
 
 def _screens(tmp_path) -> Path:
@@ -134,8 +131,8 @@ def test_frictional_packing_view_is_not_all_rattlers(server_factory, browser_pag
     assert console == [], console
 
 
-def test_study_view_says_why_points_failed_and_fits_no_exponent_through_two(server_factory,  # noqa: F811
-                                                                            browser_page, tmp_path):
+def test_study_view_says_why_points_failed_and_fits_no_exponent_through_two(
+        server_factory, browser_page, tmp_path):  # noqa: F811
     screens = _screens(tmp_path)
     server = server_factory().start()
     base = {**TINY, "isotropic": {**TINY["isotropic"], "strain": None}}

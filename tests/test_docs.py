@@ -76,3 +76,30 @@ def test_every_page_is_in_the_navigation():
     pages = {str(p.relative_to(ROOT / "docs")) for p in (ROOT / "docs").rglob("*.md")
              if "_incoming" not in p.parts}
     assert pages and all(page in nav for page in pages), sorted(p for p in pages if p not in nav)
+
+
+def test_cli_page_lists_the_recorded_curves():
+    """docs/cli.md names every recorded curve, in the kernel's order: the page
+    cannot drift from ``solver.CURVE_NAMES``."""
+    from solver.measure import CURVE_NAMES
+
+    page = " ".join((ROOT / "docs" / "cli.md").read_text().split())
+    listed = page.split("## Recorded curves", 1)[1].split("`", 2)[1]
+    assert [name.strip() for name in listed.split(",")] == list(CURVE_NAMES)
+
+
+def test_physics_page_defaults_are_the_config_defaults():
+    """The physics page's Table 1 is the configuration's defaults."""
+    from solver.config import Material, PrepareConfig
+
+    defaults = {**Material().model_dump(), **PrepareConfig().model_dump()}
+    text = PHYSICS.read_text().split("## 3. Parameters and time step", 1)[1].split("\n### ", 1)[0]
+    rows = {cells[1].strip(): cells[2].strip() for cells in (row.split("|") for row in text.splitlines())
+            if len(cells) > 3 and cells[1].strip() not in ("symbol", "---")}
+    fields = {"k": "k", "gamma_b": "gamma_b", "gamma_L": "gamma_L", "gamma_p": "gamma_p", "p0": "p0",
+              "rho": "rho", "N": "n_particles"}
+    assert set(fields) | {"r_min, r_max"} == set(rows)
+    for symbol, field in fields.items():
+        assert float(rows[symbol].split()[0]) == defaults[field], symbol
+    r_min, r_max = (float(v.split()[0]) for v in rows["r_min, r_max"].split(","))
+    assert (r_min, r_max) == (defaults["r_min"], defaults["r_max"])

@@ -68,19 +68,27 @@ def _cell(err: dict) -> str:
     sv, sd = err["sigma_v"], err["sigma_dev"]
     text = (f"{_pct(sv['rms'])} / {_pct(sd['rms'])}<br><small>in band {_pct(sv['within_band'], 2)} / "
             f"{_pct(sd['within_band'], 2)}</small>")
-    if "eps_v" in err:
-        ev = err["eps_v"]
-        mark = "✓" if ev["sign_agrees"] else "✗ wrong sign"
-        text += (f"<br><small>ε_v {_pct(ev['rms'])} of its change; end {_fmt(ev['end_model'])} vs "
-                 f"{_fmt(ev['end_sim'])} {mark}</small>")
     return f"<td{' class=cal' if err.get('calibrated') else ''}>{text}</td>"
+
+
+def _eps_cell(err: dict) -> str:
+    """eps_v of a stress-controlled path: RMS relative to the simulated change,
+    the end values and whether their signs agree."""
+    ev = (err or {}).get("eps_v")
+    if not ev:
+        return "<td>–</td>"
+    mark = "✓ same sign" if ev["sign_agrees"] else "<b>✗ wrong sign</b>"
+    return (f"<td{' class=cal' if err.get('calibrated') else ''}>{_pct(ev['rms'])} of its change<br><small>end "
+            f"{_fmt(ev['end_model'])} vs {_fmt(ev['end_sim'])} {mark}</small></td>")
 
 
 def _parameters(entry: dict) -> str:
     parts = []
+    bound = set((entry.get("calibration") or {}).get("at_bound") or [])
     for name, p in (entry.get("parameters") or {}).items():
         if p.get("source") == "calibrated":
-            parts.append(f"{name} = {_fmt(p['value'], 4)} ± {_fmt(p['stderr'], 2)} ({p['source']})")
+            parts.append(f"{name} = {_fmt(p['value'], 4)} ± {_fmt(p['stderr'], 2)} (calibrated"
+                         + (", at its bound: the curves do not determine it" if name in bound else "") + ")")
     return "; ".join(parts) or "shared parameters only"
 
 
@@ -91,17 +99,22 @@ def ranking_section(results: dict) -> str:
         return ""
     sets = models.get("curve_sets") or []
     calibrated = set(models.get("calibrate_on") or [])
-    head = "".join(f"<th>{html.escape(name)}{' (calibrated)' if name in calibrated else ''}</th>" for name in sets)
+    # stress-controlled sets get a second column: eps_v, which they predict
+    volumetric = [name for name in sets if any("eps_v" in (entry.get("errors") or {}).get(name, {})
+                                               for entry in models["variants"].values())]
+    head = "".join(f"<th>{html.escape(name)}{' (calibrated)' if name in calibrated else ''}</th>"
+                   + (f"<th>{html.escape(name)} ε_v</th>" if name in volumetric else "") for name in sets)
     rows = []
     best = best_variant(models)
     for name, entry in models["variants"].items():
         label = html.escape(name) + (" (selected)" if name == models.get("selected") else "") + (
             " (best)" if name == best else "")
         if "error" in entry:
-            rows.append(f"<tr><td>{label}</td><td colspan='{len(sets) + 2}' class='bad'>"
+            rows.append(f"<tr><td>{label}</td><td colspan='{len(sets) + len(volumetric) + 2}' class='bad'>"
                         f"{html.escape(entry['error']['message'])}</td></tr>")
             continue
-        cells = "".join(_cell(entry["errors"].get(s)) for s in sets)
+        cells = "".join(_cell(entry["errors"].get(s)) + (_eps_cell(entry["errors"].get(s)) if s in volumetric else "")
+                        for s in sets)
         summary = entry.get("summary") or {}
         pred, cal = summary.get("predicted") or {}, summary.get("calibrated") or {}
         rows.append(f"<tr><td>{label}</td>{cells}<td>{_pct(pred.get('sigma_v'))} / {_pct(pred.get('sigma_dev'))}"
@@ -147,16 +160,36 @@ def variant_traces(go, results: dict, path_name: str, curve: str, x, legend: boo
     return traces
 
 
+def _leg_reversals(legs: list) -> int:
+    """Reversals of the prescribed shear: consecutive strain-controlled legs
+    whose d eps_xx - d eps_yy have opposite signs (isotropic and
+    stress-controlled legs do not count)."""
+    count, last = 0, 0.0
+    for leg in legs or []:
+        dxx, dyy = leg.get("d_eps_xx"), leg.get("d_eps_yy")
+        if dxx is None or dyy is None or dxx == dyy:
+            continue
+        sign = math.copysign(1.0, dxx - dyy)
+        if last and sign != last:
+            count += 1
+        last = sign
+    return count
+
+
 def _reversals(gamma: np.ndarray) -> list[int]:
-    """Indices where the recorded shear strain turns (sign of d gamma changes)."""
+    """Indices where the recorded shear strain turns: the sign of d gamma
+    changes, ignoring increments below 1e-3 of the path's gamma range."""
     d = np.diff(gamma)
-    scale = float(np.max(np.abs(d))) if d.size else 0.0
-    sign = np.where(np.abs(d) > 1e-6 * scale, np.sign(d), 0.0)
-    turns, last = [], 0.0
-    for k, s in enumerate(sign):
-        if s != 0.0:
+    scale = 1e-3 * float(np.ptp(gamma)) if gamma.size else 0.0
+    turns, last, start = [], 0.0, 0
+    for k, step in enumerate(d):
+        if abs(step) > scale:
+            s = math.copysign(1.0, step)
             if last != 0.0 and s != last:
-                turns.append(k)
+                # the turning point: the extreme of the run that just ended
+                run = gamma[start:k + 1]
+                start += int(np.argmax(run) if last > 0 else np.argmin(run))
+                turns.append(start)
             last = s
     return turns
 
@@ -189,6 +222,8 @@ def misses(results: dict) -> list[str]:
     for name, path in (results.get("validation") or {}).items():
         curves, pred = path.get("curves"), (entry.get("predictions") or {}).get(name)
         if not curves or not pred or "gamma" not in curves["mean"]:
+            continue
+        if not _leg_reversals(path.get("legs")):
             continue
         gamma, sv = _arr(curves["mean"]["gamma"]), _arr(curves["mean"]["sigma_v"])
         model_sv = _arr(pred["sigma_v"])

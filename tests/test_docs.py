@@ -103,3 +103,19 @@ def test_physics_page_defaults_are_the_config_defaults():
         assert float(rows[symbol].split()[0]) == defaults[field], symbol
     r_min, r_max = (float(v.split()[0]) for v in rows["r_min, r_max"].split(","))
     assert (r_min, r_max) == (defaults["r_min"], defaults["r_max"])
+
+
+def test_site_builds_strictly(tmp_path):
+    """``mkdocs build --strict`` passes (as ``.ci/run`` requires): a broken
+    link, an anchor that is gone, an object documented on two pages or a
+    docstring that mkdocstrings cannot parse fails here, in the suite every
+    change runs, and not only in CI."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NO_MKDOCS_2_WARNING="1")
+    run = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert (tmp_path / "site" / "physics" / "index.html").is_file()

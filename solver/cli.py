@@ -151,11 +151,12 @@ def _print_validation(results: dict) -> None:
               f"{err.get('sigma_dev', float('nan')):.3g} of the stress scale; inside the band "
               f"{band.get('sigma_v', float('nan')):.0%} / {band.get('sigma_dev', float('nan')):.0%}")
     models = results.get("models") or {}
-    for variant, entry in (models.get("variants") or {}).items():
-        summary = (entry.get("summary") or {}).get("predicted") or {}
-        if summary.get("sigma_v") is not None:
-            print(f"variant {variant}: mean rms error on the {summary['n_curve_sets']} predicted curve sets "
-                  f"sigma_v {summary['sigma_v']:.3g}, sigma_dev {summary['sigma_dev']:.3g}")
+    if models.get("variants"):
+        from .report_models import ranking_text
+
+        print(f"model variants (RMS sigma_v / sigma_dev of the stress scale; (c): calibrated on; "
+              f"{models.get('seconds', float('nan')):.1f} s):")
+        print(ranking_text(models))
 
 
 def _cmd_refit(args) -> int:

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-__all__ = ["ranking_section", "variant_traces", "best_variant", "misses"]
+__all__ = ["ranking_section", "ranking_text", "variant_traces", "best_variant", "misses"]
 
 _LABELS = {"sigma_v": "σ_v", "sigma_dev": "σ_dev", "eps_v": "ε_v", "gamma": "γ", "eps_yy": "ε_yy",
            "eps_xx": "ε_xx", "path_strain": "path strain", "sigma_yy": "σ_yy", "sigma_xx": "σ_xx"}
@@ -241,3 +241,37 @@ def misses(results: dict) -> list[str]:
             out.append(f"{name}: over {len(turns)} reversals the simulated σ_v drifts from {_fmt(sv[0])} to "
                        f"{_fmt(sv[-1])} N/m; {best} ends at {_fmt(model_sv[-1])} N/m.")
     return out
+
+
+def ranking_text(models: dict) -> str:
+    """The ranking table in plain text (Markdown): one row per variant, per
+    curve set RMS sigma_v / sigma_dev (c: calibrated on it), eps_v of each
+    stress-controlled set with its end values and sign, and the means over
+    the predicted and the calibrated sets."""
+    if not models or not models.get("variants"):
+        return ""
+    sets = models.get("curve_sets") or []
+    volumetric = [name for name in sets if any("eps_v" in (e.get("errors") or {}).get(name, {})
+                                               for e in models["variants"].values())]
+    head = (["variant"] + [name + (" (c)" if name in (models.get("calibrate_on") or []) else "") for name in sets]
+            + [f"{name} eps_v end: model vs DEM" for name in volumetric] + ["mean predicted", "mean calibrated"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, entry in models["variants"].items():
+        if "error" in entry:
+            lines.append(f"| {name} | {entry['error']['message']} |")
+            continue
+        cells = [name]
+        for s in sets:
+            err = entry["errors"].get(s) or {}
+            cells.append(f"{_pct(err['sigma_v']['rms'])} / {_pct(err['sigma_dev']['rms'])}" if "sigma_v" in err
+                         else str(err.get("error_type", "–")))
+        for s in volumetric:
+            ev = (entry["errors"].get(s) or {}).get("eps_v")
+            cells.append(f"{_fmt(ev['end_model'])} vs {_fmt(ev['end_sim'])} "
+                         f"({'same sign' if ev['sign_agrees'] else 'WRONG SIGN'}; RMS {_pct(ev['rms'])} of the change)"
+                         if ev else "–")
+        for kind in ("predicted", "calibrated"):
+            summary = (entry.get("summary") or {}).get(kind) or {}
+            cells.append(f"{_pct(summary.get('sigma_v'))} / {_pct(summary.get('sigma_dev'))}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -211,11 +211,12 @@ async def study_grid_room(request: Request, settings: SettingsDep, store: StoreD
     left to the validation that follows."""
     try:
         vary = (await request.json())["config"]["vary"]
-        n_points = math.prod(len(axis["values"]) for axis in vary)
+        lists = [axis["values"] for axis in vary] if isinstance(vary, list) else []
     except (ValueError, KeyError, TypeError, RecursionError):
         return
-    if not isinstance(vary, list) or not vary:
+    if not lists or not all(isinstance(values, list) for values in lists):
         return
+    n_points = math.prod(len(values) for values in lists)
     if n_points > settings.max_queued_runs:
         lengths = " x ".join(str(len(axis["values"])) for axis in vary)
         raise RequestValidationError([{

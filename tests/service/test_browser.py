@@ -154,8 +154,8 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     page.click("details summary")
     page.fill("[name='advanced']", json.dumps({"fit": {"plateau_tolerance": -1}}))
     page.click("#submit")
-    page.wait_for_function(
-        "document.querySelector(\"[data-error-for='config.material.r_min']\").textContent.length > 0")
+    page.wait_for_function(  # a function: a string predicate would need eval, which the page's CSP refuses
+        "() => document.querySelector(\"[data-error-for='config.material.r_min']\").textContent.length > 0")
     assert "r_max" in page.text_content("[data-error-for='config.material.r_min']")
     assert page.get_attribute("[name='config.material.r_min']", "aria-invalid") == "true"
     assert "fit.plateau_tolerance" in page.text_content("[data-error-for='advanced']")
@@ -171,7 +171,7 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     page.check("input[name='validation-path'][value='iso_unloading']")
     page.click("#submit")
     page.wait_for_function(
-        "document.querySelector(\"[data-error-for='config.validation']\").textContent.length > 0")
+        "() => document.querySelector(\"[data-error-for='config.validation']\").textContent.length > 0")
     assert "identification" in page.text_content("[data-error-for='config.validation']")
     assert page.locator("#runs li").count() == 0
     page.select_option("[name='config.kind']", "identification")
@@ -276,7 +276,7 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     page.click("#reset")
     check_form_shows_defaults(page, server)
     page.click("#runs li")
-    page.wait_for_function("document.querySelector(\"[name='config.n_particles']\").value === '%d'"
+    page.wait_for_function("() => document.querySelector(\"[name='config.n_particles']\").value === '%d'"
                            % TINY["n_particles"], timeout=20_000)
     assert page.input_value("[name='name']") == "browser"
     assert page.input_value("[name='config.pure_shear.snapshots']") == "5"

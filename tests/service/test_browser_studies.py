@@ -70,7 +70,7 @@ def test_page_runs_a_tiny_study_and_overlays_its_runs(server_factory, browser_pa
     assert float(page.input_value("[name='config.p0']")) == 50.0
 
     # the overlay: both point runs, selected in the runs list, on one plot
-    page.wait_for_function("document.querySelectorAll('#runs li').length === 2", timeout=20_000)
+    page.wait_for_function("() => document.querySelectorAll('#runs li').length === 2", timeout=20_000)
     for k in range(2):
         page.check(f"#runs li >> nth={k} >> input.overlay-pick")
     assert page.input_value("#overlay-x") == "gamma" and page.input_value("#overlay-y") == "sigma_dev"

@@ -197,3 +197,28 @@ def test_variant_parameters_are_validated():
         DilatancyParameters(**SHARED, D=float("nan"))
     with pytest.raises(ValueError, match="params must be a ModelParameters"):
         integrate({"B": 1.0}, [0.0, 0.1], [0.0, 0.0], P0, 0.0)
+
+
+def test_paper_variant_is_bit_identical_to_the_model_before_the_variants():
+    """golden/paper_model.json holds the paper's model as it was before the
+    variants existed (the single-module solver/model.py), on a reversing
+    pure shear, a diagonal path and an isotropic leg with round-off gamma,
+    both rate factors, and a drained biaxial path under mixed control: the
+    reference variant reproduces every number exactly."""
+    import json
+    from pathlib import Path
+
+    golden = json.loads((Path(__file__).parent / "golden" / "paper_model.json").read_text())
+    for name, case in golden["strain_driven"].items():
+        params = ModelParameters(**golden["parameters"], anisotropy_rate_factor=case["rate"])
+        out = integrate(params, case["eps_v"], case["gamma"], 100.0, 0.3, substeps=3)
+        for key in ("sigma_v", "sigma_dev", "A", "S"):
+            assert out[key].tolist() == case[key], (name, key)
+    case = golden["mixed"]["biaxial"]
+    m = len(case["eps_yy"])
+    eps_xx = np.full(m, np.nan)
+    eps_xx[0] = 0.0
+    out = integrate_mixed(ModelParameters(**golden["parameters"]), eps_xx, case["eps_yy"], np.full(m, 100.0),
+                          np.full(m, np.nan), 100.0, 0.0, substeps=4)
+    for key in ("eps_xx", "sigma_v", "sigma_dev", "A", "S"):
+        assert out[key].tolist() == case[key], key

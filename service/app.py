@@ -9,6 +9,7 @@ Requests pass ``SecurityGuard`` (``service.security``) first.
 """
 from __future__ import annotations
 
+import asyncio
 import json
 from contextlib import asynccontextmanager
 from typing import Optional
@@ -22,11 +23,11 @@ from solver import __version__
 
 from . import page, routes
 from .dispatcher import Dispatcher
-from .limits import refine_validation_errors
+from .limits import non_finite_errors, refine_validation_errors
 from .rundir import DamagedResult, MissingResult
 from .schemas import RunRequest, StudyRequest
 from .security import SecurityGuard
-from .settings import Settings
+from .settings import ENV_PREFIX, Settings
 from .states import Conflict
 from .store import RunStore
 
@@ -37,11 +38,14 @@ class BodySizeLimit:
     """413 for request bodies above ``max_bytes``: a declared Content-Length is
     checked first, then the bytes actually streamed (chunked uploads have none).
     A body that is not UTF-8 text is a 422 (in the validation-error shape), as
-    any other undecodable JSON, rather than a bare 400."""
+    any other undecodable JSON, rather than a bare 400.  A body still
+    incomplete ``timeout`` seconds after the request's head is answered 408
+    (and the connection closed): a client that trickles it holds no worker."""
 
-    def __init__(self, app, max_bytes: int):
+    def __init__(self, app, max_bytes: int, timeout: Optional[float] = None):
         self.app = app
         self.max_bytes = max_bytes
+        self.timeout = timeout
 
     async def _reject(self, send, status: int, detail) -> None:
         body = json.dumps({"detail": detail}).encode()
@@ -67,8 +71,16 @@ class BodySizeLimit:
                     return
         # read the body here (it is small by construction) and replay it to the app
         chunks, size = [], 0
+        deadline = None if self.timeout is None else asyncio.get_running_loop().time() + self.timeout
         while True:
-            message = await receive()
+            try:
+                if deadline is None:
+                    message = await receive()
+                else:
+                    message = await asyncio.wait_for(receive(), max(0.0, deadline - asyncio.get_running_loop().time()))
+            except asyncio.TimeoutError:
+                await self._reject(send, 408, f"the request body did not arrive within {self.timeout:g} s")
+                return
             if message["type"] == "http.disconnect":
                 return
             chunk = message.get("body", b"")
@@ -81,10 +93,14 @@ class BodySizeLimit:
                 break
         body = b"".join(chunks)
         try:
-            body.decode("utf-8")
+            text = body.decode("utf-8")
         except UnicodeDecodeError as exc:
             await self._reject(send, 422, [{"type": "json_invalid", "loc": ["body", exc.start],
                                             "msg": f"the body is not UTF-8 text (byte {exc.start})"}])
+            return
+        errors = _non_finite(text)
+        if errors:
+            await self._reject(send, 422, errors)
             return
         replayed = False
 
@@ -98,9 +114,35 @@ class BodySizeLimit:
         await self.app(scope, replay, send)
 
 
+def _non_finite(text: str) -> list:
+    """``non_finite_errors`` of a JSON body; none for a body that is not JSON
+    (FastAPI answers that one in its own way)."""
+    if not text.strip():
+        return []
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError):
+        return []
+    return non_finite_errors(doc)
+
+
 def create_app(settings: Optional[Settings] = None) -> FastAPI:
-    """The service app for ``settings`` (default: ``Settings.from_env()``)."""
-    settings = settings if settings is not None else Settings.from_env()
+    """The service app for ``settings``.
+
+    Without ``settings`` (an ASGI server's factory: ``uvicorn
+    service.app:create_app --factory``) they come from the environment, and
+    the address that server binds is its own command line's, which these
+    settings cannot see: such an app needs a token (``BIAXDEM_TOKEN``), as
+    any app whose bind is not provably loopback.  ``biaxdem serve`` binds
+    the address it checks.
+    """
+    if settings is None:
+        settings = Settings.from_env()
+        if settings.token_value is None:
+            raise RuntimeError(
+                "create_app() without settings serves an ASGI server's own bind address, which the settings "
+                f"cannot check for loopback: set {ENV_PREFIX}TOKEN (and BIAXDEM_TRUSTED_HOSTS), or start the "
+                "service with `biaxdem serve`, which binds the address it checks")
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     store = RunStore(settings.db_path)
     dispatcher = Dispatcher(settings, store) if settings.dispatch else None
@@ -114,6 +156,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         finally:
             if dispatcher is not None:
                 dispatcher.stop()
+            store.close()
 
     app = FastAPI(
         title="biaxdem",
@@ -121,7 +164,8 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         summary="Granular packings in a periodic biaxial box: a persistent run queue, ensemble curves "
                 "and the identified Magnanimo-Luding model",
         lifespan=lifespan,
-        docs_url="/docs",
+        # /docs is service.page's, with Swagger UI from a package instead of a CDN; ReDoc has no offline copy
+        docs_url=None, redoc_url=None,
     )
     app.state.settings = settings
     app.state.store = store
@@ -150,6 +194,6 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     app.include_router(page.router)
     # level 1: a 0.6 MB curves answer compresses in ~6 ms (level 9: ~70 ms) to nearly the same size
     app.add_middleware(GZipMiddleware, minimum_size=4096, compresslevel=1)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes, timeout=settings.request_timeout_seconds)
     app.add_middleware(SecurityGuard, settings=settings)  # outermost: before anything reads the body
     return app

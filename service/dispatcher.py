@@ -25,6 +25,7 @@ remains the rule for a dispatcher that hangs without dying).
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing
 import os
 import signal
@@ -38,9 +39,9 @@ from typing import Optional
 from solver import jsonio
 
 from . import procs
-from .rundir import RunDir, StudyDir, delete_run
+from .rundir import RunDir, StudyDir, delete_run, delete_study, study_size
 from .settings import Settings
-from .states import RunStatus
+from .states import RunOutcome, RunStatus, run_outcome
 from .store import RunStore
 from .worker import run_child, run_study_child
 
@@ -65,6 +66,8 @@ class _Active:
     progress: object
     cancel_event: object
     error_conn: object = None
+    sent_error: Optional[tuple[str, str]] = None
+    outcome: Optional[tuple] = None
     cancel_sent_at: Optional[float] = None
     timed_out: bool = False
     job: str = "run"
@@ -113,7 +116,7 @@ class Dispatcher:
             self._kill(active)
             active.process.join(timeout)
             if active.job == "study":
-                self.store.release_study(active.run_id, self.owner)
+                self.store.studies.release(active.run_id, self.owner)
             else:
                 self.store.release(active.run_id, self.owner)
             self._close(active)
@@ -158,15 +161,35 @@ class Dispatcher:
         self._lock_file = handle
 
     # -- the loop -----------------------------------------------------------------------
+    def retry_delay(self, failures: int) -> float:
+        """The wait after ``failures`` consecutive failed steps: the tick,
+        doubled per failure, at most a quarter of the lease (so leases are
+        still renewed in time once the store answers again)."""
+        if failures <= 0:
+            return self.settings.tick_seconds
+        cap = max(self.settings.tick_seconds, min(5.0, self.settings.lease_seconds / 4.0))
+        return min(cap, self.settings.tick_seconds * 2.0 ** min(failures, 30))
+
     def _loop(self) -> None:
+        failures, logged = 0, (None, -math.inf)  # (type and text, when) of the last traceback logged
         while not self._stop.is_set():
             try:
                 self._step()
-                self.error = None
+                if failures:
+                    log.warning("dispatcher: working again after %d failed steps", failures)
+                self.error, failures = None, 0
             except Exception as exc:  # noqa: BLE001 - keep dispatching; /readyz shows the error
+                failures += 1
                 self.error = exc
-                log.exception("dispatcher step failed")
-            self._stop.wait(self.settings.tick_seconds)
+                # a full disk or a broken store fails step after step the same way: one traceback per
+                # distinct error a minute, a line now and then, and a growing wait instead of a spin
+                signature, now = (type(exc).__name__, str(exc)), time.monotonic()
+                if signature != logged[0] or now - logged[1] > 60.0:
+                    log.exception("dispatcher step failed")
+                    logged = (signature, now)
+                elif failures % 20 == 0:
+                    log.warning("dispatcher: still failing (%d steps): %s: %s", failures, *signature)
+            self._stop.wait(self.retry_delay(failures))
 
     def _step(self) -> None:
         self._reap()
@@ -188,12 +211,12 @@ class Dispatcher:
         return RunDir(self.settings.runs_dir, run_id)
 
     def study_dir(self, study_id: str) -> StudyDir:
-        return StudyDir(self.settings.data_dir / "studies", study_id)
+        return StudyDir(self.settings.studies_dir, study_id)
 
     def _finish(self, job: str, job_id: str, status: str, etype: Optional[str] = None,
                 message: Optional[str] = None, points: Optional[dict] = None) -> bool:
         if job == "study":
-            return self.store.finish_study(job_id, self.owner, status, etype, message, points)
+            return self.store.studies.finish(job_id, self.owner, status, etype, message, points)
         return self.store.finish(job_id, self.owner, status, etype, message)
 
     def _launch(self, job: str, row: dict) -> None:
@@ -209,7 +232,7 @@ class Dispatcher:
         cancel_event = self._ctx.Event()
         error_recv, error_send = self._ctx.Pipe(duplex=False)
         if study:
-            point_runs = [point["id"] for point in self.store.study_runs(run_id)]
+            point_runs = [point["id"] for point in self.store.studies.runs(run_id)]
             target, args = run_study_child, (run_id, jsonio.dumps(row["config"]), str(self.settings.data_dir),
                                              point_runs, progress, cancel_event, os.getpid())
         else:
@@ -253,7 +276,7 @@ class Dispatcher:
                 continue
             limit = self.settings.max_run_seconds
             if limit is not None and not active.timed_out and now - active.started > limit:
-                log.warning("run %s: over the wall-clock limit of %s s, stopping it", active.run_id, limit)
+                log.warning("%s %s: over the wall-clock limit of %s s, stopping it", active.job, active.run_id, limit)
                 active.timed_out = True
                 active.cancel_event.set()
                 active.cancel_sent_at = now
@@ -261,10 +284,10 @@ class Dispatcher:
             if now - active.last_beat < self.heartbeat_seconds and active.cancel_sent_at is None:
                 continue
             active.last_beat = now
-            beat = self.store.heartbeat_study if active.job == "study" else self.store.heartbeat
+            beat = self.store.studies.heartbeat if active.job == "study" else self.store.heartbeat
             cancel = beat(active.run_id, self.owner, active.progress.value, self.settings.lease_seconds)
             if cancel is None:
-                log.warning("run %s: lease lost, stopping its process", active.run_id)
+                log.warning("%s %s: lease lost, stopping its process", active.job, active.run_id)
                 self._kill(active)
                 active.process.join(5.0)
                 del self._active[active.run_id]
@@ -273,21 +296,41 @@ class Dispatcher:
                 active.cancel_sent_at = now
 
     def retain(self) -> list[str]:
-        """Delete the oldest finished runs beyond the retention settings
-        (``keep_runs`` runs, ``keep_bytes`` bytes of their files); returns their ids."""
+        """Delete the oldest finished jobs beyond the retention settings
+        (``keep_runs`` jobs, ``keep_bytes`` bytes of their files); returns their ids.
+
+        A job is a run of its own or a study with its point runs: a study
+        counts once towards ``keep_runs`` and with all its files towards
+        ``keep_bytes``, and is deleted whole."""
         keep_runs, keep_bytes = self.settings.keep_runs, self.settings.keep_bytes
         if keep_runs is None and keep_bytes is None:
             return []
-        finished = self.store.finished_oldest_first()
-        sizes = [self.run_dir(row["id"]).size_bytes() if keep_bytes is not None else 0 for row in finished]
+        settings = self.settings
+        finished = [("run", row) for row in self.store.finished_oldest_first()]
+        finished += [("study", row) for row in self.store.studies.finished_oldest_first()]
+        finished.sort(key=lambda job: job[1]["finished_at"] or 0.0)
+
+        def size(job, row) -> int:
+            if keep_bytes is None:
+                return 0
+            if job == "run":
+                return self.run_dir(row["id"]).size_bytes()
+            points = [p["id"] for p in self.store.studies.runs(row["id"])]
+            return study_size(settings.studies_dir, settings.runs_dir, row["id"], points)
+
+        sizes = [size(job, row) for job, row in finished]
         count, total, removed = len(finished), sum(sizes), []
-        for row, size in zip(finished, sizes):
+        for (job, row), nbytes in zip(finished, sizes):
             if not ((keep_runs is not None and count > keep_runs) or (keep_bytes is not None and total > keep_bytes)):
                 break
-            if delete_run(self.store, self.settings.runs_dir, row["id"]) is not None:
+            if job == "run":
+                gone = delete_run(self.store, settings.runs_dir, row["id"])
+            else:
+                gone = delete_study(self.store, settings.studies_dir, settings.runs_dir, row["id"])
+            if gone is not None:
                 removed.append(row["id"])
-                log.info("run %s: deleted by the retention rule", row["id"])
-            count, total = count - 1, total - size
+                log.info("%s %s: deleted by the retention rule", job, row["id"])
+            count, total = count - 1, total - nbytes
         return removed
 
     def _reap(self) -> None:
@@ -298,13 +341,15 @@ class Dispatcher:
                 continue
             process.join()
             code = process.exitcode
-            status, etype, message = self._outcome(active, code)
+            if active.outcome is None:  # decided once: the store may refuse to record it (a full disk)
+                active.outcome = self._outcome(active, code)
+            status, etype, message = active.outcome
             points = self._point_outcomes(active.run_id) if active.job == "study" and status == RunStatus.succeeded \
                 else None
             if not self._finish(active.job, active.run_id, status, etype, message, points):
-                log.warning("run %s: finished after losing its lease; outcome dropped", active.run_id)
+                log.warning("%s %s: finished after losing its lease; outcome dropped", active.job, active.run_id)
             else:
-                log.info("run %s: %s", active.run_id, status)
+                self._log_outcome(active.job, active.run_id, status, etype, message, points)
             self._close(active)
             del self._active[active.run_id]
             finished = True
@@ -312,23 +357,47 @@ class Dispatcher:
             self.retain()
 
     @staticmethod
+    def _log_outcome(job: str, job_id: str, status: str, etype: Optional[str], message: Optional[str],
+                     points: Optional[dict]) -> None:
+        """One log line per finished run or study, saying its outcome
+        (``service.states.run_outcome``): a warning unless it fully succeeded."""
+        outcome = run_outcome(status, etype)
+        if job == "study":
+            unidentified = sum(1 for p_status, p_etype, _ in (points or {}).values()
+                               if run_outcome(p_status, p_etype) != RunOutcome.succeeded)
+            if status == RunStatus.succeeded and unidentified:
+                log.warning("study %s: succeeded; %d of %d points without identification", job_id,
+                            unidentified, len(points))
+                return
+        if outcome == RunOutcome.succeeded:
+            log.info("%s %s: succeeded", job, job_id)
+        elif outcome == RunOutcome.identification_failed:
+            log.warning("%s %s: simulations succeeded, identification failed: %s: %s", job, job_id, etype, message)
+        else:
+            log.warning("%s %s: %s: %s: %s", job, job_id, outcome, etype, message)
+
+    @staticmethod
     def _sent_error(active: _Active) -> Optional[tuple[str, str]]:
-        """The ``(type, message)`` the child sent before exiting, if any."""
-        try:
-            if active.error_conn is not None and active.error_conn.poll():
-                etype, message = active.error_conn.recv()
-                return str(etype), str(message)
-        except (EOFError, OSError, ValueError, TypeError):
-            pass
-        return None
+        """The ``(type, message)`` the child sent before exiting, if any (read
+        once and kept: a reap whose store write fails is repeated)."""
+        if active.sent_error is None:
+            try:
+                if active.error_conn is not None and active.error_conn.poll():
+                    etype, message = active.error_conn.recv()
+                    active.sent_error = (str(etype), str(message))
+            except (EOFError, OSError, ValueError, TypeError):
+                pass
+        return active.sent_error
 
     def _point_outcomes(self, study_id: str) -> dict:
         """Per point run of a study that succeeded: succeeded with its result
         written, else failed."""
         out = {}
-        for point in self.store.study_runs(study_id):
-            if self.run_dir(point["id"]).complete:
-                out[point["id"]] = (RunStatus.succeeded, None, None)
+        for point in self.store.studies.runs(study_id):
+            run_dir = self.run_dir(point["id"])
+            if run_dir.complete:
+                found = run_dir.identification_error()
+                out[point["id"]] = (RunStatus.succeeded, *found) if found else (RunStatus.succeeded, None, None)
             else:
                 out[point["id"]] = (RunStatus.failed, "MissingResult",
                                     f"study {study_id} finished without this point's result")
@@ -342,7 +411,10 @@ class Dispatcher:
                     f"the run took longer than this service's wall-clock limit of {limit:g} s per run "
                     f"(BIAXDEM_MAX_RUN_SECONDS) and was stopped; ask for less work or raise the limit")
         if code == 0 and run_dir.complete:
-            return RunStatus.succeeded, None, None
+            # a finished run whose identification failed keeps that error
+            # beside its success: its outcome is identification_failed
+            found = None if active.job == "study" else run_dir.identification_error()
+            return (RunStatus.succeeded, *found) if found else (RunStatus.succeeded, None, None)
         error = self._sent_error(active) or run_dir.read_error()
         if error is not None:
             etype, message = error

@@ -11,6 +11,9 @@
   against it when served, so a damaged or truncated file is reported
   (``DamagedResult``) instead of being answered as if it were valid;
 * ``error.json``: the type and message of a failed or cancelled attempt;
+* ``stage.json``: what the running attempt is doing, in words, and when it
+  said so (written by the worker at most once a second, without fsync: it
+  is a hint for the page, not a result);
 * ``realizations/``: the finished realizations of the attempts so far
   (``solver.resume.RealizationStore``), kept across a crash or a restart so
   that the next attempt computes only the rest; removed once the result is
@@ -30,7 +33,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -38,7 +43,8 @@ from solver import jsonio
 
 from . import snapshots
 
-__all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run"]
+__all__ = ["RunDir", "StudyDir", "PARTS", "DamagedResult", "MissingResult", "split_result", "delete_run",
+           "delete_study", "study_size"]
 
 #: Result parts, in write order; the manifest follows them.
 PARTS = ("curves", "fit", "model", "validation", "snapshots", "summary", "models")
@@ -57,7 +63,7 @@ def split_result(doc: dict) -> dict[str, dict]:
     each a JSON object (the API answers with it plus the run id)."""
     parts = {
         "curves": ("curves", "failures"),
-        "fit": ("fit", "fit_error", "prediction_error"),
+        "fit": ("fit", "fit_error", "prediction_error", "presentation"),
         "model": ("model",),
         "validation": ("validation",),
         "snapshots": ("snapshots",),
@@ -78,6 +84,7 @@ class RunDir:
     ERROR = "error.json"
     SNAPSHOTS = "snapshots.ndjson"
     REALIZATIONS = "realizations"
+    STAGE = "stage.json"
 
     def __init__(self, runs_dir, run_id: str):
         self.run_id = run_id
@@ -108,7 +115,7 @@ class RunDir:
         (results, manifest, error, temporaries), keeping its finished
         realizations (``realizations_path``)."""
         self.path.mkdir(parents=True, exist_ok=True)
-        outcome = {self.ERROR, self.MANIFEST} | {self.part_file(part) for part in PARTS}
+        outcome = {self.ERROR, self.MANIFEST, self.STAGE} | {self.part_file(part) for part in PARTS}
         for path in self.path.iterdir():
             if path.name in outcome or path.name.endswith(".tmp"):
                 path.unlink(missing_ok=True)
@@ -136,6 +143,20 @@ class RunDir:
         jsonio.write_json_atomic(self.path / self.MANIFEST, manifest)
         return manifest
 
+    def write_stage(self, text: str) -> None:
+        """Record what the running attempt is doing (a rename, no fsync)."""
+        tmp = self.path / f".{self.STAGE}.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps({"stage": text, "at": time.time()}))
+        os.replace(tmp, self.path / self.STAGE)
+
+    def read_stage(self) -> Optional[dict]:
+        """``{"stage", "at"}`` of the running attempt, or None."""
+        try:
+            found = json.loads((self.path / self.STAGE).read_bytes())
+        except (OSError, ValueError):
+            return None
+        return found if isinstance(found, dict) else None
+
     def write_error(self, error_type: str, message: str, traceback: str = "") -> None:
         """Record why the attempt failed or was cancelled."""
         jsonio.write_json_atomic(self.path / self.ERROR,
@@ -146,6 +167,17 @@ class RunDir:
     def complete(self) -> bool:
         """The result was written to the end (its manifest exists)."""
         return (self.path / self.MANIFEST).is_file()
+
+    def identification_error(self) -> Optional[tuple[str, str]]:
+        """``(type, message)`` of a complete result whose identification
+        failed (its fit part's ``fit_error``), else None."""
+        try:
+            error = json.loads(self.part_path("fit").read_bytes()).get("fit_error")
+        except (OSError, ValueError, AttributeError):
+            return None
+        if not isinstance(error, dict):
+            return None
+        return str(error.get("error_type", "FitError")), str(error.get("message", ""))
 
     def read_error(self) -> Optional[tuple[str, str]]:
         """``(type, message)`` of the recorded error; None when there is none."""
@@ -212,16 +244,18 @@ class RunDir:
 
     def snapshot_index(self) -> Optional[list[dict]]:
         """The snapshots' index entries, checked (size of the file, hash of the
-        index line); None for a run stored without a snapshots part."""
-        path = self.part_path("snapshots")
-        if not path.exists():
+        index line); None for a run stored before the snapshots part existed
+        (its manifest does not list it).  A listed part whose file is gone is
+        ``MissingResult``, as for every other part."""
+        if not self.stored("snapshots"):
             return None
+        path = self.part_path("snapshots")
         expected = self._expected("snapshots")
         try:
             size = path.stat().st_size
             entries = snapshots.read_index(path, expected.get("index_sha256"))
         except FileNotFoundError:
-            return None
+            raise self._missing("snapshots") from None
         except (OSError, ValueError) as exc:
             raise DamagedResult(f"the snapshot index of run {self.run_id} is damaged ({exc}); "
                                 "resubmit the run") from None
@@ -268,6 +302,26 @@ class StudyDir(RunDir):
         if len(data) != expected["size"] or _digest(data) != expected["sha256"]:
             raise DamagedResult(f"the stored result of study {self.run_id} is damaged; resubmit the study")
         return json.loads(data)
+
+
+def study_size(studies_dir, runs_dir, study_id: str, point_ids) -> int:
+    """Bytes on disk of a study's directory and of its point runs' directories."""
+    return StudyDir(studies_dir, study_id).size_bytes() + sum(RunDir(runs_dir, run_id).size_bytes()
+                                                             for run_id in point_ids)
+
+
+def delete_study(store, studies_dir, runs_dir, study_id: str) -> Optional[dict]:
+    """Remove a study that is not running with its point runs: the store rows,
+    then the directories.  Returns the removed study row, None for an unknown
+    id; ``store.studies.delete`` raises ``Conflict`` while it runs."""
+    removed = store.studies.delete(study_id)
+    if removed is None:
+        return None
+    row, point_ids = removed
+    for run_id in point_ids:
+        RunDir(runs_dir, run_id).remove()
+    StudyDir(studies_dir, study_id).remove()
+    return row
 
 
 def delete_run(store, runs_dir, run_id: str) -> Optional[dict]:

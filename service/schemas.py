@@ -7,18 +7,19 @@ run's name, status (``service.states.RunStatus``) and links.  A study is
 """
 from __future__ import annotations
 
+import time
 from datetime import datetime, timezone
 from typing import Any, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
-from solver.config import ExperimentConfig, StrainName, TestName
-from solver.study import StudyConfig
+from solver.config import ExperimentConfig, StrainName, StudyConfig, TestName
+from solver.present import duration
 
-from .states import RunStatus
+from .states import RunOutcome, RunStatus, run_outcome
 
 __all__ = ["ExperimentConfig", "RunRequest", "Run", "RunSummary", "RunError", "RunPage", "CurvesOut", "FitOut",
-           "ModelOut", "ValidationPathOut", "ValidationOut",
+           "ModelOut", "ProvenanceOut", "ValidationPathOut", "ValidationOut",
            "VariantOut", "ModelsDoc", "ModelsOut", "SnapshotInfo", "SnapshotList", "SnapshotOut", "Health",
            "Readiness", "RunStatus", "run_out", "run_summary", "invalid_text", "StudyConfig", "StudyRequest",
            "StudySummary", "Study", "StudyPoint", "StudyPage", "study_out", "study_summary"]
@@ -75,11 +76,19 @@ class RunRequest(_TextRequest):
         default_factory=ExperimentConfig, description="the experiment")
 
 
+#: ``StudyConfig``'s fields without its grid check: a request body is parsed on the event loop, and
+#: expanding a grid there (every point validated as an experiment) would stall every other request;
+#: the route expands it (``StudyConfig.model_validate``) in the thread pool, after the cheap checks
+StudyGrid = create_model("StudyGrid", __config__=StudyConfig.model_config, __doc__=StudyConfig.__doc__,
+                         **{name: (field.annotation, field) for name, field in StudyConfig.model_fields.items()})
+
+
 class StudyRequest(_TextRequest):
     """A study to queue: the parameter study and a label for the lists."""
 
     name: str = Field("", max_length=200, description="free label shown in the list of studies (and of its runs)")
-    config: StudyConfig = Field(..., description="the base experiment and the one or two varied fields")
+    config: StudyGrid = Field(..., description="the base experiment and the one or two varied fields "
+                                               "(StudyConfig)")
 
 
 class RunError(BaseModel):
@@ -96,7 +105,11 @@ class RunSummary(BaseModel):
     id: str
     name: str
     kind: str = Field(..., description="the experiment's kind: isotropic, pure_shear or identification")
-    status: RunStatus
+    status: RunStatus = Field(..., description="whether the job finished: succeeded means its results are served")
+    outcome: RunOutcome = Field(
+        ..., description="what the run found: its status, or identification_failed for a run whose simulations "
+                         "succeeded (curves, validation ensembles and snapshots are served) but whose model could "
+                         "not be identified (identification_error says why and what to change)")
     progress: float = Field(..., ge=0, le=1, description="fraction done, 0..1")
     attempts: int = Field(..., ge=0, description="times the run was started (restarts after an interruption count)")
     cancel_requested: bool
@@ -104,7 +117,9 @@ class RunSummary(BaseModel):
     started_at: Optional[datetime] = None
     finished_at: Optional[datetime] = None
     updated_at: datetime
-    error: Optional[RunError] = None
+    error: Optional[RunError] = Field(None, description="why a run failed or was cancelled")
+    identification_error: Optional[RunError] = Field(
+        None, description="outcome identification_failed: why the identification failed, and what to change")
     study_id: Optional[str] = Field(None, description="the study this run is a point of (links.study), if any")
     study_point: Optional[int] = Field(None, ge=0, description="its index in the study's grid")
     links: dict[str, str]
@@ -114,6 +129,11 @@ class Run(RunSummary):
     """A run's record: status, progress, timestamps (UTC), its config and links to its results."""
 
     config: dict[str, Any] = Field(..., description="the ExperimentConfig, as submitted and validated")
+    stage: Optional[str] = Field(None, description="while running: what it is doing, in words (realizations done "
+                                                   "and what each running one does, or the identification)")
+    seconds_left: Optional[float] = Field(
+        None, description="while running: estimated seconds left, from the time since it started and its progress")
+    progress_text: Optional[str] = Field(None, description="progress, stage and time left as the page shows them")
 
 
 class RunPage(BaseModel):
@@ -143,6 +163,8 @@ class StudySummary(BaseModel):
     finished_at: Optional[datetime] = None
     updated_at: datetime
     error: Optional[RunError] = None
+    size_bytes: Optional[int] = Field(None, ge=0, description="bytes on disk of the study's files and of its "
+                                                               "point runs' files [B]")
     links: dict[str, str]
 
 
@@ -157,6 +179,8 @@ class StudyPoint(BaseModel):
     values: dict[str, Union[int, float]] = Field(..., description="the varied fields' values at this point")
     run_id: Optional[str] = Field(None, description="the point's run (None if it was deleted)")
     run_status: Optional[RunStatus] = None
+    run_outcome: Optional[RunOutcome] = Field(None, description="the point run's outcome (identification_failed: "
+                                                                "see fit_error)")
     links: dict[str, str] = Field(default_factory=dict)
     key: Optional[str] = Field(None, description="identity of the computed point (config, seeds, version)")
     parameters: Optional[dict[str, Any]] = None
@@ -208,8 +232,23 @@ class FitOut(BaseModel):
 
     run_id: str
     fit: Optional[dict[str, Any]] = None
-    fit_error: Optional[dict[str, Any]] = None
+    fit_error: Optional[dict[str, Any]] = Field(
+        None, description="why the identification failed: error_type, message and advice (what to change)")
     prediction_error: Optional[dict[str, Any]] = None
+    presentation: Optional[dict[str, Any]] = Field(
+        None, description="solver.present: the parameter table, fit notes, identification failure, error table, "
+                          "validation notes and sigma_v diagnosis as the page and the report show them "
+                          "(formatted strings; absent for runs stored before it existed)")
+
+
+class ProvenanceOut(BaseModel):
+    """Who computed the run, how (``ExperimentResult.provenance``)."""
+
+    run_id: str
+    provenance: Optional[dict[str, Any]] = Field(
+        None, description="biaxdem_version, seeds (root and per realization), wall_seconds, executor, "
+                          "resumed_realizations (realizations reused from an interrupted attempt) and per "
+                          "realization: index, seed, wall_seconds, packing (the prepared state), tests, resumed")
 
 
 class ModelOut(BaseModel):
@@ -344,7 +383,11 @@ class SnapshotOut(BaseModel):
     pos: list[list[float]] = Field(..., description="(n, 2) positions wrapped into [0, Lx) x [0, Ly) [m]")
     radius: list[float] = Field(..., description="(n,) [m]")
     contacts_per_particle: list[int] = Field(..., description="(n,)")
-    rattler: list[bool] = Field(..., description="(n,) not in the non-rattler backbone (fewer than 3 contacts, iteratively)")
+    rattler: list[bool] = Field(..., description="(n,) not in the non-rattler backbone: fewer than "
+                                                 "rattler_min_contacts contacts, removed iteratively")
+    rattler_min_contacts: Optional[int] = Field(
+        None, description="the rattler rule of the contact law: 3 (d + 1) frictionless, 2 frictional "
+                          "(absent in runs stored before it)")
     pressure: list[Optional[float]] = Field(..., description="(n,) particle pressure [N/m]")
     contact_i: list[int] = Field(..., description="(m,) particle id i of each contact")
     contact_j: list[int] = Field(..., description="(m,) particle id j")
@@ -382,15 +425,21 @@ def _fields(row: dict, base: str) -> dict:
     error = None
     if row.get("error_type"):
         error = RunError(type=row["error_type"], message=row.get("error_message") or "")
+    outcome = run_outcome(row["status"], row.get("error_type"))
+    # a succeeded run's recorded error is its identification's (service.states)
+    identification_error = error if outcome == RunOutcome.identification_failed else None
+    if identification_error is not None:
+        error = None
     url = f"{base}/{run_id}"
     return dict(
-        id=run_id, name=row["name"], kind=row["kind"], status=row["status"], progress=row["progress"],
+        id=run_id, name=row["name"], kind=row["kind"], status=row["status"], outcome=outcome,
+        identification_error=identification_error, progress=row["progress"],
         attempts=row["attempts"], cancel_requested=row["cancel_requested"],
         created_at=_ts(row["created_at"]), started_at=_ts(row["started_at"]),
         finished_at=_ts(row["finished_at"]), updated_at=_ts(row["updated_at"]), error=error,
         links={"self": url, "cancel": f"{url}/cancel", "curves": f"{url}/curves", "fit": f"{url}/fit",
                "model": f"{url}/model", "validation": f"{url}/validation", "models": f"{url}/models",
-               "snapshots": f"{url}/snapshots",
+               "snapshots": f"{url}/snapshots", "provenance": f"{url}/provenance",
                **({"study": f"/api/studies/{row['study_id']}"} if row.get("study_id") else {})},
         study_id=row.get("study_id"), study_point=row.get("study_point"),
     )
@@ -420,9 +469,9 @@ def _study_fields(row: dict, base: str) -> dict:
     )
 
 
-def study_summary(row: dict, base: str = "/api/studies") -> StudySummary:
-    """The list view of a study row."""
-    return StudySummary(**_study_fields(row, base))
+def study_summary(row: dict, base: str = "/api/studies", size_bytes: Optional[int] = None) -> StudySummary:
+    """The list view of a study row (with its files' size when given)."""
+    return StudySummary(**_study_fields(row, base), size_bytes=size_bytes)
 
 
 def study_out(row: dict, runs: list[dict], result: Optional[dict], base: str = "/api/studies") -> Study:
@@ -436,15 +485,29 @@ def study_out(row: dict, runs: list[dict], result: Optional[dict], base: str = "
         run = by_point.get(k)
         point = dict(summaries[k]) if k < len(summaries) else {}
         point.update(index=k, values=values, run_id=run["id"] if run else None,
-                     run_status=run["status"] if run else None, links=run_links(run["id"]) if run else {})
+                     run_status=run["status"] if run else None,
+                     run_outcome=run_outcome(run["status"], run.get("error_type")) if run else None,
+                     links=run_links(run["id"]) if run else {})
         points.append(StudyPoint(**point))
     return Study(**_study_fields(row, base), config=row["config"], points=points,
                  fits=(result or {}).get("fits"), provenance=(result or {}).get("provenance"))
 
 
-def run_out(row: dict, base: str = "/api/runs") -> Run:
-    """The API view of a store row."""
-    return Run(**_fields(row, base), config=row["config"])
+def run_out(row: dict, base: str = "/api/runs", stage: Optional[dict] = None) -> Run:
+    """The API view of a store row; ``stage`` (``RunDir.read_stage``) adds,
+    while it runs, what it is doing and the time left."""
+    extra = {}
+    if row["status"] == RunStatus.running:
+        progress = float(row["progress"] or 0.0)
+        elapsed = time.time() - row["started_at"] if row.get("started_at") else None
+        left = elapsed * (1.0 - progress) / progress if elapsed is not None and progress >= 0.02 else None
+        text = (stage or {}).get("stage") if stage and stage.get("at", 0) >= (row.get("started_at") or 0) else None
+        extra = {"stage": text, "seconds_left": left,
+                 "progress_text": f"{round(100 * progress)} %" + (f" · {text}" if text else "")
+                 + (f" · about {duration(left)} left" if left is not None else " · estimating the time left")}
+    elif row["status"] == RunStatus.queued:
+        extra = {"progress_text": "queued: waiting for a free slot"}
+    return Run(**_fields(row, base), config=row["config"], **extra)
 
 
 def run_summary(row: dict, base: str = "/api/runs") -> RunSummary:

@@ -3,9 +3,11 @@ result atomically.
 
 A study (``run_study_child``) is one job: ``solver.study.run_study`` puts all
 realizations of all its points in one pool of work, keeps every computed point
-in the data directory's shared point cache (``<data_dir>/points/<key>.json``,
-so a later study reuses it), then gives each point run its ordinary result
-parts (``RunDir.write_result`` of the point's ``ExperimentResult`` document)
+in the data directory's shared point cache (its layout is the solver's, so a
+later study reuses it), keeps the finished realizations in the study
+directory's realization store (so an attempt after a crash computes only the
+others), then gives each point run its ordinary result parts
+(``RunDir.write_result`` of the point's document, ``StudyResult.documents``)
 and writes the study's ``study.json`` (with ``.csv`` and ``.html``) last.
 
 ``run_child`` is the target of a spawned process (a fresh interpreter: no
@@ -30,7 +32,6 @@ not keep computing.
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import sys
@@ -73,7 +74,8 @@ def run_child(run_id: str, config_json: str, runs_dir: str, progress_value, canc
         run_dir.path.mkdir(parents=True, exist_ok=True)
         config = ExperimentConfig.model_validate_json(config_json)
         result = run_experiment(config, workers=workers, dask_address=dask_address,
-                                progress=progress, cancel=cancel, realization_store=run_dir.realizations_path)
+                                progress=progress, cancel=cancel, realization_store=run_dir.realizations_path,
+                                stage=_stage_writer(run_dir))
         _write(run_dir, result.to_json())
         run_dir.drop_realizations()
 
@@ -94,18 +96,36 @@ def run_study_child(study_id: str, config_json: str, data_dir: str, run_ids: lis
         study_dir.path.mkdir(parents=True, exist_ok=True)
         config = StudyConfig.model_validate_json(config_json)
         result = run_study(config, out_dir=data, workers=workers, dask_address=dask_address,
-                           progress=progress, cancel=cancel)
-        doc = result.to_json()
-        for point, run_id in zip(doc["points"], run_ids):
-            point_doc = json.loads((data / "points" / f"{point['key']}.json").read_bytes())
-            _write(RunDir(data / "runs", run_id).prepare(), point_doc)
+                           progress=progress, cancel=cancel, realization_store=study_dir.realizations_path)
+        for point, run_id in zip(result.points, run_ids):
+            _write(RunDir(data / "runs", run_id).prepare(), result.documents[point["key"]])
         try:
             study_dir.write_study(result)
         except OSError as exc:
             raise ResultWriteError(exc.errno, f"could not write the study's result in {study_dir.path}: "
                                               f"{exc.strerror or exc}") from exc
+        study_dir.drop_realizations()
 
     _as_child(study_dir, body, progress_value, cancel_event, ppid, error_conn)
+
+
+def _stage_writer(run_dir: RunDir, period: float = 1.0):
+    """``stage(text)`` recording the run's stage in its directory at most
+    every ``period`` seconds (and always when the text changes kind: the
+    identification after the ensemble)."""
+    last = [-float("inf"), ""]
+
+    def stage(text: str) -> None:
+        now = time.monotonic()
+        if now - last[0] < period and text.split(":")[0] == last[1].split(":")[0]:
+            return
+        last[0], last[1] = now, text
+        try:
+            run_dir.write_stage(text)
+        except OSError:
+            pass  # a hint for the page only
+
+    return stage
 
 
 def _write(run_dir: RunDir, doc: dict) -> None:

@@ -1,7 +1,10 @@
-"""Command line: ``biaxdem prepare | run | bench | reproduce | refit | study | serve``.
+"""Command line: ``biaxdem prepare | run | bench | reproduce | refit | study``.
 
 Options map onto the fields of ``solver.config`` models (the one source of
 truth); invalid values exit with status 2 and a message naming the field.
+Other packages add subcommands through ``main(commands=...)``: the installed
+``biaxdem`` is ``service.cli``, which adds ``serve`` (the solver never
+imports the service).
 """
 from __future__ import annotations
 
@@ -10,21 +13,52 @@ import json
 import sys
 import time
 from pathlib import Path
+from types import MappingProxyType
+from typing import Callable, Mapping, Optional
 
 from . import __version__
-from .config import MODEL_VARIANTS, FitOptions, Material, Numerics, PrepareConfig
-from .errors import ConfigError
-from .paths import VALIDATION_NAMES
+from .bench import run_bench
+from .config import (FRICTION_FIELDS, MODEL_VARIANTS, QUICK, QUICK_WALL_SECONDS, STRAIN_NAMES, TEST_NAMES, VALIDATION_NAMES, ExperimentConfig, FitOptions, Material,
+                     Numerics, PrepareConfig, StudyAxis, StudyConfig, TestConfig, experiment_config, numeric_type,
+                     parse_validation_names, validate)
+from .errors import BiaxdemError, ConfigError
+from .export import write_vtk
 from .jsonio import write_json_atomic
 from .progress import ProgressBar
+from .protocols import prepare, run_test
+from .state import load_packing
 
-__all__ = ["main"]
+__all__ = ["main", "Command"]
+
+#: a subcommand another package adds: (help line, function(argv) -> exit status)
+Command = tuple[str, Callable[[list], Optional[int]]]
+
+
+def _experiment_config(args, **fields):
+    """The experiment of ``reproduce`` and of every study point, from the
+    options (``fields``: further ExperimentConfig fields, None for the default)."""
+    friction = _fields(args, Material)
+    return experiment_config(quick=args.quick,
+                             validate=parse_validation_names(args.validate) if args.validate else (),
+                             material=validate(Material, **friction) if friction else None,
+                             **_fields(args, ExperimentConfig), **fields)
+
+
+def _read_config(path: Path) -> ExperimentConfig:
+    """An ``ExperimentConfig`` from a JSON file (a bare config, or a
+    results.json whose ``config`` it takes)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--config {path}: cannot read it as JSON ({exc})") from None
+    if isinstance(data, dict) and "config" in data and "kind" not in data:
+        data = data["config"]
+    if not isinstance(data, dict):
+        raise ConfigError(f"--config {path}: expected a JSON object (an ExperimentConfig)")
+    return validate(ExperimentConfig, **data)
 
 
 def _cmd_prepare(args) -> int:
-    from .config import validate
-    from .protocols import prepare
-
     material = validate(Material, **_fields(args, Material))
     numerics = validate(Numerics, **_fields(args, Numerics))
     config = validate(PrepareConfig, material=material, numerics=numerics,
@@ -43,21 +77,12 @@ def _cmd_prepare(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .config import TestConfig, validate
-    from .protocols import run_test
-    from .state import load_packing
-
     packing = load_packing(args.packing)
     friction = _fields(args, Material)
     if friction:
         # e.g. a frictionless-prepared packing sheared frictionally (--mu 0.5)
         packing.material = validate(Material, **{**packing.material.model_dump(), **friction})
-    fields = {"test": args.test, "n_records": args.records, "snapshots": args.snapshots}
-    if args.strain is not None:
-        fields["strain"] = args.strain
-    if args.duration is not None:
-        fields["duration"] = args.duration
-    test = validate(TestConfig, **fields)
+    test = validate(TestConfig, **_fields(args, TestConfig))
     bar = ProgressBar(args.test)
     t0 = time.perf_counter()
     try:
@@ -66,9 +91,7 @@ def _cmd_run(args) -> int:
         bar.close()
     wall = time.perf_counter() - t0
     if args.vtk is not None:
-        from .export import write_vtk
-
-        files = write_vtk(snapshots, args.vtk, time_key="gamma" if args.test == "pure_shear" else "eps_v")
+        files = write_vtk(snapshots, args.vtk, time_key=STRAIN_NAMES[args.test])
         print(f"wrote {len(files['particles'])} VTK snapshots and {files['pvd'][0]} to {args.vtk}")
     out = {
         "curves": curves,
@@ -94,10 +117,6 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_bench
-
-    from .config import validate
-
     friction = _fields(args, Material)
     material = validate(Material, **friction) if friction else None
     result = run_bench(args.particles, args.steps, rate=args.rate, seed=args.seed,
@@ -113,18 +132,16 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .outputs import reproduce
-    from .paths import parse_validation_names
+    from .outputs import reproduce  # deferred: the identification imports scipy (about 2 s)
 
-    from .config import validate as validate_model
-
-    validate = parse_validation_names(args.validate) if args.validate else ()
-    friction = _fields(args, Material)
-    material = validate_model(Material, **friction) if friction else None
-    results = reproduce(args.out, particles=args.particles, iso_realizations=args.iso_realizations,
-                        shear_realizations=args.shear_realizations, workers=args.workers,
-                        dask_address=args.dask, quick=args.quick, progress=True, validate=validate,
-                        material=material, prepare_mu=args.prepare_mu, fit=_fit_options(args))
+    if args.config is not None:
+        given = [flag for name, flag in args.experiment_options if getattr(args, name) not in (None, False)]
+        if given:
+            raise ConfigError(f"--config is the whole experiment: give it without {', '.join(given)}")
+        config = _read_config(args.config)
+    else:
+        config = _experiment_config(args, fit=_fit_options(args))
+    results = reproduce(args.out, config, workers=args.workers, dask_address=args.dask, progress=True)
     _print_validation(results)
     print(f"wrote {results['files']['results']} and {results['files']['report']}")
     return 0
@@ -132,12 +149,10 @@ def _cmd_reproduce(args) -> int:
 
 def _fit_options(args, base: FitOptions = FitOptions()):
     """FitOptions with ``--model`` and ``--calibrate-on`` (None when neither is given)."""
-    from .config import validate
-
     fields = {}
-    if args.model is not None:
+    if getattr(args, "model", None) is not None:
         fields["model"] = args.model
-    if args.calibrate_on is not None:
+    if getattr(args, "calibrate_on", None) is not None:
         fields["calibrate_on"] = tuple(name.strip() for name in args.calibrate_on.split(",") if name.strip())
     if not fields:
         return None
@@ -160,13 +175,11 @@ def _print_validation(results: dict) -> None:
 
 
 def _cmd_refit(args) -> int:
-    import json as _json
-
-    from .config import ExperimentConfig
+    # deferred: the identification imports scipy (about 2 s)
     from .outputs import write_outputs
     from .refit import identify_from_results
 
-    saved = _json.loads((args.directory / "results.json").read_text())
+    saved = json.loads((args.directory / "results.json").read_text())
     base = ExperimentConfig(**saved["config"]).fit
     result = identify_from_results(args.directory, fit=_fit_options(args, base))
     results = write_outputs(result, args.out)
@@ -177,10 +190,7 @@ def _cmd_refit(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from .outputs import experiment_config
-    from .paths import parse_validation_names
-    from .progress import ProgressBar
-    from .study import StudyConfig, run_study, write_study
+    from .study import run_study, write_study  # deferred: a study identifies the model (scipy, about 2 s)
 
     axes = []
     for text in args.vary:
@@ -191,11 +201,8 @@ def _cmd_study(args) -> int:
             axes.append({"field": name.strip(), "values": [float(v) for v in values.split(",") if v.strip()]})
         except ValueError:
             raise ConfigError(f"--vary {text!r}: the values must be numbers") from None
-    validate = parse_validation_names(args.validate) if args.validate else ()
-    base = experiment_config(args.particles, args.iso_realizations, args.shear_realizations, quick=args.quick,
-                             validate=validate)
     try:
-        config = StudyConfig(base=base, vary=axes)
+        config = StudyConfig(base=_experiment_config(args), vary=axes)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     bar = ProgressBar("biaxdem study")
@@ -215,45 +222,82 @@ def _cmd_study(args) -> int:
     return 0
 
 
-def _model_options(parser, model, names) -> None:
-    """Options ``--name`` for float fields of a config model, help and default
-    from the model itself (the one source of truth); unset options stay None
-    so that the model's default applies."""
+def _option_help(field, quick=None) -> str:
+    """An option's help from its field: the description, the default (and
+    ``--quick``'s), the allowed range."""
+    default = field.get_default(call_default_factory=True)
+    notes = [] if default is None else [f"default {default}"]
+    if quick is not None:
+        notes.append(f"--quick {quick}")
+    bounds = [f"{op} {getattr(m, attr)}" for m in field.metadata
+              for attr, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if hasattr(m, attr)]
+    if bounds:
+        notes.append(", ".join(bounds))
+    return field.description + (f" ({'; '.join(notes)})" if notes else "")
+
+
+def _model_options(parser, model, names, flags=None, quick=None) -> list[tuple[str, str]]:
+    """Options ``--name`` (or ``flags[name]``) for numeric fields of a config
+    model, type, help, default and range from the model itself (the one
+    source of truth); unset options stay None so that the model's default
+    (or ``quick``'s, shown in the help) applies.  Returns (name, flag) of each."""
+    added = []
     for name in names:
         field = model.model_fields[name]
-        default = field.get_default(call_default_factory=True)
-        parser.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
-                            help=f"{field.description} (default {default})")
+        flag = (flags or {}).get(name, "--" + name.replace("_", "-"))
+        parser.add_argument(flag, dest=name, type=numeric_type(field.annotation), default=None,
+                            help=_option_help(field, (quick or {}).get(name)))
+        added.append((name, flag))
+    return added
 
 
-def _variant_options(parser) -> None:
-    """``--model`` and ``--calibrate-on``, described by FitOptions."""
+def _variant_options(parser) -> list[tuple[str, str]]:
+    """``--model`` and ``--calibrate-on``, described by FitOptions; returns (name, flag) of each."""
     fields = FitOptions.model_fields
     parser.add_argument("--model", choices=MODEL_VARIANTS, default=None,
                         help=f"{fields['model'].description} (default {fields['model'].default})")
     parser.add_argument("--calibrate-on", dest="calibrate_on", default=None, metavar="NAMES",
                         help=f"comma-separated: {fields['calibrate_on'].description} "
                              f"(default {','.join(fields['calibrate_on'].default)})")
+    return [("model", "--model"), ("calibrate_on", "--calibrate-on")]
 
 
 def _fields(args, model) -> dict:
     return {name: getattr(args, name) for name in model.model_fields if getattr(args, name, None) is not None}
 
 
-FRICTION_OPTIONS = ("mu", "k_t", "gamma_t", "gamma_r")
-MATERIAL_OPTIONS = ("k", "gamma_p", "gamma_b", "rho", "r_min", "r_max") + FRICTION_OPTIONS
+def _experiment_options(parser) -> list[tuple[str, str]]:
+    """The options of an identification experiment (``reproduce``, and every
+    point of a ``study``): its sizes, the quick preset, validation paths and
+    where the realizations run.  Returns the names of those that make the
+    experiment (not where it runs)."""
+    names = _model_options(parser, ExperimentConfig, ("n_particles", "iso_realizations", "shear_realizations"),
+                           flags={"n_particles": "--particles"}, quick=QUICK)
+    parser.add_argument("--quick", action="store_true",
+                        help=f"the quick experiment: {QUICK['n_particles']} disks, {QUICK['iso_realizations']} + "
+                             f"{QUICK['shear_realizations']} realizations, tests at twice the rate (solver.config."
+                             f"QUICK; measured {QUICK_WALL_SECONDS} s on an idle 2-core machine)")
+    parser.add_argument("--validate", default=None, metavar="NAMES",
+                        help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
+    parser.add_argument("--workers", type=int, default=None, metavar="W",
+                        help="local worker processes for the realizations (default one per core; 0: in this "
+                             "process)")
+    parser.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    return names + [("quick", "--quick"), ("validate", "--validate")]
 
 
-def _parser() -> argparse.ArgumentParser:
+#: every numeric field of the particles and the contact law
+MATERIAL_OPTIONS = tuple(name for name, field in Material.model_fields.items() if numeric_type(field.annotation))
+
+
+def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="biaxdem", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"biaxdem {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     pp = sub.add_parser("prepare", help="prepare an isotropic packing at p0 and save it")
-    for flag, name, kind in (("--particles", "n_particles", int), ("--seed", "seed", int), ("--p0", "p0", float)):
-        field = PrepareConfig.model_fields[name]
-        pp.add_argument(flag, dest=name, type=kind, default=None, help=f"{field.description} (default {field.default})")
-    _model_options(pp, PrepareConfig, ("max_strain_rate", "gamma_L", "box_mass"))
+    _model_options(pp, PrepareConfig, ("n_particles", "seed", "p0", "max_strain_rate", "gamma_L", "box_mass"),
+                   flags={"n_particles": "--particles"})
     _model_options(pp, Material, MATERIAL_OPTIONS)
     _model_options(pp, Numerics, ("dt",))
     pp.add_argument("--out", type=Path, required=True, help="output packing (.npz)")
@@ -261,15 +305,12 @@ def _parser() -> argparse.ArgumentParser:
 
     pr = sub.add_parser("run", help="run an element test from a packing")
     pr.add_argument("--packing", type=Path, required=True)
-    pr.add_argument("--test", choices=["isotropic", "pure_shear"], required=True)
-    pr.add_argument("--strain", type=float, default=None, help="target eps_v or gamma (default 0.01 / 0.1)")
-    pr.add_argument("--duration", type=float, default=None, help="time T to reach it [s] (default 1 / 5)")
-    pr.add_argument("--records", type=int, default=200, help="recorded points")
-    pr.add_argument("--snapshots", type=int, default=0, help="packing snapshots K, evenly spaced (<= 50)")
+    pr.add_argument("--test", choices=TEST_NAMES, required=True)
+    _model_options(pr, TestConfig, ("strain", "duration", "n_records", "snapshots"), flags={"n_records": "--records"})
     pr.add_argument("--vtk", type=Path, default=None, metavar="DIR", help="write the snapshots for ParaView here")
     pr.add_argument("--out", type=Path, required=True, help="output JSON")
     # friction of the test, replacing the packing's (prepared frictionless, sheared frictional)
-    _model_options(pr, Material, FRICTION_OPTIONS)
+    _model_options(pr, Material, FRICTION_FIELDS)
     pr.set_defaults(func=_cmd_run)
 
     pb = sub.add_parser("bench", help="time pure shear of the paper's dense state")
@@ -279,25 +320,18 @@ def _parser() -> argparse.ArgumentParser:
     pb.add_argument("--seed", type=int, default=0)
     pb.add_argument("--packing", type=Path, default=None, help="use this packing instead of preparing one")
     pb.add_argument("--json", action="store_true", help="one JSON line with particle_steps_per_s")
-    _model_options(pb, Material, FRICTION_OPTIONS)
+    _model_options(pb, Material, FRICTION_FIELDS)
     pb.set_defaults(func=_cmd_bench)
 
     px = sub.add_parser("reproduce", help="the paper's whole experiment, with report")
-    px.add_argument("--out", type=Path, required=True)
-    px.add_argument("--particles", type=int, default=None, help="disks per realization (default 1000; --quick 500)")
-    px.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
-    px.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
-    px.add_argument("--workers", type=int, default=None)
-    px.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
-    px.add_argument("--quick", action="store_true", help="small version (about two minutes)")
-    px.add_argument("--validate", default=None, metavar="NAMES",
-                    help="validation paths: 'all' or a comma-separated list of " + ", ".join(VALIDATION_NAMES))
-    _model_options(px, Material, FRICTION_OPTIONS)
-    px.add_argument("--prepare-mu", dest="prepare_mu", type=float, default=None,
-                    help="friction coefficient of the preparation only (default: --mu; 0 prepares "
-                         "frictionless packings that the tests then shear with --mu)")
-    _variant_options(px)
-    px.set_defaults(func=_cmd_reproduce)
+    px.add_argument("--out", type=Path, required=True, metavar="DIR",
+                    help="output directory: results.json, the CSV files, realizations.npz and report.html")
+    px.add_argument("--config", type=Path, default=None, metavar="JSON",
+                    help="the whole experiment as an ExperimentConfig in JSON (or a results.json, whose config it "
+                         "takes), instead of the options that make one")
+    made_of = (_experiment_options(px) + _model_options(px, Material, FRICTION_FIELDS)
+               + _model_options(px, ExperimentConfig, ("prepare_mu",)) + _variant_options(px))
+    px.set_defaults(func=_cmd_reproduce, experiment_options=made_of)
 
     pf = sub.add_parser("refit", help="identify and rank the model variants again from a saved experiment")
     pf.add_argument("directory", type=Path, help="an experiment's output directory (results.json, realizations.npz)")
@@ -306,34 +340,29 @@ def _parser() -> argparse.ArgumentParser:
     pf.set_defaults(func=_cmd_refit)
 
     ps = sub.add_parser("study", help="a parameter study: identifications over a grid of one or two fields")
+    axes = next(m.max_length for m in StudyConfig.model_fields["vary"].metadata if hasattr(m, "max_length"))
     ps.add_argument("--vary", action="append", required=True, metavar="FIELD=V1,V2,...",
-                    help="a varied numeric field of the experiment config by its dotted path (p0, n_particles, "
-                         "material.r_max, ...) and its values; once or twice")
-    ps.add_argument("--particles", type=int, default=None, help="disks per realization (default 1000; --quick 500)")
-    ps.add_argument("--iso-realizations", type=int, default=None, help="default 10 (--quick 2)")
-    ps.add_argument("--shear-realizations", type=int, default=None, help="default 100 (--quick 8)")
-    ps.add_argument("--validate", default=None, metavar="NAMES", help="validation paths at every point")
-    ps.add_argument("--workers", type=int, default=None)
-    ps.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
-    ps.add_argument("--quick", action="store_true", help="the quick experiment at every point")
+                    help=f"{StudyAxis.model_fields['field'].description}, and its values; at most {axes} times")
+    _experiment_options(ps)
     ps.add_argument("--out", type=Path, required=True, help="study directory (computed points are cached here)")
     ps.set_defaults(func=_cmd_study)
 
-    # options of `serve` are those of `python -m service` (see `biaxdem serve --help`)
-    sub.add_parser("serve", add_help=False, help="start the service (run queue, API and page): "
-                   "[--host H] [--port P] [--data-dir DIR] ...")
+    for name, (summary, _) in commands.items():
+        # their options are their own (`biaxdem NAME --help` reaches them)
+        sub.add_parser(name, add_help=False, help=summary)
     return p
 
 
-def main(argv=None) -> int:
-    from .errors import BiaxdemError
+def main(argv=None, commands: Mapping[str, Command] = MappingProxyType({})) -> int:
+    """Run ``biaxdem`` on ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
+    ``commands`` adds subcommands by name: (help line, function(argv) -> exit
+    status); such a subcommand gets the rest of ``argv`` unparsed.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["serve"]:
-        from service.__main__ import main as serve_main
-
-        return serve_main(argv[1:]) or 0
-    args = _parser().parse_args(argv)
+    if argv[:1] and argv[0] in commands:
+        return commands[argv[0]][1](argv[1:]) or 0
+    args = _parser(commands).parse_args(argv)
     try:
         return args.func(args)
     except BiaxdemError as exc:

@@ -19,8 +19,9 @@ correlated realization by realization (their means are each unbiased).
 
 Failures
 --------
-Every realization is reported: one that raises becomes a ``Failure`` (index,
-seed, test, stage, error type, message) and the statistics use the others.
+Every realization is reported: one that raises becomes a ``Failure``
+(``solver.realization``: index, seed, test, stage, error type, message) and
+the statistics use the others.
 
 Snapshots
 ---------
@@ -45,20 +46,21 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .config import STRAIN_NAMES, ExperimentConfig, Material, PrepareConfig, TestConfig
+from .config import STRAIN_NAMES, ExperimentConfig, TestConfig
 from .errors import Cancelled, SimulationError
 from .executors import Hooks, SerialExecutor
 from .jsonio import clean
+from .protocols import prepare, run_test
+from .realization import PREPARE_COST, Failure, RealizationResult, RealizationTask, simulated_duration
+from .resume import as_store
 
 __all__ = [
-    "RealizationTask",
-    "RealizationResult",
-    "Failure",
     "EnsembleCurves",
     "realization_seeds",
     "make_tasks",
@@ -66,12 +68,6 @@ __all__ = [
     "run_ensemble",
     "ensemble_curves",
 ]
-
-#: Cost of a preparation in seconds of simulated test time, for the progress
-#: fraction only (measured: 1000 disks prepare in about the wall time of 0.5 s
-#: of a strain-controlled test).
-_PREPARE_COST = 0.5
-
 
 def realization_seeds(seed: int, n: int) -> list[int]:
     """Seeds of realizations 0..n-1: SeedSequence(seed).spawn(n), 63 bits each.
@@ -82,40 +78,8 @@ def realization_seeds(seed: int, n: int) -> list[int]:
     return [int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)) for child in children]
 
 
-@dataclass(frozen=True)
-class RealizationTask:
-    """One realization: a preparation and the tests run on that packing.
-
-    Attributes
-    ----------
-    index : int
-        realization number r.
-    prepare : PrepareConfig
-        with the realization's seed.
-    tests : tuple of (name, TestConfig)
-    """
-
-    index: int
-    prepare: PrepareConfig
-    tests: tuple[tuple[str, TestConfig], ...]
-    material: Optional[Material] = None  # of the tests, if not that of the preparation
-
-    @property
-    def seed(self) -> int:
-        return self.prepare.seed
-
-    @property
-    def cost(self) -> float:
-        """Estimated cost in seconds of simulated test time (progress only)."""
-        return _PREPARE_COST + sum(_test_duration(test) for _, test in self.tests)
-
-
 def _without_snapshots(test: TestConfig) -> TestConfig:
     return test if not test.snapshots else test.model_copy(update={"snapshots": 0})
-
-
-def _test_duration(test: TestConfig) -> float:
-    return float(sum(leg.duration for leg in test.resolved_legs()))
 
 
 def make_tasks(config: ExperimentConfig) -> list[RealizationTask]:
@@ -132,47 +96,12 @@ def make_tasks(config: ExperimentConfig) -> list[RealizationTask]:
     return tasks
 
 
-@dataclass(frozen=True)
-class Failure:
-    """A realization (or one test of it) that raised instead of finishing."""
-
-    index: int
-    seed: int
-    test: str
-    stage: str  # "prepare" or the test name
-    error_type: str
-    message: str
-
-    def to_json(self) -> dict:
-        return {"index": self.index, "seed": self.seed, "test": self.test, "stage": self.stage,
-                "error_type": self.error_type, "message": self.message}
-
-
-@dataclass
-class RealizationResult:
-    """What one realization returns: curves of the tests that finished,
-    their snapshots (realization 0 only, ``solver.measure.measure_with_snapshot``
-    dicts), failures of those that did not, and the packing's diagnostics."""
-
-    index: int
-    seed: int
-    curves: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
-    snapshots: dict[str, list[dict]] = field(default_factory=dict)
-    failures: list[Failure] = field(default_factory=list)
-    packing: Optional[dict] = None
-    wall_seconds: float = 0.0
-    #: loaded from a ``solver.resume.RealizationStore`` instead of computed
-    resumed: bool = False
-
-
 def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> RealizationResult:
     """Prepare packing r and run its tests; exceptions become ``Failure`` s.
 
     ``Cancelled`` propagates (the whole ensemble is being cancelled).  The
     progress reported is the fraction of ``task.cost`` done.
     """
-    from .protocols import prepare, run_test
-
     hooks = hooks if hooks is not None else Hooks()
     wall = time.perf_counter()
     result = RealizationResult(index=task.index, seed=task.seed)
@@ -192,10 +121,10 @@ def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> Rea
     result.packing = dict(packing.provenance.get("diagnostics", {}))
     if task.material is not None:
         packing.material = task.material
-    done = _PREPARE_COST
+    done = PREPARE_COST
     hooks.report(task.index, done / task.cost)
     for name, test in task.tests:
-        duration = _test_duration(test)
+        duration = simulated_duration(test)
         base = done
 
         def progress(fraction: float, base=base, duration=duration) -> None:
@@ -220,7 +149,8 @@ def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> Rea
 def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
                  progress: Optional[Callable[[float], None]] = None,
                  cancel: Optional[Callable[[], bool]] = None,
-                 poll_interval: float = 0.1, store=None) -> list[RealizationResult]:
+                 poll_interval: float = 0.1, store=None,
+                 stage: Optional[Callable[[str], None]] = None) -> list[RealizationResult]:
     """Run realizations on ``executor`` and return their results in task order.
 
     Parameters
@@ -240,6 +170,10 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         submitted (``resumed`` is True on their results), and each one that
         finishes here is saved in it as soon as it is collected, so that an
         interrupted ensemble resumes with only the rest (``solver.resume``).
+    stage : callable(text) or None
+        with each progress report, what is running in words
+        (``describe_stage``: realizations done, and what each running one
+        is doing: preparing, a test or a validation path).
 
     Returns
     -------
@@ -247,8 +181,6 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         one per task; a future that raised (worker died, ...) becomes a
         result whose failures carry the exception (never stored).
     """
-    from .resume import as_store
-
     executor = executor if executor is not None else SerialExecutor()
     store = as_store(store)
     costs = [task.cost for task in tasks]
@@ -259,12 +191,15 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
     pending = set(range(len(tasks)))
 
     def report(force: bool = False) -> None:
-        if progress is None:
+        if progress is None and stage is None:
             return
         now = time.monotonic()
         if force or now - last_report[0] >= 0.25:
             last_report[0] = now
-            progress(min(1.0, sum(partial) / total))
+            if progress is not None:
+                progress(min(1.0, sum(partial) / total))
+            if stage is not None:
+                stage(describe_stage(tasks, partial, costs, pending))
 
     def listen(index: int, fraction: float) -> None:
         k = by_index.get(index)
@@ -311,6 +246,33 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         raise
     report(force=True)
     return results
+
+
+_STAGE_WORDS = {"isotropic": "isotropic compression", "pure_shear": "pure shear"}
+
+
+def describe_stage(tasks: Sequence[RealizationTask], partial: Sequence[float], costs: Sequence[float],
+                   pending) -> str:
+    """What an ensemble is doing, in words: "3 of 10 realizations done;
+    running: realization 3 (pure shear), realization 4 (preparing)".  A
+    running realization's step is read from its progress (the fraction of
+    its cost: the preparation, then each test in order)."""
+    running = []
+    for k in sorted(pending):
+        done = partial[k]
+        if done <= 0.0:
+            continue
+        edge, step = PREPARE_COST, "preparing"
+        if done >= edge:
+            for name, test in tasks[k].tests:
+                step = _STAGE_WORDS.get(name, f"validation path {name}")
+                edge += simulated_duration(test)
+                if done < edge:
+                    break
+        running.append(f"realization {tasks[k].index} ({step})")
+    finished = len(tasks) - len(pending)
+    text = f"{finished} of {len(tasks)} realizations done"
+    return text + (f"; running: {', '.join(running[:4])}" + (" ..." if len(running) > 4 else "") if running else "")
 
 
 def _collect(task: RealizationTask, future) -> RealizationResult:
@@ -366,15 +328,21 @@ class EnsembleCurves:
 
     @property
     def mean(self) -> dict[str, np.ndarray]:
-        """Mean over realizations of each curve, shape (m,)."""
-        return {name: values.mean(axis=0) for name, values in self.realizations.items()}
+        """Mean over realizations of each curve, shape (m,).  A NaN (a
+        quantity a realization does not have at that point, such as the
+        coordination of an empty non-rattler backbone) is skipped, not
+        averaged as 0; a point where no realization has a value is NaN."""
+        return {name: _skipping_nan(np.mean, np.nanmean, values, name) for name, values in self.realizations.items()}
 
     @property
     def std(self) -> dict[str, np.ndarray]:
-        """Standard deviation over realizations (ddof=1; 0 with one realization)."""
+        """Standard deviation over realizations (ddof=1; 0 with one
+        realization), NaNs skipped as in ``mean`` (NaN with fewer than two values)."""
         if self.n_ok < 2:
             return {name: np.zeros(values.shape[1]) for name, values in self.realizations.items()}
-        return {name: values.std(axis=0, ddof=1) for name, values in self.realizations.items()}
+        return {name: _skipping_nan(lambda v, axis: v.std(axis=axis, ddof=1),
+                                    lambda v, axis: np.nanstd(v, axis=axis, ddof=1), values, name)
+                for name, values in self.realizations.items()}
 
     def to_json(self, include_realizations: bool = False) -> dict:
         out = {
@@ -391,6 +359,23 @@ class EnsembleCurves:
         if include_realizations:
             out["realizations"] = clean(self.realizations)
         return out
+
+
+#: curves whose NaN means "no value here" (an empty non-rattler backbone has no
+#: coordination), skipped by ensemble means; a NaN anywhere else is a fault
+#: and stays visible
+ABSENT_AS_NAN = frozenset({"coordination_nonrattler"})
+
+
+def _skipping_nan(plain, skipping, values: np.ndarray, name: str) -> np.ndarray:
+    """``plain(values, axis=0)``, or for a curve of ``ABSENT_AS_NAN`` with
+    NaNs ``skipping`` (numpy's nan-function), without its all-NaN warning:
+    curves without NaNs are reduced exactly as before."""
+    if name not in ABSENT_AS_NAN or not np.isnan(values).any():
+        return plain(values, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return skipping(values, axis=0)
 
 
 # a strain grid that differs by more than this between realizations is a bug

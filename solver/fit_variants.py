@@ -33,11 +33,13 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from .config import MODEL_VARIANTS, OWN_PARAMETERS, PARAMETER_NAMES, TEST_NAMES, VARIANT_PARAMETERS, FitOptions
 from .errors import BiaxdemError, Cancelled, FitError
+from .fit import prediction_error
 from .model import EQUATIONS, integrate
-from .validation import curve_set_errors, predict_path
+from .validation import curve_set_errors, error_figures, predict_path, within_band
 
 __all__ = ["CurveSet", "curve_sets", "mean_curves", "predict_set", "calibrate", "identify_variants",
            "select_variant"]
@@ -167,8 +169,6 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
     FitError
         the variant cannot be integrated at the starting values.
     """
-    from scipy.optimize import least_squares
-
     names = _calibrated_names(variant, options)
     values = dict(shared)
     for name in OWN_PARAMETERS[variant]:
@@ -378,9 +378,6 @@ def select_variant(result, models: dict) -> None:
     path's model and error figures with the selected variant's
     (``FitOptions.model``), in the shapes the paper's have; a no-op for
     ``paper``, whose are already there."""
-    from .fit import prediction_error
-    from .validation import error_figures, within_band
-
     variant = models["selected"]
     entry = models["variants"].get(variant) or {}
     if variant == "paper" or "predictions" not in entry:

@@ -18,9 +18,10 @@ from typing import Optional
 import numpy as np
 
 from .config import TEST_NAMES, ExperimentConfig, FitOptions, validate
-from .ensemble import EnsembleCurves, Failure
+from .ensemble import EnsembleCurves
 from .errors import ConfigError
 from .experiment import ExperimentResult, identify_experiment, validate_experiment, variants_experiment
+from .realization import Failure
 
 __all__ = ["load_curves", "identify_from_results"]
 

@@ -1,9 +1,10 @@
 """Parameter studies: how the model's parameters depend on the state.
 
-One job: a base ``ExperimentConfig`` and one or two varied fields (any
-numeric field by its dotted path: ``p0``, ``n_particles``, ``material.r_max``,
-``material.mu`` ...), each with a list of values, make a grid of points; each
-point is an identification experiment.  All realizations of all points go
+One job: run a ``StudyConfig`` (``solver.config.study``, re-exported here: a
+base ``ExperimentConfig`` and one or two varied fields, any numeric field by
+its dotted path: ``p0``, ``n_particles``, ``material.r_max``, ``material.mu``
+...; each with a list of values, they make a grid of points); each point is
+an identification experiment.  All realizations of all points go
 into **one pool of work** (one executor, ``solver.executors``), so a study
 keeps every worker busy instead of running point after point.  A point whose
 exact config was computed before (same config, same seeds, same biaxdem
@@ -18,128 +19,65 @@ identification).  Per quantity: its dependence on the first varied field, and
 for pressure-like fields (``POWER_LAW_FIELDS``: p0 and the contact stiffness,
 where the jamming literature predicts power laws in p/k) a power-law fit
 y = c x^a by weighted least squares in log-log, with the exponent's standard
-error.  The non-rattler coordination is fitted as its excess over the
-isostatic value of frictionless disks, z - 4 (z - z_iso ~ (p/k)^(1/2)).
+error, and only with at least ``MIN_POWER_LAW_POINTS`` (3) points: through
+two points the line is exact by construction and its exponent has no error.
+The non-rattler coordination is fitted as its excess over the isostatic value,
+z - 4 for frictionless disks, z - 3 with friction (z - z_iso ~ (p/k)^(1/2)).
+
+Amplitudes in pressure studies: along a pressure-like field the isotropic
+test's strain (when the base leaves ``isotropic.strain`` null, the solver's
+choice) is proportional to p0/k, eps_v = ``ISO_STRAIN_PER_P_OVER_K`` p0/k,
+which is the default 0.01 at the default p0/k = 1e-2, and its duration
+scales with it (the base's strain rate is kept): every point then raises its
+pressure by about the same fraction of p0, instead of a fixed eps_v = 0.01
+that takes p0 = 10 N/m to about 105 N/m.  Set ``isotropic.strain`` in the
+base to fix it instead.  The pure-shear strain is not scaled (saturation
+needs gamma ~ 0.1 at every pressure); its 2G window adapts by halving.
+Beside the fitted B and G each point reports the tangent moduli of the
+initial window, ``B_initial`` (half the slope of the mean sigma_v against
+eps_v over the first ``INITIAL_WINDOW`` of the isotropic loading) and
+``G_initial`` (likewise for sigma_dev against gamma over the fit's chosen
+2G window), which compare with the jamming literature (B ~ const,
+G ~ p^(1/2) for harmonic contacts).
 """
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import os
 import time
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from . import __version__
-from .config import PARAMETER_NAMES, ExperimentConfig
-from .errors import ConfigError
+from .config import PARAMETER_NAMES, ExperimentConfig, StudyAxis, StudyConfig
+from .config.study import ISO_STRAIN_PER_P_OVER_K, POWER_LAW_FIELDS
+from .ensemble import make_tasks, run_ensemble
+from .executors import make_executor
+from .experiment import assemble_experiment
 from .jsonio import clean, write_json_atomic, write_text_atomic
+from .report_study import render_study
+from .point_cache import PointCache
 
 __all__ = ["StudyAxis", "StudyConfig", "StudyResult", "run_study", "power_law_fit", "POWER_LAW_FIELDS",
-           "STATE_NAMES", "write_study"]
+           "ISO_STRAIN_PER_P_OVER_K",
+           "STATE_NAMES", "TANGENT_NAMES", "MIN_POWER_LAW_POINTS", "tangent_moduli", "write_study"]
 
-#: Fields along which a power law is meaningful (pressure-like: p/k).
-POWER_LAW_FIELDS = ("p0", "material.k")
 #: Prepared-state variables recorded per point.
 STATE_NAMES = ("packing_fraction", "coordination", "coordination_nonrattler", "rattler_fraction")
-#: The isostatic coordination of frictionless disks (2 d).
+#: The isostatic coordination of frictionless disks (2 d) and of frictional ones (d + 1).
 Z_ISOSTATIC = 4.0
-
-
-def _field_at(path: str):
-    """The pydantic field of ``ExperimentConfig`` at dotted ``path``, or a
-    ConfigError naming the path."""
-    model, info = ExperimentConfig, None
-    parts = path.split(".")
-    for k, part in enumerate(parts):
-        info = model.model_fields.get(part)
-        if info is None:
-            raise ConfigError(f"vary: {path!r} is not a field of the experiment config (no {part!r} in "
-                              f"{model.__name__}: {', '.join(model.model_fields)})")
-        if k < len(parts) - 1:
-            model = info.annotation
-            if not (isinstance(model, type) and issubclass(model, BaseModel)):
-                raise ConfigError(f"vary: {'.'.join(parts[:k + 1])!r} has no sub-fields")
-    if _numeric_type(info.annotation) is None:
-        raise ConfigError(f"vary: {path!r} is not a numeric field (it is {info.annotation})")
-    return info
-
-
-def _numeric_type(annotation):
-    """int or float for an int/float field, also an Optional one; else None."""
-    if annotation in (int, float):
-        return annotation
-    args = [a for a in typing.get_args(annotation) if a is not type(None)]
-    return args[0] if len(args) == 1 and args[0] in (int, float) else None
-
-
-class StudyAxis(BaseModel):
-    """One varied field: its dotted path in ``ExperimentConfig`` and values."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    field: str = Field(..., min_length=1, max_length=100,
-                       description="dotted path of a numeric ExperimentConfig field, e.g. p0, n_particles, "
-                                   "material.r_max")
-    values: list[float] = Field(..., min_length=1, max_length=50, description="values of the field, in order")
-
-    @model_validator(mode="after")
-    def _numeric_field(self):
-        info = _field_at(self.field)
-        if _numeric_type(info.annotation) is int and any(float(v) != int(v) for v in self.values):
-            raise ValueError(f"vary {self.field}: integer field, got {self.values}")
-        if len(set(self.values)) != len(self.values):
-            raise ValueError(f"vary {self.field}: values must be distinct, got {self.values}")
-        return self
-
-
-class StudyConfig(BaseModel):
-    """A parameter study: a base experiment and one or two varied fields."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    base: ExperimentConfig = Field(default_factory=ExperimentConfig, description="the experiment at every point")
-    vary: list[StudyAxis] = Field(..., min_length=1, max_length=2, description="one or two varied fields")
-
-    @model_validator(mode="after")
-    def _grid(self):
-        if self.base.kind != "identification":
-            raise ValueError("a study identifies the model at every point: base.kind must be 'identification'")
-        if len({axis.field for axis in self.vary}) != len(self.vary):
-            raise ValueError("the varied fields must differ")
-        self.points()  # every point must be a valid experiment
-        return self
-
-    def points(self) -> list[tuple[dict, ExperimentConfig]]:
-        """The grid: (values by field, the point's ExperimentConfig), the
-        last varied field fastest."""
-        out = []
-        for combo in itertools.product(*(axis.values for axis in self.vary)):
-            data = self.base.model_dump(mode="json")
-            values = {}
-            for axis, value in zip(self.vary, combo):
-                info = _field_at(axis.field)
-                value = int(value) if _numeric_type(info.annotation) is int else float(value)
-                values[axis.field] = value
-                target = data
-                *head, last = axis.field.split(".")
-                for part in head:
-                    target = target[part]
-                    if target is None:
-                        raise ConfigError(f"vary {axis.field}: {part} is not set in the base config")
-                target[last] = value
-            try:
-                out.append((values, ExperimentConfig.model_validate(data)))
-            except ValueError as exc:
-                raise ConfigError(f"study point {values}: {exc}") from None
-        return out
+Z_ISOSTATIC_FRICTIONAL = 3.0
+#: Fewest points of a power-law fit (two points fix a line exactly).
+MIN_POWER_LAW_POINTS = 3
+#: Fraction of the isotropic loading range over which B_initial is taken.
+INITIAL_WINDOW = 0.1
+#: Tangent moduli of the initial window, reported beside the fitted parameters.
+TANGENT_NAMES = ("B_initial", "G_initial")
 
 
 def point_key(config: ExperimentConfig) -> str:
@@ -151,13 +89,15 @@ def point_key(config: ExperimentConfig) -> str:
 def power_law_fit(x, y, yerr=None) -> Optional[dict]:
     """y = c x^a by least squares of log y on log x, weighted by the relative
     errors yerr/y when given; None unless every x, y > 0 and there are at
-    least two points.  Returns the exponent, its standard error (from the
-    weighted fit's covariance scaled by the residual variance when there are
-    more than two points) and the prefactor c."""
+    least ``MIN_POWER_LAW_POINTS`` (3) points with distinct x (through two
+    the line is exact and the exponent has no error).  Returns the exponent,
+    its standard error (from the weighted fit's covariance scaled by the
+    residual variance) and the prefactor c."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
-    if x.size < 2 or np.any(x <= 0) or np.any(y <= 0) or np.ptp(np.log(x)) == 0:
+    if (np.unique(x).size < MIN_POWER_LAW_POINTS or np.any(x <= 0) or np.any(y <= 0)
+            or np.ptp(np.log(x)) == 0):
         return None
     lx, ly = np.log(x), np.log(y)
     if yerr is not None:
@@ -171,23 +111,24 @@ def power_law_fit(x, y, yerr=None) -> Optional[dict]:
     a = (w @ ((lx - mx) * (ly - my))) / sxx
     c = my - a * mx
     resid = ly - (c + a * lx)
-    if x.size > 2:
-        chi2 = (w @ resid ** 2) / (x.size - 2)
-        a_err = math.sqrt(chi2 / sxx)
-    else:
-        a_err = math.nan
+    chi2 = (w @ resid ** 2) / (x.size - 2)
+    a_err = math.sqrt(chi2 / sxx)
     return {"exponent": float(a), "exponent_stderr": float(a_err), "prefactor": float(math.exp(c)),
             "n_points": int(x.size)}
 
 
 @dataclass
 class StudyResult:
-    """The points of a study and the fits along its first varied field."""
+    """The points of a study and the fits along its first varied field;
+    ``documents``: each point's result document (``ExperimentResult.to_json``
+    without snapshots) by point key, computed or reused (not part of
+    ``to_json``: the points' own results)."""
 
     config: StudyConfig
     points: list[dict]
     fits: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    documents: dict = field(default_factory=dict, repr=False)
 
     def to_json(self) -> dict:
         return clean({"config": self.config.model_dump(mode="json"), "points": self.points, "fits": self.fits,
@@ -201,7 +142,8 @@ def _point_summary(values: dict, key: str, result_json: dict, wall: float, reuse
     packings = [r.get("packing") or {} for r in (result_json.get("provenance") or {}).get("realizations", [])]
     state = {}
     for name in STATE_NAMES:
-        vals = [p[name] for p in packings if p.get(name) is not None]
+        # None: a value the packing does not have (an empty backbone's coordination)
+        vals = [p[name] for p in packings if p.get(name) is not None and math.isfinite(p[name])]
         state[name] = float(np.mean(vals)) if vals else None
         state[name + "_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
     errors = {name: dict(err) for name, err in (result_json.get("prediction_error") or {}).items()
@@ -210,8 +152,45 @@ def _point_summary(values: dict, key: str, result_json: dict, wall: float, reuse
         if path.get("error") is not None:
             errors[name] = dict(path["error"], within_band=path.get("within_band"))
     return {"values": values, "key": key, "parameters": params, "state": state, "errors": errors,
-            "fit_error": result_json.get("fit_error"), "wall_seconds": wall, "reused": reused,
+            "tangent": tangent_moduli(result_json), "fit_error": result_json.get("fit_error"),
+            "wall_seconds": wall, "reused": reused,
             "failures": len(result_json.get("failures") or [])}
+
+
+def _initial_slope(strain, stress, upto: float) -> Optional[float]:
+    """Least-squares slope of ``stress`` against ``strain`` over
+    strain - strain[0] <= upto (at least 3 points), or None."""
+    x, y = np.asarray(strain, dtype=float), np.asarray(stress, dtype=float)
+    if x.size < 3 or not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        return None
+    idx = np.flatnonzero(x - x[0] <= upto * (1.0 + 1e-12))
+    if idx.size < 3:
+        idx = np.arange(3)
+    dx = x[idx] - x[idx].mean()
+    sxx = float(dx @ dx)
+    return float(dx @ (y[idx] - y[idx].mean())) / sxx if sxx > 0 else None
+
+
+def tangent_moduli(result_json: dict) -> dict:
+    """B_initial and G_initial of a point (module docstring): half the
+    initial slopes of the mean sigma_v against eps_v (first
+    ``INITIAL_WINDOW`` of the isotropic range) and of sigma_dev against
+    gamma (the fit's chosen 2G window); None where a curve is missing."""
+    curves = result_json.get("curves") or {}
+    out = {name: None for name in TANGENT_NAMES}
+    iso, shear = curves.get("isotropic"), curves.get("pure_shear")
+    if iso:
+        eps = iso["mean"]["eps_v"]
+        span = (max(eps) - eps[0]) if eps else 0.0
+        slope = _initial_slope(eps, iso["mean"]["sigma_v"], INITIAL_WINDOW * span)
+        out["B_initial"] = None if slope is None else 0.5 * slope
+    if shear:
+        diagnostics = (result_json.get("fit") or {}).get("diagnostics") or {}
+        window = diagnostics.get("G_window") or (result_json.get("config") or {}).get("fit", {}).get(
+            "shear_initial_window", 0.005)
+        slope = _initial_slope(shear["mean"]["gamma"], shear["mean"]["sigma_dev"], window)
+        out["G_initial"] = None if slope is None else 0.5 * slope
+    return out
 
 
 def _fits(config: StudyConfig, points: list[dict]) -> dict:
@@ -225,7 +204,10 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
     power = first in POWER_LAW_FIELDS
     out = {}
     quantities = [(name, "parameters", name) for name in PARAMETER_NAMES]
+    quantities += [(name, "tangent", name) for name in TANGENT_NAMES]
     quantities += [(name, "state", name) for name in STATE_NAMES]
+    # the state is the prepared packing's, so its isostatic value is the preparation's
+    z_iso = Z_ISOSTATIC_FRICTIONAL if config.base.prepare_material.frictional else Z_ISOSTATIC
     for name, where, key in quantities:
         series = []
         for rest, members in groups.items():
@@ -233,6 +215,9 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
             if where == "parameters":
                 y = [(p["parameters"].get(key) or {}).get("value") for p in members]
                 e = [(p["parameters"].get(key) or {}).get("stderr") for p in members]
+            elif where == "tangent":
+                y = [(p.get("tangent") or {}).get(key) for p in members]
+                e = [None for _ in members]
             else:
                 y = [p["state"].get(key) for p in members]
                 e = [p["state"].get(key + "_std") for p in members]
@@ -241,19 +226,31 @@ def _fits(config: StudyConfig, points: list[dict]) -> dict:
             entry = {"fixed": dict(rest), "x": x, "y": y, "yerr": e, "power_law": None}
             if power:
                 if name == "coordination_nonrattler":
-                    entry["power_law"] = power_law_fit(x, np.asarray(y) - Z_ISOSTATIC)
+                    entry["power_law"] = power_law_fit(x, np.asarray(y) - z_iso)
                     if entry["power_law"]:
-                        entry["power_law"]["of"] = "coordination_nonrattler - 4 (excess over isostatic)"
+                        entry["power_law"]["of"] = f"coordination_nonrattler - {z_iso:g} (excess over isostatic)"
+                        entry["power_law"]["offset"] = z_iso
                 else:
                     entry["power_law"] = power_law_fit(x, y, e)
+                if entry["power_law"] is None:
+                    have = int(np.sum(np.isfinite(np.asarray(y, dtype=float))))
+                    entry["power_law_note"] = (
+                        f"no exponent: {have} point{'s' if have != 1 else ''} with a positive value, a power law "
+                        f"needs at least {MIN_POWER_LAW_POINTS}" if have < MIN_POWER_LAW_POINTS
+                        else "no exponent: a power law needs positive values at distinct x")
             series.append(entry)
         out[name] = {"against": first, "log_axes": power, "series": series}
     return out
 
 
+def point_cache(out_dir) -> PointCache:
+    """The cache of computed points of the studies run with ``out_dir``."""
+    return PointCache(Path(out_dir) / "points")
+
+
 def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
               dask_address: Optional[str] = None, progress: Optional[Callable[[float], None]] = None,
-              cancel: Optional[Callable[[], bool]] = None) -> StudyResult:
+              cancel: Optional[Callable[[], bool]] = None, realization_store=None) -> StudyResult:
     """Run every point of ``config`` (all realizations in one pool of work).
 
     Parameters
@@ -261,26 +258,26 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
     config : StudyConfig
     out_dir : path, optional
         the study's directory: computed points are cached in
-        ``out_dir/points/<key>.json`` and reused by a later study (or a
-        restart) asking for the same point.
+        ``out_dir/points/`` (``point_cache``, checksummed: a damaged entry is
+        computed again) and reused by a later study (or a restart) asking for
+        the same point.
     workers, dask_address, progress, cancel
         as ``solver.experiment.run_experiment``.
+    realization_store : solver.resume.RealizationStore, directory path or None
+        where the finished realizations of the points still to compute are
+        kept, so that a study interrupted and run again with the same store
+        computes only the realizations it had not finished (each point's
+        result the same as uninterrupted).
     """
-    from .ensemble import make_tasks, run_ensemble
-    from .executors import make_executor
-    from .experiment import assemble_experiment
-
     wall = time.perf_counter()
-    cache = Path(out_dir) / "points" if out_dir is not None else None
-    if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
+    cache = point_cache(out_dir) if out_dir is not None else None
     grid = config.points()
     keys = [point_key(point) for _, point in grid]
     done = {}
     for key in keys:
-        path = cache / f"{key}.json" if cache is not None else None
-        if path is not None and path.is_file():
-            done[key] = json.loads(path.read_text())
+        doc = cache.load(key) if cache is not None else None
+        if doc is not None:
+            done[key] = doc
     todo = [(k, values, point) for k, ((values, point), key) in enumerate(zip(grid, keys)) if key not in done]
     point_tasks = [(k, make_tasks(point)) for k, _, point in todo]
     all_tasks = [task for _, tasks in point_tasks for task in tasks]
@@ -297,7 +294,8 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
 
         with make_executor(n_workers, dask_address) as executor:
             described = executor.describe()
-            results = run_ensemble(all_tasks, executor, progress=ensemble_progress, cancel=cancel)
+            results = run_ensemble(all_tasks, executor, progress=ensemble_progress, cancel=cancel,
+                                   store=realization_store)
         start = 0
         for (k, tasks), (_, values, point) in zip(point_tasks, todo):
             own = results[start:start + len(tasks)]
@@ -310,7 +308,7 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
             doc.pop("snapshots", None)
             computed[keys[k]] = doc
             if cache is not None:
-                write_json_atomic(cache / f"{keys[k]}.json", doc)
+                cache.save(keys[k], doc)
     else:
         described = {"kind": "none: every point reused"}
     points = []
@@ -318,9 +316,11 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
         doc = done.get(key) or computed[key]
         points.append(_point_summary(values, key, doc, float(doc["provenance"].get("wall_seconds") or 0.0),
                                      reused=key in done))
+    resumed = sum(r.resumed for r in results) if all_tasks else 0
     result = StudyResult(config=config, points=points, fits=_fits(config, points), provenance={
         "biaxdem_version": __version__, "executor": described, "wall_seconds": time.perf_counter() - wall,
-        "points": len(points), "reused_points": len(done), "realizations_run": len(all_tasks)})
+        "points": len(points), "reused_points": len(done), "realizations_run": len(all_tasks) - resumed,
+        "resumed_realizations": resumed}, documents={**done, **computed})
     if progress is not None:
         progress(1.0)
     return result
@@ -329,8 +329,6 @@ def run_study(config: StudyConfig, out_dir=None, workers: Optional[int] = None,
 def write_study(result: StudyResult, out_dir) -> dict:
     """``study.json``, ``study.csv`` (one row per point) and the
     self-contained ``study.html`` in ``out_dir``; returns the paths."""
-    from .report_study import render_study
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_json()

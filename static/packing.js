@@ -148,6 +148,13 @@ function fabricOf(snap) {
   };
 }
 
+function rattlerRule(snap) {
+  // the rule follows the contact law (solver/measure.py rattler_min_contacts)
+  if (snap.rattler_min_contacts == null) return "";
+  return snap.rattler_min_contacts === 2 ? ": a frictional disk needs 2 contacts to carry load"
+    : ": a frictionless disk needs d + 1 = 3";
+}
+
 function strainText(info) {
   const name = info.strain_name === "gamma" ? "γ" : "ε_v";
   return `${name} = ${info.strain == null ? "–" : info.strain.toFixed(5)}`;
@@ -176,15 +183,16 @@ function drawPackingFigure(snap, info) {
       hoverinfo: "skip", meta: "sliding", line: { color: SLIDING_COLOR, width: 1.6, dash: "dot" } });
   }
   const layout = {
-    title: { text: `${TEST_LABEL[info.test]} at ${strainText(info)} (record ${info.record}, t = ${fmt(info.time)} ${snapshotUnit("time")})`,
-      font: { size: 14 } },
+    title: { text: `${TEST_LABEL[info.test]} at ${strainText(info)}<br>record ${info.record}, t = ${fmt(info.time)} `
+      + `${snapshotUnit("time")}`, font: { size: 14 } },
     xaxis: { range: [0, snap.Lx], title: { text: `x${bracket(snapshotUnit("pos"))}` }, showgrid: false, zeroline: false, constrain: "domain" },
     yaxis: { range: [0, snap.Ly], title: { text: `y${bracket(snapshotUnit("pos"))}` }, showgrid: false, zeroline: false,
       scaleanchor: "x", scaleratio: 1, constrain: "domain" },
     shapes: [{ type: "rect", xref: "x", yref: "y", x0: 0, y0: 0, x1: snap.Lx, y1: snap.Ly,
       line: { color: "#1d232a", width: 1 } }],
-    legend: { font: { size: 11 } },
-    margin: { t: 40, r: 10, b: 50, l: 60 },
+    // legend below: beside the box it takes half of a narrow cell
+    legend: { font: { size: 11 }, orientation: "h", y: -0.12 },
+    margin: { t: 65, r: 10, b: 50, l: 60 },
     plot_bgcolor: "white",
   };
   const nRattlers = snap.rattler.filter(Boolean).length;
@@ -217,12 +225,13 @@ function drawRose(snap, info) {
       hoverinfo: "skip" },
   ];
   const layout = {
-    title: { text: `Contact normals n and −n per ${width}° bin: (F_xx − F_yy)/(F_xx + F_yy) = `
+    // two lines: one would be clipped in the half-width figure of a 900 px window
+    title: { text: `Contact normals n and −n per ${width}° bin<br>(F_xx − F_yy)/(F_xx + F_yy) = `
       + `${fabric.ratio.toFixed(4)}`, font: { size: 14 } },
     polar: { angularaxis: { direction: "counterclockwise", rotation: 0, dtick: 45 },
       radialaxis: { angle: 90, tickangle: 90 } },
     legend: { orientation: "h", y: -0.1, font: { size: 11 } },
-    margin: { t: 50, r: 30, b: 60, l: 30 },
+    margin: { t: 75, r: 30, b: 60, l: 30 },
     showlegend: true,
   };
   Object.assign(el.dataset, { normals: String(fabric.angles.length), anisotropy: String(fabric.ratio),
@@ -264,7 +273,8 @@ async function showSnapshot() {
   $("#snap-realization").textContent = String(info.realization);
   const n = snap.radius.length;
   $("#packing-note").textContent = [
-    `${n} disks (${drawn.nRattlers} rattlers, in orange: fewer than 3 contacts, removed iteratively), `
+    `${n} disks (${drawn.nRattlers} rattlers, in orange: fewer than ${snap.rattler_min_contacts ?? 3} contacts, `
+      + `removed iteratively${rattlerRule(snap)}), `
       + `${snap.force.length} contacts, ${drawn.contacts.crossing} of them across the periodic boundary `
       + "(drawn at both sides of the box); line width by the total contact force f/⟨f⟩, "
       + `⟨f⟩ = ${fmt(drawn.contacts.mean)} ${snapshotUnit("force")}`
@@ -338,6 +348,12 @@ export function clearPacking() {
 
 /** Wire the strain slider and the test selector. */
 export function initPacking() {
+  // plotly lays a figure out at the width its cell had when it was drawn (at 900 px the two figures were
+  // drawn 775 px wide in 430 px cells, clipping titles and the rose): follow the cell's size
+  const fit = new ResizeObserver((entries) => {
+    for (const entry of entries) if (entry.target.data) Plotly.Plots.resize(entry.target);
+  });
+  for (const id of ["fig-packing", "fig-rose"]) fit.observe(document.getElementById(id));
   $("#snap-slider").addEventListener("input", onSlider);
   $("#snap-test").addEventListener("change", () => selectTest().catch(noteError));
 }

@@ -4,17 +4,59 @@ derived from them (contact time, time step, box mass)."""
 from __future__ import annotations
 
 import math
+import typing
 from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import ConfigError
 
-__all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass"]
+__all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass",
+           "FRICTION_FIELDS", "numeric_type", "P0_OVER_K_MIN", "check_p0"]
+
+
+def _merged(base: dict, changes: dict) -> dict:
+    """``base`` with ``changes`` applied, nested dicts merged key by key."""
+    out = dict(base)
+    for key, value in changes.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 class _Frozen(BaseModel):
+    """Frozen config models, unknown fields refused; a nested model given as
+    a mapping means "that field's default with these fields changed", at
+    every level (``{"isotropic": {"duration": 0.5}}`` keeps the isotropic
+    test's name and its 5 snapshots)."""
+
     model_config = ConfigDict(frozen=True, extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _partial_nested(cls, data):
+        if not isinstance(data, dict):
+            return data
+        out = None
+        for name, info in cls.model_fields.items():
+            value = data.get(name)
+            if not isinstance(value, dict):
+                continue
+            default = info.get_default(call_default_factory=True)
+            if not isinstance(default, BaseModel):
+                continue
+            if out is None:
+                out = dict(data)
+            # the default's own values fill what the mapping leaves out
+            out[name] = _merged(default.model_dump(), value)
+        return data if out is None else out
+
+
+def numeric_type(annotation):
+    """int or float for an int/float field annotation, also an Optional one; else None."""
+    if annotation in (int, float):
+        return annotation
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    return args[0] if len(args) == 1 and args[0] in (int, float) else None
 
 
 class Material(_Frozen):
@@ -85,6 +127,12 @@ class Material(_Frozen):
         return self.r_min + self.r_max
 
 
+#: The fields of the tangential contact law (Coulomb friction, the
+#: Cundall-Strack spring, rotational damping): what a test may change on a
+#: packing prepared with another friction.
+FRICTION_FIELDS = ("mu", "k_t", "gamma_t", "gamma_r")
+
+
 def contact_time(material: Material) -> float:
     """Half period t_c of the smallest pair [s] (eq. 6).
 
@@ -143,6 +191,20 @@ class Numerics(_Frozen):
             )
 
 
+#: Lowest accepted p0/k, two decades below the lowest pressure at which the preparation was
+#: measured to converge (p0/k = 1e-4, PrepareConfig): the gas closes at most at the rate
+#: p0/gamma_L, so below this the preparation only runs on to max_time and fails.
+P0_OVER_K_MIN = 1e-6
+
+
+def check_p0(p0: float, material: "Material") -> None:
+    """ValueError naming ``p0`` when p0/k is below ``P0_OVER_K_MIN``."""
+    if p0 < P0_OVER_K_MIN * material.k:
+        raise ValueError(f"p0 = {p0:g} N/m is below {P0_OVER_K_MIN:g} k = {P0_OVER_K_MIN * material.k:g} N/m "
+                         f"(k = {material.k:g} N/m): so low a pressure cannot be prepared before max_time; "
+                         "raise p0 or lower k")
+
+
 class PrepareConfig(_Frozen):
     """Preparation of an isotropic packing at pressure p0 (docs/physics.md section 4.2).
 
@@ -181,6 +243,30 @@ class PrepareConfig(_Frozen):
     max_time: float = Field(30.0, gt=0, le=1e4, description="simulated time [s] after which the preparation fails")
     material: Material = Field(default_factory=Material)
     numerics: Numerics = Field(default_factory=Numerics)
+
+    @model_validator(mode="after")
+    def _pressure_above_floor(self):
+        check_p0(self.p0, self.material)
+        return self
+
+    def estimated_time(self) -> float:
+        """Simulated time the preparation is expected to take [s], at most ``max_time``.
+
+        The gas is compressed from ``gas_packing_fraction`` to jamming
+        (phi_J ~ 0.85 for polydisperse disks): a volumetric strain of
+        ln(phi_J / phi_gas), at the box's rate, which is at most
+        ``max_strain_rate`` and at most the terminal rate p0/gamma_L of the
+        damped box; times 2 for the settling at p0.  This bounds the
+        measured preparations (1000 disks: 1.4e6 steps at p0 = 1 N/m, where
+        p0/gamma_L = 0.1/s; 3-5e4 steps from 100 to 1000 N/m).
+        """
+        rates = [self.p0 / self.gamma_L] if self.gamma_L > 0 else []
+        if self.max_strain_rate > 0:
+            rates.append(self.max_strain_rate)
+        if not rates:
+            return self.max_time
+        strain = math.log(0.85 / self.gas_packing_fraction)
+        return min(self.max_time, 2.0 * strain / min(rates))
 
     def model_post_init(self, __context) -> None:
         self.numerics.check(self.material)

@@ -58,8 +58,7 @@ def main(argv=None) -> int:
         return 1
     app = create_app(settings)
     print(f"biaxdem service: http://{settings.host}:{settings.port}/ (data in {settings.data_dir})", file=sys.stderr)
-    serve(app, settings, log_level=args.log_level)
-    return 0
+    return 0 if serve(app, settings, log_level=args.log_level) else 1
 
 
 if __name__ == "__main__":

@@ -102,8 +102,15 @@ def uvicorn_config(app, settings: Settings, log_level: str = "info"):
                           timeout_keep_alive=settings.keep_alive_seconds)
 
 
-def serve(app, settings: Settings, log_level: str = "info") -> None:
-    """Serve ``app`` until interrupted."""
+def serve(app, settings: Settings, log_level: str = "info") -> bool:
+    """Serve ``app`` until interrupted; whether the server started (as
+    ``uvicorn.run``: the interrupt that stopped it, which uvicorn raises again
+    after its graceful shutdown, ends the serving, not the process)."""
     import uvicorn
 
-    uvicorn.Server(uvicorn_config(app, settings, log_level)).run()
+    server = uvicorn.Server(uvicorn_config(app, settings, log_level))
+    try:
+        server.run()
+    except KeyboardInterrupt:
+        pass
+    return server.started

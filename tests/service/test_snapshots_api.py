@@ -112,16 +112,26 @@ def test_unknown_snapshot_and_run_without_snapshots_part_are_404(finished):
     for path in ("/snapshots", "/snapshots/0"):
         r = client.get(f"/api/runs/{UNKNOWN}{path}")
         assert r.status_code == 404 and UNKNOWN in r.json()["detail"]
-    # a run stored before snapshots existed has no snapshots part: an empty list
-    part = settings.runs_dir / run["id"] / "snapshots.ndjson"
+    # a run stored before snapshots existed has no snapshots part (nor a manifest entry for
+    # one): an empty list.  (A listed part whose file is gone is a missing result instead.)
+    import json
+
+    run_dir = settings.runs_dir / run["id"]
+    manifest_path = run_dir / "manifest.json"
+    original = manifest_path.read_bytes()
+    manifest = json.loads(original)
+    del manifest["parts"]["snapshots"]
+    part = run_dir / "snapshots.ndjson"
     hidden = part.with_name("snapshots.ndjson.hidden")
     part.rename(hidden)
+    manifest_path.write_text(json.dumps(manifest))
     try:
         assert client.get(url).json() == {"run_id": run["id"], "snapshots": []}
         r = client.get(f"{url}/0")
         assert r.status_code == 404 and "it has none" in r.json()["detail"]
     finally:
         hidden.rename(part)
+        manifest_path.write_bytes(original)
 
 
 def test_snapshots_are_409_until_the_run_succeeds(make_client):

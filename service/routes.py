@@ -1,6 +1,7 @@
 """The REST routes: thin, one job each; the store and the dispatcher do the work."""
 from __future__ import annotations
 
+import json
 import shutil
 from typing import Annotated, Optional
 
@@ -12,8 +13,10 @@ from solver import jsonio
 from .deps import DispatcherDep, SettingsDep, StoreDep, require_writer
 from .fields import SchemaOut, experiment_schema
 from .limits import cap_errors, estimated_output_bytes, expand_study, study_cap_errors, study_grid_room
+from .presets import presets
 from .rundir import RunDir, StudyDir, delete_run, delete_study, study_size
-from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, ModelsOut, Readiness, Run, RunPage, RunRequest,
+from .schemas import (CurvesOut, ExperimentConfig, FitOut, Health, ModelOut, ModelsOut, ProvenanceOut, Readiness, Run,
+                      RunPage, RunRequest,
                       RunStatus, SnapshotList, SnapshotOut, Study, StudyPage, StudyRequest, ValidationOut, run_out,
                       run_summary, study_out, study_summary)
 from .snapshots import public_entry
@@ -129,9 +132,13 @@ def list_runs(store: StoreDep,
 
 
 @router.get("/runs/{run_id}", response_model=Run, responses={404: _NOT_FOUND})
-def get_run(run_id: str, store: StoreDep) -> Run:
-    """A run's status, progress, timestamps and error."""
-    return run_out(_run_or_404(store, run_id))
+def get_run(run_id: str, settings: SettingsDep, store: StoreDep) -> Run:
+    """A run's status, progress (with its stage and time left while running), timestamps and error."""
+    row = _run_or_404(store, run_id)
+    stage = None
+    if row["status"] == RunStatus.running:
+        stage = RunDir(settings.runs_dir, run_id).read_stage()
+    return run_out(row, stage=stage)
 
 
 @router.post("/runs/{run_id}/cancel", response_model=Run, dependencies=[Depends(require_writer)],
@@ -180,6 +187,13 @@ def get_validation(run_id: str, settings: SettingsDep, store: StoreDep) -> Respo
     if not run_dir.stored("validation"):  # stored before the part existed
         return JSONResponse(ValidationOut(run_id=run_id).model_dump(mode="json"))
     return _with_run_id(run_id, run_dir.read_part("validation"))
+
+
+@router.get("/runs/{run_id}/provenance", response_model=ProvenanceOut, responses=_RESULT)
+def get_provenance(run_id: str, settings: SettingsDep, store: StoreDep) -> ProvenanceOut:
+    """Version, seeds, executor, reused realizations, and each realization's seed, time and packing."""
+    summary = json.loads(_result_bytes(settings, store, run_id, "summary"))
+    return ProvenanceOut(run_id=run_id, provenance=summary.get("provenance"))
 
 
 @router.get("/runs/{run_id}/models", response_model=ModelsOut, responses=_RESULT)
@@ -306,6 +320,12 @@ def get_defaults() -> dict:
 def get_schema() -> SchemaOut:
     """Unit, description and range of every experiment field, and the units of curves, parameters, snapshots."""
     return experiment_schema()
+
+
+@router.get("/presets", tags=["experiment"])
+def get_presets(settings: SettingsDep) -> dict:
+    """Experiments to start from (quick, standard, paper) with their estimated work and wall time here."""
+    return presets(settings)
 
 
 @router.get("/limits", tags=["experiment"])

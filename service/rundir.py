@@ -11,6 +11,9 @@
   against it when served, so a damaged or truncated file is reported
   (``DamagedResult``) instead of being answered as if it were valid;
 * ``error.json``: the type and message of a failed or cancelled attempt;
+* ``stage.json``: what the running attempt is doing, in words, and when it
+  said so (written by the worker at most once a second, without fsync: it
+  is a hint for the page, not a result);
 * ``realizations/``: the finished realizations of the attempts so far
   (``solver.resume.RealizationStore``), kept across a crash or a restart so
   that the next attempt computes only the rest; removed once the result is
@@ -30,7 +33,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -58,7 +63,7 @@ def split_result(doc: dict) -> dict[str, dict]:
     each a JSON object (the API answers with it plus the run id)."""
     parts = {
         "curves": ("curves", "failures"),
-        "fit": ("fit", "fit_error", "prediction_error"),
+        "fit": ("fit", "fit_error", "prediction_error", "presentation"),
         "model": ("model",),
         "validation": ("validation",),
         "snapshots": ("snapshots",),
@@ -79,6 +84,7 @@ class RunDir:
     ERROR = "error.json"
     SNAPSHOTS = "snapshots.ndjson"
     REALIZATIONS = "realizations"
+    STAGE = "stage.json"
 
     def __init__(self, runs_dir, run_id: str):
         self.run_id = run_id
@@ -109,7 +115,7 @@ class RunDir:
         (results, manifest, error, temporaries), keeping its finished
         realizations (``realizations_path``)."""
         self.path.mkdir(parents=True, exist_ok=True)
-        outcome = {self.ERROR, self.MANIFEST} | {self.part_file(part) for part in PARTS}
+        outcome = {self.ERROR, self.MANIFEST, self.STAGE} | {self.part_file(part) for part in PARTS}
         for path in self.path.iterdir():
             if path.name in outcome or path.name.endswith(".tmp"):
                 path.unlink(missing_ok=True)
@@ -137,6 +143,20 @@ class RunDir:
         jsonio.write_json_atomic(self.path / self.MANIFEST, manifest)
         return manifest
 
+    def write_stage(self, text: str) -> None:
+        """Record what the running attempt is doing (a rename, no fsync)."""
+        tmp = self.path / f".{self.STAGE}.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps({"stage": text, "at": time.time()}))
+        os.replace(tmp, self.path / self.STAGE)
+
+    def read_stage(self) -> Optional[dict]:
+        """``{"stage", "at"}`` of the running attempt, or None."""
+        try:
+            found = json.loads((self.path / self.STAGE).read_bytes())
+        except (OSError, ValueError):
+            return None
+        return found if isinstance(found, dict) else None
+
     def write_error(self, error_type: str, message: str, traceback: str = "") -> None:
         """Record why the attempt failed or was cancelled."""
         jsonio.write_json_atomic(self.path / self.ERROR,
@@ -147,6 +167,17 @@ class RunDir:
     def complete(self) -> bool:
         """The result was written to the end (its manifest exists)."""
         return (self.path / self.MANIFEST).is_file()
+
+    def identification_error(self) -> Optional[tuple[str, str]]:
+        """``(type, message)`` of a complete result whose identification
+        failed (its fit part's ``fit_error``), else None."""
+        try:
+            error = json.loads(self.part_path("fit").read_bytes()).get("fit_error")
+        except (OSError, ValueError, AttributeError):
+            return None
+        if not isinstance(error, dict):
+            return None
+        return str(error.get("error_type", "FitError")), str(error.get("message", ""))
 
     def read_error(self) -> Optional[tuple[str, str]]:
         """``(type, message)`` of the recorded error; None when there is none."""

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
@@ -148,7 +149,8 @@ def run_realization(task: RealizationTask, hooks: Optional[Hooks] = None) -> Rea
 def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
                  progress: Optional[Callable[[float], None]] = None,
                  cancel: Optional[Callable[[], bool]] = None,
-                 poll_interval: float = 0.1, store=None) -> list[RealizationResult]:
+                 poll_interval: float = 0.1, store=None,
+                 stage: Optional[Callable[[str], None]] = None) -> list[RealizationResult]:
     """Run realizations on ``executor`` and return their results in task order.
 
     Parameters
@@ -168,6 +170,10 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         submitted (``resumed`` is True on their results), and each one that
         finishes here is saved in it as soon as it is collected, so that an
         interrupted ensemble resumes with only the rest (``solver.resume``).
+    stage : callable(text) or None
+        with each progress report, what is running in words
+        (``describe_stage``: realizations done, and what each running one
+        is doing: preparing, a test or a validation path).
 
     Returns
     -------
@@ -185,12 +191,15 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
     pending = set(range(len(tasks)))
 
     def report(force: bool = False) -> None:
-        if progress is None:
+        if progress is None and stage is None:
             return
         now = time.monotonic()
         if force or now - last_report[0] >= 0.25:
             last_report[0] = now
-            progress(min(1.0, sum(partial) / total))
+            if progress is not None:
+                progress(min(1.0, sum(partial) / total))
+            if stage is not None:
+                stage(describe_stage(tasks, partial, costs, pending))
 
     def listen(index: int, fraction: float) -> None:
         k = by_index.get(index)
@@ -237,6 +246,33 @@ def run_ensemble(tasks: Sequence[RealizationTask], executor=None,
         raise
     report(force=True)
     return results
+
+
+_STAGE_WORDS = {"isotropic": "isotropic compression", "pure_shear": "pure shear"}
+
+
+def describe_stage(tasks: Sequence[RealizationTask], partial: Sequence[float], costs: Sequence[float],
+                   pending) -> str:
+    """What an ensemble is doing, in words: "3 of 10 realizations done;
+    running: realization 3 (pure shear), realization 4 (preparing)".  A
+    running realization's step is read from its progress (the fraction of
+    its cost: the preparation, then each test in order)."""
+    running = []
+    for k in sorted(pending):
+        done = partial[k]
+        if done <= 0.0:
+            continue
+        edge, step = PREPARE_COST, "preparing"
+        if done >= edge:
+            for name, test in tasks[k].tests:
+                step = _STAGE_WORDS.get(name, f"validation path {name}")
+                edge += simulated_duration(test)
+                if done < edge:
+                    break
+        running.append(f"realization {tasks[k].index} ({step})")
+    finished = len(tasks) - len(pending)
+    text = f"{finished} of {len(tasks)} realizations done"
+    return text + (f"; running: {', '.join(running[:4])}" + (" ..." if len(running) > 4 else "") if running else "")
 
 
 def _collect(task: RealizationTask, future) -> RealizationResult:
@@ -292,15 +328,21 @@ class EnsembleCurves:
 
     @property
     def mean(self) -> dict[str, np.ndarray]:
-        """Mean over realizations of each curve, shape (m,)."""
-        return {name: values.mean(axis=0) for name, values in self.realizations.items()}
+        """Mean over realizations of each curve, shape (m,).  A NaN (a
+        quantity a realization does not have at that point, such as the
+        coordination of an empty non-rattler backbone) is skipped, not
+        averaged as 0; a point where no realization has a value is NaN."""
+        return {name: _skipping_nan(np.mean, np.nanmean, values, name) for name, values in self.realizations.items()}
 
     @property
     def std(self) -> dict[str, np.ndarray]:
-        """Standard deviation over realizations (ddof=1; 0 with one realization)."""
+        """Standard deviation over realizations (ddof=1; 0 with one
+        realization), NaNs skipped as in ``mean`` (NaN with fewer than two values)."""
         if self.n_ok < 2:
             return {name: np.zeros(values.shape[1]) for name, values in self.realizations.items()}
-        return {name: values.std(axis=0, ddof=1) for name, values in self.realizations.items()}
+        return {name: _skipping_nan(lambda v, axis: v.std(axis=axis, ddof=1),
+                                    lambda v, axis: np.nanstd(v, axis=axis, ddof=1), values, name)
+                for name, values in self.realizations.items()}
 
     def to_json(self, include_realizations: bool = False) -> dict:
         out = {
@@ -317,6 +359,23 @@ class EnsembleCurves:
         if include_realizations:
             out["realizations"] = clean(self.realizations)
         return out
+
+
+#: curves whose NaN means "no value here" (an empty non-rattler backbone has no
+#: coordination), skipped by ensemble means; a NaN anywhere else is a fault
+#: and stays visible
+ABSENT_AS_NAN = frozenset({"coordination_nonrattler"})
+
+
+def _skipping_nan(plain, skipping, values: np.ndarray, name: str) -> np.ndarray:
+    """``plain(values, axis=0)``, or for a curve of ``ABSENT_AS_NAN`` with
+    NaNs ``skipping`` (numpy's nan-function), without its all-NaN warning:
+    curves without NaNs are reduced exactly as before."""
+    if name not in ABSENT_AS_NAN or not np.isnan(values).any():
+        return plain(values, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return skipping(values, axis=0)
 
 
 # a strain grid that differs by more than this between realizations is a bug

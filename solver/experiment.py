@@ -22,13 +22,14 @@ from .ensemble import EnsembleCurves, ensemble_curves, make_tasks, run_ensemble
 from .errors import BiaxdemError, Cancelled, ConfigError, SimulationError
 from .executors import make_executor
 from .fit import IsotropicData, PureShearData, identify, predict, prediction_error
+from .fit_variants import curve_sets, identify_variants, select_variant
 from .jsonio import clean
 from .model import anisotropy_closed_form
 from .realization import Failure
 from .validation import validate_path, within_band
 
 __all__ = ["ExperimentResult", "run_experiment", "assemble_experiment", "identify_experiment",
-           "validate_experiment", "variants_experiment"]
+           "validate_experiment", "variants_experiment", "keep_unvalidated", "identification_failure"]
 
 
 @dataclass
@@ -67,13 +68,18 @@ class ExperimentResult:
         lists plus ``realization`` and ``record``, the index into that
         realization's curves; None for a test not run or without snapshots),
         validation (per path: legs, curves, model, error, within_band,
-        model_error; or error_type/message when no realization finished),
-        models (``solver.fit_variants.identify_variants``: every variant's
-        parameters, predictions per curve set and error table; or None).
+        model_error; or error_type/message when no realization finished;
+        without an identified model the ensembles are kept, model_error
+        "NoModel"), models (``solver.fit_variants.identify_variants``: every
+        variant's parameters, predictions per curve set and error table; or
+        None), presentation (``solver.present.presentation``: the tables and
+        sentences shown by the page and the report).
         ``include_realizations`` adds every realization's curves (large:
         R x 28 x (n_records + 1) numbers).
         """
-        return {
+        from .present import presentation
+
+        doc = {
             "config": self.config.model_dump(mode="json"),
             "curves": {name: (self.curves[name].to_json(include_realizations) if name in self.curves else None)
                        for name in TEST_NAMES},
@@ -89,12 +95,15 @@ class ExperimentResult:
                            **self.validation_errors},
             "models": clean(self.models),
         }
+        # every figure the page and the report show, formatted once (solver.present)
+        doc["presentation"] = presentation(doc)
+        return doc
 
 
 def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask_address: Optional[str] = None,
                    progress: Optional[Callable[[float], None]] = None,
                    cancel: Optional[Callable[[], bool]] = None,
-                   realization_store=None) -> ExperimentResult:
+                   realization_store=None, stage: Optional[Callable[[str], None]] = None) -> ExperimentResult:
     """Run an ensemble experiment (and, for ``kind="identification"``, the
     identification and the model prediction of docs/physics.md sections 8-9).
 
@@ -117,6 +126,9 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
         so an interrupted experiment run again with the same store computes
         only the rest, with the same results; ``provenance["resumed_realizations"]``
         counts the reused ones.
+    stage : callable(text) or None
+        what is running, in words: the ensemble's ``describe_stage``, then
+        the identification.
 
     Returns
     -------
@@ -148,8 +160,10 @@ def run_experiment(config: ExperimentConfig, workers: Optional[int] = None, dask
     with make_executor(workers, dask_address) as executor:
         described = executor.describe()
         results = run_ensemble(tasks, executor, progress=ensemble_progress, cancel=cancel,
-                               store=realization_store)
+                               store=realization_store, stage=stage)
 
+    if stage is not None and identification:
+        stage(f"identification: fit and {config.fit.n_bootstrap} bootstrap resamples, then the model on every path")
     result = assemble_experiment(config, tasks, results, described, wall, cancel=cancel)
     if progress is not None:
         progress(1.0)
@@ -195,6 +209,8 @@ def assemble_experiment(config: ExperimentConfig, tasks, results, executor_descr
         if result.fit is not None:
             validate_experiment(result, validation_curves)
             variants_experiment(result, resamples, cancel=cancel)
+        else:
+            keep_unvalidated(result, validation_curves)
     result.provenance = {
         "biaxdem_version": __version__,
         "seeds": {"root": config.seed, "realizations": [task.seed for task in tasks]},
@@ -228,7 +244,7 @@ def identify_experiment(result: ExperimentResult, cancel: Optional[Callable[[], 
     except Cancelled:
         raise
     except BiaxdemError as exc:
-        result.fit_error = {"error_type": type(exc).__name__, "message": str(exc)}
+        result.fit_error = identification_failure(exc)
         return []
     result.fit = fit
     model, errors = {}, {}
@@ -266,10 +282,31 @@ def variants_experiment(result: ExperimentResult, resamples: list,
     """Every model variant on every curve set (``result.models``), then the
     selected variant's predictions in ``model``, ``prediction_error`` and the
     validation paths (``solver.fit_variants``)."""
-    from .fit_variants import curve_sets, identify_variants, select_variant
-
     result.models = identify_variants(result.fit, curve_sets(result), result.config.fit, resamples, cancel=cancel)
     select_variant(result, result.models)
+
+
+def identification_failure(exc: BaseException) -> dict:
+    """``fit_error`` of a failed identification: the error type and message,
+    and ``advice``, what the message says to change (its last clause, after
+    "; ", in the fit errors' own wording; the whole message when it has none)."""
+    message = str(exc)
+    cut = message.rfind("; ")
+    advice = message[cut + 2:] if cut >= 0 else message
+    return {"error_type": type(exc).__name__, "message": message, "advice": advice}
+
+
+def keep_unvalidated(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:
+    """Without an identified model, every simulated validation path is still
+    a result: its ensemble is kept with ``model_error`` saying why it has no
+    model curves."""
+    from .validation import PathValidation
+
+    why = {"error_type": "NoModel", "message": "no model prediction: the identification failed ("
+                                               f"{result.fit_error['error_type']}: {result.fit_error['message']})"}
+    for name, ens in curves.items():
+        result.validation[name] = PathValidation(name=name, legs=result.config.test_config(name).resolved_legs(),
+                                                 curves=ens, model_error=dict(why))
 
 
 def validate_experiment(result: ExperimentResult, curves: dict[str, EnsembleCurves]) -> None:

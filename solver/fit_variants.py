@@ -33,11 +33,13 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from .config import MODEL_VARIANTS, OWN_PARAMETERS, PARAMETER_NAMES, TEST_NAMES, VARIANT_PARAMETERS, FitOptions
 from .errors import BiaxdemError, Cancelled, FitError
+from .fit import prediction_error
 from .model import EQUATIONS, integrate
-from .validation import curve_set_errors, predict_path
+from .validation import curve_set_errors, error_figures, predict_path, within_band
 
 __all__ = ["CurveSet", "curve_sets", "mean_curves", "predict_set", "calibrate", "identify_variants",
            "select_variant"]
@@ -48,6 +50,8 @@ _BOUNDS = {"B": (1e-12, np.inf), "G": (1e-12, np.inf), "s_max": (1e-12, np.inf),
            "beta_a": (0.0, np.inf), "D": (-1e9, 1e9), "gamma_cs": (1e-3, 10.0)}
 #: starting values of the variants' own parameters (no plastic pressure rate)
 _OWN_START = {"D": 0.0, "gamma_cs": 1.0}
+#: fixed-Jacobian Gauss-Newton steps tried per bootstrap resample (``calibrate``)
+_CHORD_STEPS = 10
 _PREDICTION_KEYS = ("eps_xx", "eps_yy", "eps_v", "gamma", "sigma_xx", "sigma_yy", "sigma_v", "sigma_dev", "A", "S")
 
 
@@ -129,7 +133,8 @@ def _residuals(variant: str, values: dict, sets: list, means: dict, options: Fit
 
 
 def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitOptions,
-              start: Optional[dict] = None) -> tuple[dict, Optional[np.ndarray], float]:
+              start: Optional[dict] = None,
+              jacobian: Optional[np.ndarray] = None) -> tuple[dict, Optional[np.ndarray], float]:
     """Least squares of the variant's integrated prediction on ``sets``.
 
     Parameters
@@ -145,6 +150,12 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
     start : dict, optional
         starting values of the calibrated parameters (default: the shared
         values, 0 for a variant's own).
+    jacobian : ndarray, optional
+        the Jacobian at a nearby solution (a bootstrap resample's point
+        estimate): Gauss-Newton steps with it held fixed (the chord method,
+        two to four integrations instead of tens) until a step moves no
+        parameter by more than 1e-7 of its size; the full least squares if
+        they do not converge in ``_CHORD_STEPS``.
 
     Returns
     -------
@@ -158,8 +169,6 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
     FitError
         the variant cannot be integrated at the starting values.
     """
-    from scipy.optimize import least_squares
-
     names = _calibrated_names(variant, options)
     values = dict(shared)
     for name in OWN_PARAMETERS[variant]:
@@ -191,8 +200,29 @@ def calibrate(variant: str, shared: dict, sets: list, means: dict, options: FitO
     lower = [max(_BOUNDS[n][0], -np.inf) for n in names]
     upper = [_BOUNDS[n][1] for n in names]
     x0 = np.clip(x0, lower, upper)
+    if jacobian is not None:
+        # parameters the point estimate left on a bound stay there (a
+        # direction the data do not determine, e.g. gamma_cs of a curve that
+        # never reaches the critical state): steps move the free ones only
+        span = np.maximum(np.abs(x0), 1e-12)
+        free = np.flatnonzero((x0 - np.asarray(lower) > 1e-9 * span) & (np.asarray(upper) - x0 > 1e-9 * span))
+        x, r = x0, r0
+        for _ in range(_CHORD_STEPS if free.size else 0):
+            step = np.zeros_like(x)
+            step[free] = np.linalg.lstsq(jacobian[:, free], -r, rcond=None)[0]
+            x_new = np.clip(x + step, lower, upper)
+            r_new = guarded(x_new)
+            if not float(r_new @ r_new) <= float(r @ r) * (1.0 + 1e-12):
+                break   # not contracting: fall back to the full least squares
+            x, r = x_new, r_new
+            # 1e-6 of a parameter: far below any bootstrap spread it feeds
+            if np.all(np.abs(step) <= 1e-6 * (np.abs(x) + 1e-12)):
+                values.update(dict(zip(names, (float(v) for v in x))))
+                return values, jacobian, float(np.sqrt(np.mean(r ** 2)))
+    # a resample (jacobian given) needs the optimum only to far below its spread
+    tol = 1e-10 if jacobian is None else 1e-7
     fit = least_squares(guarded, x0, bounds=(lower, upper), method="trf", x_scale="jac",
-                        diff_step=1e-6, xtol=1e-10, ftol=1e-10, gtol=1e-12, max_nfev=200)
+                        diff_step=1e-6, xtol=tol, ftol=tol, gtol=1e-12, max_nfev=200 if jacobian is None else 40)
     values.update(dict(zip(names, (float(v) for v in fit.x))))
     return values, fit.jac, float(np.sqrt(np.mean(fit.fun ** 2)))
 
@@ -230,9 +260,10 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
         ``equations``, ``parameters`` {name: value, stderr, source},
         ``A0`` {curve set: A at its start}, ``calibration`` (or None),
         ``predictions`` {curve set: curves}, ``errors`` {curve set: figures
-        with ``calibrated``, or error_type/message}, ``summary``), ``seconds``.
+        with ``calibrated``, or error_type/message}, ``summary``), ``seconds``
+        and ``cpu_seconds`` (wall and CPU time of this step).
     """
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     shared = {name: getattr(fit, name).value for name in PARAMETER_NAMES}
     shared_err = {name: getattr(fit, name).stderr for name in PARAMETER_NAMES}
     calibrated_sets = [sets[name] for name in options.calibrate_on if name in sets]
@@ -272,7 +303,8 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
                     raise Cancelled("cancelled in the bootstrap of the model variants")
                 means_b = {cs.name: mean_curves(cs, rows[cs.name]) for cs in calibrated_sets}
                 try:
-                    values_b, _, _ = calibrate(variant, shared_b, calibrated_sets, means_b, options, start=values)
+                    values_b, _, _ = calibrate(variant, shared_b, calibrated_sets, means_b, options, start=values,
+                                               jacobian=jac)
                 except FitError:
                     failures += 1
                     continue
@@ -284,7 +316,10 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
                 spread = _covariance_errors(jac, cost, len(names))
                 uncertainty = "covariance"
             errors_of.update(dict(zip(names, (float(x) for x in spread))))
+            at_bound = [n for n in names if min((abs(values[n] - b) for b in _BOUNDS[n] if math.isfinite(b)),
+                                                default=math.inf) <= 1e-9 * max(abs(values[n]), 1e-12)]
             calibration = {"parameters": names, "residual_rms": cost, "uncertainty": uncertainty,
+                           "at_bound": at_bound,
                            "n_resamples": len(samples), "failures": failures, "curves": list(options.calibrate_curves),
                            "missing_curve_sets": missing}
         entry["parameters"] = {
@@ -312,7 +347,8 @@ def identify_variants(fit, sets: dict[str, CurveSet], options: FitOptions, resam
     return {"selected": options.model, "calibrate_on": list(options.calibrate_on),
             "calibrate_parameters": list(options.calibrate_parameters),
             "calibrate_curves": list(options.calibrate_curves), "curve_sets": list(sets),
-            "variants": variants, "seconds": time.perf_counter() - wall}
+            "variants": variants, "seconds": time.perf_counter() - wall,
+            "cpu_seconds": time.process_time() - cpu}
 
 
 def _covariance_errors(jac: np.ndarray, cost: float, n: int) -> np.ndarray:
@@ -342,9 +378,6 @@ def select_variant(result, models: dict) -> None:
     path's model and error figures with the selected variant's
     (``FitOptions.model``), in the shapes the paper's have; a no-op for
     ``paper``, whose are already there."""
-    from .fit import prediction_error
-    from .validation import error_figures, within_band
-
     variant = models["selected"]
     entry = models["variants"].get(variant) or {}
     if variant == "paper" or "predictions" not in entry:

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 from pydantic import ValidationError
 
-from .experiment import DEFAULT_SNAPSHOTS, QUICK, ExperimentConfig, FitOptions, experiment_config
+from .experiment import (DEFAULT_SNAPSHOTS, QUICK, QUICK_WALL_SECONDS, ExperimentConfig, FitOptions,
+                         experiment_config)
 from .material import (FRICTION_FIELDS, Material, Numerics, PrepareConfig, contact_time, default_box_mass,
                        default_time_step, numeric_type)
 from .model import (CALIBRATABLE, MODEL_VARIANTS, OWN_PARAMETERS, VARIANT_PARAMETERS,  # noqa: F401
@@ -46,6 +47,7 @@ __all__ = [
     "ExperimentConfig",
     "experiment_config",
     "QUICK",
+    "QUICK_WALL_SECONDS",
     "StudyAxis",
     "StudyConfig",
     "ModelParameters",

@@ -14,7 +14,8 @@ from .model import CALIBRATABLE, VariantName
 from .paths import ValidationPath
 from .strain import STRAIN_NAMES, TEST_NAMES, TestConfig
 
-__all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS", "QUICK", "experiment_config"]
+__all__ = ["FitOptions", "ExperimentConfig", "DEFAULT_SNAPSHOTS", "QUICK", "QUICK_WALL_SECONDS",
+           "experiment_config"]
 
 
 class FitOptions(BaseModel):
@@ -267,10 +268,15 @@ class ExperimentConfig(_Frozen):
         return steps
 
 
+#: Wall time of ``biaxdem reproduce --quick`` [s], the one figure the CLI's
+#: help and the docs quote: measured end to end on the project's 2-core
+#: machine (AMD EPYC, 2 worker processes) while it was otherwise idle
+#: (``time biaxdem reproduce --quick --out DIR``); a loaded machine takes longer.
+QUICK_WALL_SECONDS = 18
+
 #: The ``quick`` experiment, as the ``ExperimentConfig`` fields that differ
 #: from the paper's (the defaults: 1000 disks, 10 + 100 realizations, 10 per
-#: validation path): well under two minutes on two cores (measured 20-30 s
-#: end to end on the project's 2-core machine, 2 worker processes).  500
+#: validation path): ``QUICK_WALL_SECONDS`` end to end on two cores.  500
 #: disks, 2 + 8 realizations, each test at twice the default rate (isotropic
 #: eps_v to 0.01 in 0.5 s, pure shear gamma to 0.1 in 2.5 s: peak inertial
 #: number 3.2e-4, still quasi-static) and without snapshots, validation paths
@@ -279,8 +285,9 @@ QUICK = {
     "n_particles": 500,
     "iso_realizations": 2,
     "shear_realizations": 8,
-    "isotropic": {"test": "isotropic", "duration": 0.5},
-    "pure_shear": {"test": "pure_shear", "duration": 2.5},
+    # snapshots 0: a partial test object keeps the defaults' other fields (5 + 11 snapshots)
+    "isotropic": {"test": "isotropic", "duration": 0.5, "snapshots": 0},
+    "pure_shear": {"test": "pure_shear", "duration": 2.5, "snapshots": 0},
     "validation_realizations": 2,
     "validation_time_scale": 0.5,
 }

@@ -6,6 +6,13 @@ of ``ExperimentConfig`` by its dotted path (``p0``, ``n_particles``,
 ``StudyConfig`` is the base experiment with one or two axes, and its
 ``points()`` the grid of experiments, each validated.  Running a study is
 ``solver.study``.
+
+Along a pressure-like field (``POWER_LAW_FIELDS``), when the base leaves
+``isotropic.strain`` null (the solver's choice), each point's isotropic
+strain is eps_v = ``ISO_STRAIN_PER_P_OVER_K`` p0/k, the default 0.01 at the
+default p0/k = 1e-2, and its duration scales with it (the base's strain rate
+is kept): every point raises its pressure by about the same fraction of p0.
+Setting ``isotropic.strain`` in the base fixes it instead.
 """
 from __future__ import annotations
 
@@ -37,6 +44,13 @@ def _field_at(path: str):
     if numeric_type(info.annotation) is None:
         raise ConfigError(f"vary: {path!r} is not a numeric field (it is {info.annotation})")
     return info
+
+
+#: Fields along which a power law is meaningful (pressure-like: p/k).
+POWER_LAW_FIELDS = ("p0", "material.k")
+#: Isotropic strain per unit p0/k in pressure studies (module docstring):
+#: the default eps_v = 0.01 at the default p0/k = 100/1e4.
+ISO_STRAIN_PER_P_OVER_K = 1.0
 
 
 class StudyAxis(BaseModel):
@@ -76,10 +90,20 @@ class StudyConfig(BaseModel):
         self.points()  # every point must be a valid experiment
         return self
 
+    @property
+    def scales_amplitudes(self) -> bool:
+        """True when the isotropic strain follows p0/k (module docstring):
+        a pressure-like field is varied and ``base.isotropic.strain`` is null."""
+        return (any(axis.field in POWER_LAW_FIELDS for axis in self.vary) and self.base.isotropic.strain is None
+                and self.base.isotropic.legs is None)
+
     def points(self) -> list[tuple[dict, ExperimentConfig]]:
         """The grid: (values by field, the point's ExperimentConfig), the
-        last varied field fastest."""
+        last varied field fastest; in a pressure study the isotropic strain
+        of each point is ``ISO_STRAIN_PER_P_OVER_K`` p0/k (``scales_amplitudes``)."""
         out = []
+        scaled = self.scales_amplitudes
+        base_leg = self.base.isotropic.resolved_legs()[0]
         for combo in itertools.product(*(axis.values for axis in self.vary)):
             data = self.base.model_dump(mode="json")
             values = {}
@@ -94,6 +118,11 @@ class StudyConfig(BaseModel):
                     if target is None:
                         raise ConfigError(f"vary {axis.field}: {part} is not set in the base config")
                 target[last] = value
+            if scaled:
+                strain = ISO_STRAIN_PER_P_OVER_K * data["p0"] / data["material"]["k"]
+                # the base's strain rate is kept: the duration scales with the strain
+                data["isotropic"]["strain"] = strain
+                data["isotropic"]["duration"] = base_leg.duration * strain / base_leg.d_eps_xx
             try:
                 out.append((values, ExperimentConfig.model_validate(data)))
             except ValueError as exc:

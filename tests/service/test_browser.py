@@ -265,7 +265,7 @@ def test_page_runs_and_draws_a_tiny_identification(server_factory, browser_page,
     assert ranking == [[name, 1 + len(models["curve_sets"]) + 2] for name in models["variants"]]
     assert "eps_v" in page.text_content("#ranking-table tbody tr[data-variant='dilatancy'] td[data-set='biaxial']")
     page.select_option("#variant-select", "dilatancy")
-    page.wait_for_function("document.getElementById('fig-validation-biaxial').layout.title.text.includes('dilatancy')",
+    page.wait_for_function("() => document.getElementById('fig-validation-biaxial').layout.title.text.includes('dilatancy')",
                            timeout=20_000)
     shown = page.evaluate("""() => document.getElementById('fig-validation-biaxial').data
         .filter((t) => t.meta === 'model').map((t) => Array.from(t.y))""")

@@ -70,7 +70,7 @@ def test_presets_progress_and_a_failed_identification(server_factory, browser_pa
     page.fill("[name='config.validation_realizations']", "1")
     page.fill("[name='config.validation_time_scale']", "0.1")
     page.click("#submit")
-    page.wait_for_function("document.querySelector('#submit-progress-text').textContent.includes('realizations done')",
+    page.wait_for_function("() => document.querySelector('#submit-progress-text').textContent.includes('realizations done')",
                            timeout=60_000)
     near = page.text_content("#submit-progress-text")
     assert page.is_visible("#submit-progress") and "%" in near and "unidentifiable" in near
@@ -80,7 +80,7 @@ def test_presets_progress_and_a_failed_identification(server_factory, browser_pa
     assert 0 <= box["y"] <= page.viewport_size["height"]
     page.screenshot(path=str(screens / "progress.png"), clip={"x": 0, "y": max(0, box["y"] - 300), "width": 420,
                                                               "height": 400})
-    page.wait_for_function("document.querySelector('#submit-progress-text').textContent.includes('left')",
+    page.wait_for_function("() => document.querySelector('#submit-progress-text').textContent.includes('left')",
                            timeout=60_000)
     page.wait_for_selector("body[data-drawn]", timeout=180_000)
 

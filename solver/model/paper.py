@@ -59,13 +59,6 @@ def anisotropy_closed_form(gamma, A_max: float, beta_a: float, A0: float = 0.0) 
     return np.sign(gamma) * A_max * (1.0 - decay) + A0 * decay
 
 
-def _phi(x: float) -> float:
-    """(1 - exp(-x))/x, continuous at x = 0; the mean of exp(-x t) over t in [0, 1]."""
-    if abs(x) < 1e-8:
-        return 1.0 - 0.5 * x
-    return -math.expm1(-x) / x
-
-
 def phi(x: float) -> float:
     """(1 - exp(-x))/x, continuous at x = 0; the mean of exp(-x t) over t in [0, 1]."""
     if abs(x) < 1e-8:

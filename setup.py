@@ -26,7 +26,31 @@ compile_args = ["-O3"] + ([f"-march={march}"] if march else []) if not debug els
 # bit for bit only for the same compiler and instruction set (FMA contraction rounds)
 macros = [("BIAXDEM_MARCH", '"%s"' % (march if not debug else "")),
           ("BIAXDEM_COMPILE_ARGS", '"%s"' % " ".join(compile_args))]
+
+
+def openmp_flags() -> list[str]:
+    """-fopenmp if the compiler accepts it (gcc, clang with libomp); else none,
+    and the parallel loops of the kernel run serially."""
+    import subprocess
+    import sysconfig
+    import tempfile
+
+    cc = (os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc").split()
+    with tempfile.TemporaryDirectory() as tmp:
+        src = os.path.join(tmp, "omp.c")
+        with open(src, "w") as f:
+            f.write("#include <omp.h>\nint main(void) { return omp_get_max_threads() < 1; }\n")
+        try:
+            ok = subprocess.run(cc + ["-fopenmp", src, "-o", os.path.join(tmp, "omp")],
+                                capture_output=True).returncode == 0
+        except OSError:
+            ok = False
+    return ["-fopenmp"] if ok and os.environ.get("BIAXDEM_OPENMP", "1") != "0" else []
+
+
+openmp = openmp_flags()
 extensions = [
-    Extension("solver._core", ["solver/_core.pyx"], extra_compile_args=compile_args, define_macros=macros),
+    Extension("solver._core", ["solver/_core.pyx"], extra_compile_args=compile_args + openmp,
+              extra_link_args=openmp, define_macros=macros + [("BIAXDEM_OPENMP", "1" if openmp else "0")]),
 ]
 setup(ext_modules=cythonize(extensions, compiler_directives=directives, annotate=False))

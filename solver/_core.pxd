@@ -168,6 +168,7 @@ cdef class Workspace:
     cdef long long[::1] stash_other  # INOUT (capacity,) hi = max id of a stashed contact
     cdef double[::1] stash_xi       # INOUT (capacity,) its spring
     cdef signed char[::1] stash_slip  # INOUT (capacity,) its sliding flag
+    cdef double[:, ::1] halo        # OUT (chunks, 3 n): forces a particle range sends past its end
 
 
 cdef class ContactRecord:

@@ -32,6 +32,7 @@ Conventions (the physics page of the documentation, sections 1-5)
   over by (min id, max id) at every rebuild (``build_list``).  See
   ``tangential_force`` for the Cundall-Strack law.
 """
+from cython.parallel cimport prange
 from libc.math cimport sqrt, cos, sin, exp, floor, isfinite, fabs, M_PI
 
 cdef extern from *:
@@ -57,6 +58,9 @@ cdef extern from *:
     #else
     #define BIAXDEM_AVX512F 0
     #endif
+    #ifndef BIAXDEM_OPENMP
+    #define BIAXDEM_OPENMP 0
+    #endif
     #ifdef __VERSION__
     #define BIAXDEM_COMPILER __VERSION__
     #else
@@ -69,6 +73,35 @@ cdef extern from *:
     int BIAXDEM_FMA
     int BIAXDEM_AVX2
     int BIAXDEM_AVX512F
+    int BIAXDEM_OPENMP
+
+cdef extern from *:
+    """
+    #ifdef _OPENMP
+    #include <omp.h>
+    static void biaxdem_set_threads(int n) { omp_set_num_threads(n); }
+    static int biaxdem_max_threads(void) { return omp_get_max_threads(); }
+    #else
+    static void biaxdem_set_threads(int n) { (void)n; }
+    static int biaxdem_max_threads(void) { return 1; }
+    #endif
+    """
+    void biaxdem_set_threads(int n) noexcept nogil
+    int biaxdem_max_threads() noexcept nogil
+
+
+def set_num_threads(int n):
+    """Threads of the parallel walk of a large packing (OpenMP's
+    omp_set_num_threads; the default is OMP_NUM_THREADS or the cores).  The
+    results do not depend on it.  A no-op in a build without OpenMP."""
+    if n < 1:
+        raise ValueError(f"threads = {n}: must be >= 1")
+    biaxdem_set_threads(n)
+
+
+def max_threads():
+    """Threads a parallel walk would use now (1 without OpenMP)."""
+    return biaxdem_max_threads()
 
 
 def build_info():
@@ -78,7 +111,7 @@ def build_info():
     bit for bit only with the same compiler and features)."""
     return {"march": BIAXDEM_MARCH.decode(), "compile_args": BIAXDEM_COMPILE_ARGS.decode(),
             "compiler": BIAXDEM_COMPILER.decode(), "fma": bool(BIAXDEM_FMA), "avx2": bool(BIAXDEM_AVX2),
-            "avx512f": bool(BIAXDEM_AVX512F)}
+            "avx512f": bool(BIAXDEM_AVX512F), "openmp": bool(BIAXDEM_OPENMP)}
 
 
 def same_arithmetic(a, b):
@@ -203,7 +236,8 @@ cdef class Workspace:
 
     def __init__(self, *, double[:, ::1] force, double[::1] torque, double[:, ::1] scratch,
                  long long[::1] iscratch, int[::1] cell_start, int[::1] order, int[::1] stash_start,
-                 long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip):
+                 long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip,
+                 double[:, ::1] halo):
         cdef Py_ssize_t n = force.shape[0]
         for name, got in (("torque", torque.shape[0]), ("scratch", scratch.shape[0]),
                           ("order", order.shape[0]), ("stash_start", stash_start.shape[0] - 1)):
@@ -212,6 +246,10 @@ cdef class Workspace:
             raise ValueError("iscratch must hold max(n, cells) entries")
         _need_length("stash_xi", stash_xi.shape[0], stash_other.shape[0])
         _need_length("stash_slip", stash_slip.shape[0], stash_other.shape[0])
+        if not 1 <= halo.shape[0] <= MAX_CHUNKS or (halo.shape[0] > 1 and halo.shape[1] < 3 * n):
+            raise ValueError(f"halo has shape ({halo.shape[0]}, {halo.shape[1]}): expected (1, any) or "
+                             f"(chunks, >= 3 n) with 2 <= chunks <= {MAX_CHUNKS}")
+        self.halo = halo
         self.force = force
         self.torque = torque
         self.scratch = scratch
@@ -548,38 +586,53 @@ cdef inline double normal_force(double dx, double dy, double d2, double dvx, dou
     return fn
 
 
-cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly, double Dx, double Dy,
-                        const contact_law_t* law, double* sxx, double* syy,
-                        Py_ssize_t* worst) noexcept nogil:
-    """Normal spring-dashpot forces (eq. 5) into ``W.force``; returns a status.
+cdef enum:
+    MAX_CHUNKS = 16     # largest number of particle ranges of a parallel force pass
 
-    The arrays are taken as raw pointers to their C-contiguous buffers, so
-    that the compiler sees plain address arithmetic.  Walks the CSR half
-    list so that particle i's position, velocity and force stay in
-    registers.  Accumulates the contact stress sums sum f_x l_x and
-    sum f_y l_y (the caller divides by the area).  An overlap beyond
-    max_overlap of the pair's mean radius (r_i + r_j)/2 sets STATUS_OVERLAP
-    (pair in `worst`).
+
+cdef inline Py_ssize_t _chunk_start(Py_ssize_t n, Py_ssize_t nchunks, Py_ssize_t c) noexcept nogil:
+    return (n * c) // nchunks
+
+
+cdef Py_ssize_t _halo_extent(const int* pair_j, const int* pair_start, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
+    """Largest j of the pairs of particles i0 .. i1-1 (i1 - 1 if none):
+    the other end of a pair can lie beyond the range, never before it."""
+    cdef Py_ssize_t p, top = i1 - 1
+    for p in range(pair_start[i0], pair_start[i1]):
+        if pair_j[p] > top:
+            top = pair_j[p]
+    return top
+
+
+cdef int _normal_forces_range(const double* pos, const double* vel, double* force, double* halo,
+                              const double* radius, const int* pair_j, const int* pair_start,
+                              const signed char* pair_shift, Py_ssize_t i0, Py_ssize_t i1,
+                              double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
+                              double* sums, Py_ssize_t* worst, Py_ssize_t* halo_top) noexcept nogil:
+    """The frictionless force walk over particles i0 .. i1-1 of the CSR half
+    list: their own pairs add to them, -f goes to j > i: into ``force`` when
+    j is in the range, else into ``halo`` at (j - i1) (stride 2), which the
+    caller adds in afterwards.  The range's own force rows and the used part
+    of its halo (up to ``halo_top``, the largest j reached) are zeroed here.
+    Writes sum f_x l_x, sum f_y l_y to sums[0:2].
     """
-    cdef const double* pos = &P.pos[0, 0]
-    cdef const double* vel = &P.vel[0, 0]
-    cdef const double* radius = &P.radius[0]
-    cdef double* force = &W.force[0, 0]
-    cdef const int* pair_j = &L.pair_j[0]
-    cdef const int* pair_start = &L.pair_start[0]
-    cdef const signed char* pair_shift = &L.pair_shift[0, 0]
-    cdef Py_ssize_t n = P.n
     cdef double k = law.k, gamma_p = law.gamma_p
     cdef int clip = law.clip
-    cdef Py_ssize_t p, i, j, pend
+    cdef Py_ssize_t p, i, j, pend, top
     cdef double xi, yi, vxi, vyi, ri, rj, fxi, fyi
     cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy
+    cdef double* fj
     cdef double sum_xx = 0.0, sum_yy = 0.0
     cdef double overlap_limit = 0.5 * law.max_overlap  # times r_i + r_j
     cdef int status = STATUS_OK
-    for i in range(2 * n):
+    for i in range(2 * i0, 2 * i1):
         force[i] = 0.0
-    for i in range(n):
+    if halo != NULL:
+        top = _halo_extent(pair_j, pair_start, i0, i1)
+        halo_top[0] = top
+        for i in range(2 * (top + 1 - i1)):
+            halo[i] = 0.0
+    for i in range(i0, i1):
         xi = pos[2 * i]
         yi = pos[2 * i + 1]
         vxi = vel[2 * i]
@@ -603,8 +656,9 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
             fy = fn * ny
             fxi += fx
             fyi += fy
-            force[2 * j] -= fx
-            force[2 * j + 1] -= fy
+            fj = &force[2 * j] if j < i1 else &halo[2 * (j - i1)]
+            fj[0] -= fx
+            fj[1] -= fy
             sum_xx += fx * dx
             sum_yy += fy * dy
             if delta > overlap_limit * rs:
@@ -612,8 +666,73 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
                 worst[0] = p
         force[2 * i] += fxi
         force[2 * i + 1] += fyi
-    sxx[0] = sum_xx
-    syy[0] = sum_yy
+    sums[0] = sum_xx
+    sums[1] = sum_yy
+    return status
+
+
+cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly, double Dx, double Dy,
+                        const contact_law_t* law, double* sxx, double* syy,
+                        Py_ssize_t* worst) noexcept nogil:
+    """Normal spring-dashpot forces (eq. 5) into ``W.force``; returns a status.
+
+    The arrays are taken as raw pointers to their C-contiguous buffers, so
+    that the compiler sees plain address arithmetic.  Walks the CSR half
+    list so that particle i's position, velocity and force stay in
+    registers.  Accumulates the contact stress sums sum f_x l_x and
+    sum f_y l_y (the caller divides by the area).  An overlap beyond
+    max_overlap of the pair's mean radius (r_i + r_j)/2 sets STATUS_OVERLAP
+    (pair in `worst`).
+
+    A large packing (``W.halo`` with more than one row) is split into that
+    many contiguous particle ranges, walked in parallel (OpenMP); the
+    contributions a range makes beyond its end go to its halo row, added
+    in range order afterwards, and the stress sums are added in range order
+    too.  The split depends on n only, never on the number of threads, so
+    the results are the same for any thread count; with one range (every
+    packing below ``PARALLEL_MIN_PARTICLES``) the walk is the serial loop,
+    bit for bit.
+    """
+    cdef const double* pos = &P.pos[0, 0]
+    cdef const double* vel = &P.vel[0, 0]
+    cdef const double* radius = &P.radius[0]
+    cdef double* force = &W.force[0, 0]
+    cdef const int* pair_j = &L.pair_j[0]
+    cdef const int* pair_start = &L.pair_start[0]
+    cdef const signed char* pair_shift = &L.pair_shift[0, 0]
+    cdef Py_ssize_t n = P.n, nchunks = W.halo.shape[0], c, i0, i1, j, top, hs = W.halo.shape[1]
+    cdef double sums[2 * MAX_CHUNKS]
+    cdef int status_c[MAX_CHUNKS]
+    cdef Py_ssize_t worst_c[MAX_CHUNKS]
+    cdef Py_ssize_t top_c[MAX_CHUNKS]
+    cdef double* halo
+    cdef int status = STATUS_OK
+    if nchunks <= 1:
+        status = _normal_forces_range(pos, vel, force, NULL, radius, pair_j, pair_start, pair_shift, 0, n,
+                                      Lx, Ly, Dx, Dy, law, sums, worst, &top)
+        sxx[0] = sums[0]
+        syy[0] = sums[1]
+        return status
+    halo = &W.halo[0, 0]
+    for c in prange(nchunks, schedule="static"):
+        worst_c[c] = -1
+        status_c[c] = _normal_forces_range(pos, vel, force, halo + c * hs, radius, pair_j, pair_start,
+                                           pair_shift, _chunk_start(n, nchunks, c),
+                                           _chunk_start(n, nchunks, c + 1), Lx, Ly, Dx, Dy, law,
+                                           &sums[2 * c], &worst_c[c], &top_c[c])
+    sxx[0] = 0.0
+    syy[0] = 0.0
+    for c in range(nchunks):
+        i1 = _chunk_start(n, nchunks, c + 1)
+        if c + 1 < nchunks:
+            for j in range(i1, top_c[c] + 1):
+                force[2 * j] += halo[c * hs + 2 * (j - i1)]
+                force[2 * j + 1] += halo[c * hs + 2 * (j - i1) + 1]
+        sxx[0] += sums[2 * c]
+        syy[0] += sums[2 * c + 1]
+        if status_c[c] != STATUS_OK:
+            status = status_c[c]
+            worst[0] = worst_c[c]
     return status
 
 
@@ -777,6 +896,54 @@ cdef inline double box_half_kick(const double[::1] box, const double[:, ::1] ctr
 
 
 
+cdef void _kick_range(double* vel, const double* acc, double* omega, const double* alpha, int friction,
+                      double half, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
+    """Half kick v += a dt/2 (and omega with friction) of particles i0 .. i1-1."""
+    cdef Py_ssize_t i
+    for i in range(i0, i1):
+        vel[2 * i] += half * acc[2 * i]
+        vel[2 * i + 1] += half * acc[2 * i + 1]
+    if friction:
+        for i in range(i0, i1):
+            omega[i] += half * alpha[i]
+
+
+cdef double _drift_range(double* pos, const double* vel, double* ref, double lam0, double lam1, double dt,
+                         Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
+    """Drift with the affine remap of particles i0 .. i1-1; returns their
+    largest squared displacement since the last build."""
+    cdef Py_ssize_t i
+    cdef double x, y, dx, dy, md2 = 0.0
+    for i in range(i0, i1):
+        x = lam0 * pos[2 * i] + dt * vel[2 * i]
+        y = lam1 * pos[2 * i + 1] + dt * vel[2 * i + 1]
+        pos[2 * i] = x
+        pos[2 * i + 1] = y
+        ref[2 * i] *= lam0
+        ref[2 * i + 1] *= lam1
+        dx = x - ref[2 * i]
+        dy = y - ref[2 * i + 1]
+        if dx * dx + dy * dy > md2:
+            md2 = dx * dx + dy * dy
+    return md2
+
+
+cdef void _accelerate_range(const double* force, double* vel, double* acc, const double* invm, double gamma_b,
+                            double half, int in_step, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
+    """a = (f - gamma_b v)/m and, ``in_step``, the half kick, of particles
+    i0 .. i1-1 (frictionless)."""
+    cdef Py_ssize_t i
+    cdef double ax, ay
+    for i in range(i0, i1):
+        ax = (force[2 * i] - gamma_b * vel[2 * i]) * invm[i]
+        ay = (force[2 * i + 1] - gamma_b * vel[2 * i + 1]) * invm[i]
+        acc[2 * i] = ax
+        acc[2 * i + 1] = ay
+        if in_step:
+            vel[2 * i] += half * ax
+            vel[2 * i + 1] += half * ay
+
+
 cdef inline int forces_and_accelerations(Particles P, Pairs L, Box B, Workspace W,
                                          const contact_law_t* law, double half, int in_step,
                                          Py_ssize_t* worst) noexcept nogil:
@@ -799,6 +966,7 @@ cdef inline int forces_and_accelerations(Particles P, Pairs L, Box B, Workspace 
     cdef double[::1] box = B.box
     cdef Py_ssize_t i, n = P.n
     cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al, inv_inertia
+    cdef Py_ssize_t c, nchunks
     cdef double Dx = box[B_LXDOT] / box[B_LX]
     cdef double Dy = box[B_LYDOT] / box[B_LY]
     cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r
@@ -832,6 +1000,12 @@ cdef inline int forces_and_accelerations(Particles P, Pairs L, Box B, Workspace 
                 vel[i, 0] += half * ax
                 vel[i, 1] += half * ay
                 omega[i] += half * al
+        return status
+    if W.halo.shape[0] > 1:  # a large packing: its ranges in parallel, elementwise (no rounding change)
+        nchunks = W.halo.shape[0]
+        for c in prange(nchunks, schedule="static"):
+            _accelerate_range(&force[0, 0], &vel[0, 0], &acc[0, 0], &invm[0], gamma_b, half, in_step,
+                              _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
         return status
     for i in range(n):
         ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
@@ -907,6 +1081,8 @@ def advance(Particles particles not None,  # INOUT
     cdef double L[2]
     cdef double t, x, y, dx, dy, md2, lam_min, allowed
     cdef int friction = cl.friction
+    cdef Py_ssize_t c, nchunks = work.halo.shape[0]
+    cdef double md2_c[MAX_CHUNKS]
     with nogil:
         if force_rebuild and count[I_PENDING] == 0:
             status = build_list(particles, pairs, box, work, st, count, friction)
@@ -923,7 +1099,11 @@ def advance(Particles particles not None,  # INOUT
             t = (count[I_STEP] + 1) * dt
             if count[I_PENDING] == 0:
                 # 1. half kick
-                if friction:
+                if nchunks > 1:
+                    for c in prange(nchunks, schedule="static"):
+                        _kick_range(&vel[0, 0], &acc[0, 0], &omega[0], &alpha[0], friction, half,
+                                    _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
+                elif friction:
                     for i in range(n):
                         vel[i, 0] += half * acc[i, 0]
                         vel[i, 1] += half * acc[i, 1]
@@ -949,7 +1129,14 @@ def advance(Particles particles not None,  # INOUT
                     bv[B_LXDOT + a] = Ldotnew[a]
                 # 3. drift with affine remap; displacement since the last build
                 md2 = 0.0
-                for i in range(n):
+                if nchunks > 1:  # elementwise, and the largest displacement is exact in any order
+                    for c in prange(nchunks, schedule="static"):
+                        md2_c[c] = _drift_range(&pos[0, 0], &vel[0, 0], &ref[0, 0], lam[0], lam[1], dt,
+                                                _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
+                    for c in range(nchunks):
+                        if md2_c[c] > md2:
+                            md2 = md2_c[c]
+                for i in range(n if nchunks == 1 else 0):
                     x = lam[0] * pos[i, 0] + dt * vel[i, 0]
                     y = lam[1] * pos[i, 1] + dt * vel[i, 1]
                     pos[i, 0] = x

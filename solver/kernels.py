@@ -20,6 +20,13 @@ from .state import B_LXDOT, B_LYDOT, I_FAIL_STEP, I_FORCES_READY, I_PENDING, Sta
 
 __all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums", "contact_law"]
 
+#: packings from this size on are walked in parallel ranges (below it a step is too
+#: short for a thread team to pay off, and the serial walk keeps its exact rounding)
+PARALLEL_MIN_PARTICLES = 16384
+#: number of ranges of a parallel walk: a fixed split (not the thread count), so that a
+#: run gives the same bits on any number of threads; up to this many threads are used
+PARALLEL_CHUNKS = 8
+
 
 class BoxControl:
     """Per-axis box control rows for the kernel: ``rows``, a (2, C_NSIZE)
@@ -94,6 +101,10 @@ class Kernel:
         # friction: torques, and the stash that carries the spring history over rebuilds
         self.friction = material.frictional
         self.torque = np.zeros(n)
+        # a large packing is walked as PARALLEL_CHUNKS particle ranges (OpenMP threads); the
+        # split depends on n only, so the results do not depend on the number of threads
+        chunks = PARALLEL_CHUNKS if n >= PARALLEL_MIN_PARTICLES else 1
+        self.halo = np.zeros((chunks, 3 * n if chunks > 1 else 0))
         self.stash_start = np.zeros(n + 1, np.int32)
         self._alloc_stash(state.pair_i.shape[0])
         #: rebuild the neighbour list at every step (tests the history bookkeeping)
@@ -139,7 +150,7 @@ class Kernel:
         return _core.Workspace(force=self.force, torque=self.torque, scratch=self.scratch,
                                iscratch=self.iscratch, cell_start=self.cell_start, order=self.order,
                                stash_start=self.stash_start, stash_other=self.stash_other,
-                               stash_xi=self.stash_xi, stash_slip=self.stash_slip)
+                               stash_xi=self.stash_xi, stash_slip=self.stash_slip, halo=self.halo)
 
     def _law(self) -> _core.ContactLaw:
         return contact_law(self.material, self.numerics, tangential_affine=self.tangential_affine)

@@ -10,7 +10,7 @@ from solver.errors import SimulationError
 from oracles import brute_force_pairs
 from solver.kernels import BoxControl, Kernel, contact_sums
 from solver.simulation import Simulation
-from solver.state import _PAIR_ARRAYS, I_PENDING, I_REBUILDS, I_STASHED, State
+from solver.state import _PAIR_ARRAYS, B_SXX, I_PENDING, I_REBUILDS, I_STASHED, State
 
 MAT = Material()
 NUM = Numerics()
@@ -135,3 +135,45 @@ def test_run_resumed_after_list_overflows_equals_normal_run(small_packing, mu):
         assert np.array_equal(getattr(normal, name)[:npairs], getattr(tight, name)[:npairs]), name
     if mu > 0:
         assert np.count_nonzero(normal.pair_xi[:npairs]) > 100  # the history was real
+
+
+def _chunked(kernel, chunks):
+    """Walk the packing as ``chunks`` parallel particle ranges (the split the
+    kernel uses from PARALLEL_MIN_PARTICLES on), whatever its size."""
+    kernel.halo = np.zeros((chunks, 3 * kernel.state.n if chunks > 1 else 0))
+    return kernel
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_parallel_walk_gives_the_same_bits_on_any_thread_count(small_packing, mu):
+    """The split of a large packing into particle ranges is fixed by n, not
+    by the thread count, and the ranges' sums are added in range order: a
+    run on one thread and on two gives bit-identical states.  Its forces
+    differ from the serial walk's only by round-off (another grouping of the
+    same sums)."""
+    from solver import _core
+
+    mat = Material(mu=mu)
+    runs = []
+    before = _core.max_threads()
+    try:
+        for threads in (1, 2):
+            _core.set_num_threads(threads)
+            state = small_packing.state.copy()
+            kernel = _chunked(Kernel(state, mat, NUM), 5)
+            T = 400 * kernel.dt
+            t0 = state.step * kernel.dt
+            kernel.advance(400, BoxControl().strain(0, state.Lx, 0.0, 0.01, t0, T).strain(1, state.Ly, 0.0, -0.01, t0, T))
+            runs.append(state)
+    finally:
+        _core.set_num_threads(before)
+    for name in ("pos", "vel", "acc", "omega", "box", "count", "pair_xi"):
+        assert np.array_equal(getattr(runs[0], name), getattr(runs[1], name)), name
+    serial, parallel = small_packing.state.copy(), small_packing.state.copy()
+    Kernel(serial, mat, NUM).invalidate()
+    k_serial, k_parallel = Kernel(serial, mat, NUM), _chunked(Kernel(parallel, mat, NUM), 5)
+    k_serial.invalidate(), k_parallel.invalidate()
+    k_serial.ready(), k_parallel.ready()
+    scale = np.abs(serial.acc).max()
+    assert np.abs(serial.acc - parallel.acc).max() <= 1e-12 * scale
+    assert abs(serial.box[B_SXX] - parallel.box[B_SXX]) <= 1e-12 * abs(serial.box[B_SXX])

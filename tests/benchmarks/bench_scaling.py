@@ -1,7 +1,7 @@
-"""Cost per particle-step of pure shear against N, from 250 to 64,000.
+"""Cost per particle-step of pure shear against N, from 250 to 1,024,000.
 
 Above 1000 particles the dense packing is a periodic tiling of a prepared
-1000-disk packing (same pressure and structure).  One thread.
+1000-disk packing (same pressure and structure).  One thread (OMP_NUM_THREADS=1 for the parallel walk of the large sizes).
 
     python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py
 """
@@ -13,13 +13,16 @@ from solver.bench import run_bench
 
 pytestmark = pytest.mark.benchmark
 
-SIZES = [int(n) for n in os.environ.get("SIZES", "250,1000,4000,16000,64000").split(",")]
+SIZES = [int(n) for n in os.environ.get("SIZES", "250,1000,4000,16000,64000,256000,1024000").split(",")]
 
 
 def test_cost_per_particle_step_is_flat():
+    from solver import _core
+
+    _core.set_num_threads(1)
     rows = []
     for n in SIZES:
-        steps = max(10000, int(2e7 / n))  # >= 10k steps: list rebuilds included
+        steps = max(300, min(10000, int(2e8 / n)))  # 10k steps (list rebuilds included) up to 20,000 disks
         r = run_bench(n, steps)
         rows.append((n, r["ns_per_particle_step"], r["particle_steps_per_s"], r["rebuilds"], steps))
     base = min(r[1] for r in rows)

@@ -106,7 +106,9 @@ def test_run_resumed_after_list_overflows_equals_normal_run(small_packing, mu):
     kernel = Kernel(base, mat, NUM)
     T = 3000 * kernel.dt
     t0 = base.step * kernel.dt
-    control = BoxControl().strain(0, base.Lx, 0.0, 0.03, t0, T).strain(1, base.Ly, 0.0, -0.03, t0, T)
+    # a slow isotropic compression: the list only gains pairs, so a list with no spare
+    # room overflows at a later rebuild whatever the rounding of the build
+    control = BoxControl().strain(0, base.Lx, 0.0, 0.01, t0, T).strain(1, base.Ly, 0.0, 0.01, t0, T)
     kernel.advance(300, control)  # load the springs before the list is squeezed
     runs, grows = [], []
     for tight in (False, True):
@@ -115,6 +117,7 @@ def test_run_resumed_after_list_overflows_equals_normal_run(small_packing, mu):
             for name in _PAIR_ARRAYS:
                 setattr(state, name, getattr(state, name)[: state.npairs].copy())
         kernel = Kernel(state, mat, NUM)
+        kernel.rebuild_every_step = True  # every step a chance to overflow, and a stash with friction
         if tight:
             grow = kernel._grow
 

@@ -604,7 +604,7 @@ cdef Py_ssize_t _halo_extent(const int* pair_j, const int* pair_start, Py_ssize_
     return top
 
 
-cdef int _normal_forces_range(const double* pos, const double* vel, double* force, double* halo,
+cdef inline int _normal_forces_range(const double* pos, const double* vel, double* force, double* halo,
                               const double* radius, const int* pair_j, const int* pair_start,
                               const signed char* pair_shift, Py_ssize_t i0, Py_ssize_t i1,
                               double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
@@ -656,7 +656,9 @@ cdef int _normal_forces_range(const double* pos, const double* vel, double* forc
             fy = fn * ny
             fxi += fx
             fyi += fy
-            fj = &force[2 * j] if j < i1 else &halo[2 * (j - i1)]
+            # halo is NULL (a constant at the serial call site, where this is inlined):
+            # the serial walk keeps its plain stores
+            fj = &force[2 * j] if (halo == NULL or j < i1) else &halo[2 * (j - i1)]
             fj[0] -= fx
             fj[1] -= fy
             sum_xx += fx * dx

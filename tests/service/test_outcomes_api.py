@@ -117,14 +117,16 @@ def test_documented_example_bodies_are_valid_requests():
     from pathlib import Path
 
     from service.schemas import RunRequest, StudyRequest
+    from solver.config import StudyConfig
 
     root = Path(__file__).resolve().parents[2] / "examples" / "rest"
     run = RunRequest.model_validate(json.loads((root / "run.json").read_text()))
     assert run.config.material.mu == 0.5 and run.config.isotropic.test == "isotropic"
     assert run.config.pure_shear.snapshots == 11 and [p.name for p in run.config.validation] == [
         "shear_reversal", "biaxial"]
-    study = StudyRequest.model_validate(json.loads((root / "study.json").read_text()))
-    points = study.config.points()
+    body = json.loads((root / "study.json").read_text())
+    StudyRequest.model_validate(body)  # accepted as written
+    points = StudyConfig.model_validate(body["config"]).points()
     assert [values["p0"] for values, _ in points] == [10, 30, 100, 300, 1000]
     # a pressure study: the isotropic strain follows p0/k (eps_v = p0/k by default)
     assert [p.isotropic.strain for _, p in points] == [p.p0 / p.material.k for _, p in points]

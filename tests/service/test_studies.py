@@ -61,11 +61,15 @@ def test_study_points_are_linked_runs_and_the_result_is_run_study(make_client, t
                           workers=0).to_json()
     timing = ("wall_seconds",)
     for got, want in zip(done["points"], reference["points"]):
-        assert {k: v for k, v in got.items() if k not in ("index", "run_id", "run_status", "links") + timing} \
+        service_fields = ("index", "run_id", "run_status", "run_outcome", "links")
+        assert {k: v for k, v in got.items() if k not in service_fields + timing} \
             == {k: v for k, v in want.items() if k not in timing}
         assert got["reused"] is False and got["wall_seconds"] > 0
     assert done["fits"] == reference["fits"]
-    assert done["fits"]["B"]["log_axes"] is True and done["fits"]["B"]["series"][0]["power_law"] is not None
+    # two pressures: no exponent (a power law needs three points), and the series says so
+    [series] = done["fits"]["B"]["series"]
+    assert done["fits"]["B"]["log_axes"] is True and series["power_law"] is None
+    assert "needs at least 3" in series["power_law_note"]
     assert done["provenance"]["realizations_run"] == 2 * 2 and done["provenance"]["points"] == 2
 
     # each point run succeeded and answers like any run, with the point's numbers

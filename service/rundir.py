@@ -146,8 +146,12 @@ class RunDir:
     def write_stage(self, text: str) -> None:
         """Record what the running attempt is doing (a rename, no fsync)."""
         tmp = self.path / f".{self.STAGE}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps({"stage": text, "at": time.time()}))
-        os.replace(tmp, self.path / self.STAGE)
+        try:
+            tmp.write_text(json.dumps({"stage": text, "at": time.time()}))
+            os.replace(tmp, self.path / self.STAGE)
+        except OSError:
+            tmp.unlink(missing_ok=True)  # a failed write leaves nothing behind
+            raise
 
     def read_stage(self) -> Optional[dict]:
         """``{"stage", "at"}`` of the running attempt, or None."""

@@ -26,7 +26,7 @@ In order, for every HTTP request:
    stays usable): ``X-Content-Type-Options: nosniff``,
    a ``Content-Security-Policy`` (``CONTENT_SECURITY_POLICY``: everything
    from this service only, ``frame-ancestors 'none'``; ``/docs`` alone may
-   load Swagger UI from its CDN),
+   run Swagger UI's inline start-up script),
    ``X-Frame-Options: DENY``, ``Referrer-Policy: no-referrer``,
    ``Cross-Origin-Opener-Policy`` and ``-Resource-Policy: same-origin``.
 """
@@ -56,11 +56,10 @@ FORWARDING_HEADERS = (b"x-forwarded-for", b"forwarded", b"x-real-ip")
 CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
                            b"img-src 'self' data: blob:; font-src 'self' data:; connect-src 'self'; "
                            b"frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'")
-#: the interactive API documentation (/docs) alone: FastAPI's Swagger UI page loads its script and style
-#: from the jsDelivr CDN and starts it with an inline script; it shows no stored data
-DOCS_CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-                                b"style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-                                b"img-src 'self' data: https://fastapi.tiangolo.com; connect-src 'self'; "
+#: the interactive API documentation (/docs) alone: FastAPI's Swagger UI page (its files served by this
+#: service) starts Swagger UI with an inline script; it shows no stored data
+DOCS_CONTENT_SECURITY_POLICY = (b"default-src 'self'; script-src 'self' 'unsafe-inline'; "
+                                b"style-src 'self' 'unsafe-inline'; img-src 'self' data:; connect-src 'self'; "
                                 b"frame-ancestors 'none'; base-uri 'none'; form-action 'self'; object-src 'none'")
 _DOCS_PATHS = ("/docs", "/docs/oauth2-redirect")
 SECURITY_HEADERS = (

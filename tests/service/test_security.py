@@ -195,47 +195,46 @@ def test_app_from_an_asgi_servers_factory_needs_a_token(tmp_path, monkeypatch):
     assert create_app().state.settings.token_value == TOKEN
 
 
-def _uvicorn(tmp_path, *args, env=()):
-    """``uvicorn service.app:create_app --factory`` with ``args`` in a subprocess."""
+def _uvicorn(tmp_path, *args, env=(), app="service.app:create_app", factory=True):
+    """uvicorn serving ``app`` with ``args`` in a subprocess, on a port it picks (``--port 0``)."""
     import os
     import subprocess
     import sys
 
-    from svc_helpers import _import_path, free_port
+    from svc_helpers import _import_path
 
-    port = free_port()
-    environ = {**os.environ, "PYTHONPATH": _import_path(), "BIAXDEM_DATA_DIR": str(tmp_path / "data"),
-               "BIAXDEM_DISPATCH": "false", **dict(env)}
+    environ = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), _import_path()]),
+               "BIAXDEM_DATA_DIR": str(tmp_path / "data"), "BIAXDEM_DISPATCH": "false"}
     environ.pop("BIAXDEM_TOKEN", None)
     environ.update(dict(env))
     log = open(tmp_path / "uvicorn.log", "ab")
-    process = subprocess.Popen([sys.executable, "-m", "uvicorn", "service.app:create_app", "--factory",
-                                "--port", str(port), *args], env=environ, stdout=log, stderr=subprocess.STDOUT)
+    process = subprocess.Popen([sys.executable, "-m", "uvicorn", app, *(["--factory"] if factory else []),
+                                "--port", "0", *args], env=environ, stdout=log, stderr=subprocess.STDOUT)
     log.close()
-    return process, port
+    return process, tmp_path / "uvicorn.log"
 
 
-def _wait_listening(process, port, log, timeout=30.0):
-    import socket
+def _wait_listening(process, log, timeout=30.0):
+    """The port the server listens on, from its start line; None if it exited first."""
+    import re
     import time
 
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
+        bound = re.search(r"Uvicorn running on http://[\d.]+:(\d+)", log.read_text(errors="replace"))
+        if bound:
+            return int(bound.group(1))
         if process.poll() is not None:
-            return False
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-            return True
-        except OSError:
-            time.sleep(0.1)
+            return None
+        time.sleep(0.1)
     raise AssertionError(f"uvicorn not listening after {timeout} s:\n{log.read_text()}")
 
 
 def test_proxy_headers_server_without_token_does_not_start(tmp_path):
     # the reviewer's command: a public bind that trusts every forwarded address, no token
-    process, port = _uvicorn(tmp_path, "--host", "0.0.0.0", "--proxy-headers", "--forwarded-allow-ips", "*")
+    process, log = _uvicorn(tmp_path, "--host", "0.0.0.0", "--proxy-headers", "--forwarded-allow-ips", "*")
     try:
-        assert not _wait_listening(process, port, tmp_path / "uvicorn.log")
+        assert _wait_listening(process, log) is None
         assert process.wait(20) != 0
         assert "BIAXDEM_TOKEN" in (tmp_path / "uvicorn.log").read_text()
     finally:
@@ -249,10 +248,10 @@ def test_throttle_counts_the_socket_peer_behind_proxy_headers(tmp_path):
     # default): varying it must not reset the failed-authentication count
     import httpx
 
-    process, port = _uvicorn(tmp_path, "--host", "127.0.0.1", "--proxy-headers",
-                             env={"BIAXDEM_TOKEN": TOKEN, "BIAXDEM_AUTH_MAX_FAILURES": "3"})
+    process, log = _uvicorn(tmp_path, "--host", "127.0.0.1", "--proxy-headers",
+                            env={"BIAXDEM_TOKEN": TOKEN, "BIAXDEM_AUTH_MAX_FAILURES": "3"})
     try:
-        assert _wait_listening(process, port, tmp_path / "uvicorn.log")
+        port = _wait_listening(process, log)
         url = f"http://127.0.0.1:{port}/api/runs"
         codes = []
         for k in range(6):
@@ -335,24 +334,12 @@ def _crashing_app_module(tmp_path):
 
 
 def test_crash_answer_carries_security_headers_and_keeps_the_connection(tmp_path):
-    import os
-    import subprocess
-    import sys
-
     import httpx
 
-    from svc_helpers import _import_path, free_port
-
     _crashing_app_module(tmp_path)
-    port = free_port()
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), _import_path()]),
-           "BIAXDEM_DATA_DIR": str(tmp_path / "data")}
-    log = open(tmp_path / "uvicorn.log", "ab")
-    process = subprocess.Popen([sys.executable, "-m", "uvicorn", "crashing_app:app", "--port", str(port)],
-                               env=env, stdout=log, stderr=subprocess.STDOUT)
-    log.close()
+    process, log = _uvicorn(tmp_path, app="crashing_app:app", factory=False)
     try:
-        assert _wait_listening(process, port, tmp_path / "uvicorn.log")
+        port = _wait_listening(process, log)
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as client:
             r = client.get("/api/boom")
             assert r.status_code == 500 and r.json()["detail"]["type"] == "OverflowError"
@@ -371,5 +358,7 @@ def test_content_security_policy_allows_this_service_only(app_factory):
     client = local_client(app_factory())
     page = client.get("/").headers["content-security-policy"]
     assert "default-src 'self'" in page and "script-src 'self';" in page and "http" not in page
-    # the Swagger UI page alone loads from its CDN (it shows no stored data)
-    assert "cdn.jsdelivr.net" in client.get("/docs").headers["content-security-policy"]
+    # the Swagger UI page alone may run its inline start-up script (it shows no stored data)
+    docs = client.get("/docs").headers["content-security-policy"]
+    assert "script-src 'self' 'unsafe-inline'" in docs and "http" not in docs
+    assert "unsafe-inline" not in page.split("script-src", 1)[1].split(";", 1)[0]

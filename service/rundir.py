@@ -144,10 +144,15 @@ class RunDir:
         return manifest
 
     def write_stage(self, text: str) -> None:
-        """Record what the running attempt is doing (a rename, no fsync)."""
+        """Record what the running attempt is doing (a rename, no fsync).
+        Best effort: on a full disk the stage is not updated, the run goes on
+        (its result write reports the disk), and no temporary is left."""
         tmp = self.path / f".{self.STAGE}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps({"stage": text, "at": time.time()}))
-        os.replace(tmp, self.path / self.STAGE)
+        try:
+            tmp.write_text(json.dumps({"stage": text, "at": time.time()}))
+            os.replace(tmp, self.path / self.STAGE)
+        except OSError:
+            tmp.unlink(missing_ok=True)
 
     def read_stage(self) -> Optional[dict]:
         """``{"stage", "at"}`` of the running attempt, or None."""

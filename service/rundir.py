@@ -144,7 +144,8 @@ class RunDir:
         return manifest
 
     def write_stage(self, text: str) -> None:
-        """Record what the running attempt is doing (a rename, no fsync)."""
+        """Record what the running attempt is doing (a rename, no fsync); a
+        failed write (a full disk) leaves no temporary behind."""
         tmp = self.path / f".{self.STAGE}.{os.getpid()}.tmp"
         try:
             tmp.write_text(json.dumps({"stage": text, "at": time.time()}))

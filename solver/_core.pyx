@@ -287,7 +287,7 @@ cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
                             double* L, double* Ldot) noexcept nogil:
     """Box length and rate of a strain-controlled axis at time t.
 
-    eps(t) = eps0 + deps * (1 - cos(pi tau))/2 (half cosine, METHOD.md 3.2) or
+    eps(t) = eps0 + deps * (1 - cos(pi tau))/2 (half cosine, docs/physics.md eq. (8b)) or
     eps0 + deps * tau (linear), tau = (t - t0)/T clipped to [0, 1];
     L = Lref * exp(-eps): logarithmic strain, compression positive.
     """

@@ -118,7 +118,10 @@ def test_caps_are_counted_over_the_whole_study(make_client):
     [error] = answer.json()["detail"]
     assert error["type"] == "cap_exceeded" and error["loc"] == ["body", "config", "base", "n_particles"]
     assert "3 points" in error["msg"] and "particle-steps" in error["msg"]
-    assert error["input"] == pytest.approx(3 * work)
+    from solver.config import StudyConfig as _Study
+
+    grid = _Study.model_validate(study_body([50.0, 100.0, 200.0])["config"]).points()
+    assert error["input"] == pytest.approx(sum(particle_steps(p) for _, p in grid))
     # a per-point cap names the varied value that exceeds it, or the base field
     answer = client.post("/api/studies", json=study_body([100, 200], field="n_particles"))
     assert answer.status_code == 422

@@ -29,9 +29,12 @@ def tiny_identification(**changes) -> ExperimentConfig:
 
 def _without_wall(doc: dict) -> dict:
     """A result document without what legitimately differs between runs
-    (wall times, resume counts)."""
+    (wall times, resume counts): the provenance, and the time the model
+    variants took."""
     doc = dict(doc)
     doc.pop("provenance")
+    if doc.get("models"):
+        doc["models"] = {key: value for key, value in doc["models"].items() if key != "seconds"}
     return doc
 
 

@@ -34,7 +34,7 @@ def _without_wall(doc: dict) -> dict:
     doc = dict(doc)
     doc.pop("provenance")
     if doc.get("models"):
-        doc["models"] = {key: value for key, value in doc["models"].items() if key != "seconds"}
+        doc["models"] = {key: value for key, value in doc["models"].items() if key not in ("seconds", "cpu_seconds")}
     return doc
 
 

@@ -180,13 +180,19 @@ def get_model(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     return _with_run_id(run_id, _result_bytes(settings, store, run_id, "model"))
 
 
+def _part_or_empty(settings, store, run_id: str, part: str, empty) -> Response:
+    """A finished run's result ``part``, or the ``empty`` schema's document for
+    a run stored before the part existed."""
+    run_dir = _result_dir(settings, store, run_id, part)
+    if not run_dir.stored(part):
+        return JSONResponse(empty(run_id=run_id).model_dump(mode="json"))
+    return _with_run_id(run_id, run_dir.read_part(part))
+
+
 @router.get("/runs/{run_id}/validation", response_model=ValidationOut, responses=_RESULT)
 def get_validation(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     """The validation paths: simulated ensembles, the model under the same control, error figures."""
-    run_dir = _result_dir(settings, store, run_id, "validation")
-    if not run_dir.stored("validation"):  # stored before the part existed
-        return JSONResponse(ValidationOut(run_id=run_id).model_dump(mode="json"))
-    return _with_run_id(run_id, run_dir.read_part("validation"))
+    return _part_or_empty(settings, store, run_id, "validation", ValidationOut)
 
 
 @router.get("/runs/{run_id}/provenance", response_model=ProvenanceOut, responses=_RESULT)
@@ -199,10 +205,7 @@ def get_provenance(run_id: str, settings: SettingsDep, store: StoreDep) -> Prove
 @router.get("/runs/{run_id}/models", response_model=ModelsOut, responses=_RESULT)
 def get_models(run_id: str, settings: SettingsDep, store: StoreDep) -> Response:
     """Every model variant: parameters, predictions on each curve set, the ranking's error figures."""
-    run_dir = _result_dir(settings, store, run_id, "models")
-    if not run_dir.stored("models"):  # stored before the part existed
-        return JSONResponse(ModelsOut(run_id=run_id).model_dump(mode="json"))
-    return _with_run_id(run_id, run_dir.read_part("models"))
+    return _part_or_empty(settings, store, run_id, "models", ModelsOut)
 
 
 @router.get("/runs/{run_id}/snapshots", response_model=SnapshotList, responses=_RESULT)

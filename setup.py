@@ -21,7 +21,7 @@ directives = {
     "nonecheck": False,
 }
 march = os.environ.get("BIAXDEM_MARCH", "native")
-compile_args = ["-O3"] + ([f"-march={march}"] if march else []) if not debug else ["-O0", "-g"]
+compile_args = ["-O3", "-fno-math-errno"] + ([f"-march={march}"] if march else []) if not debug else ["-O0", "-g"]
 # the build's arithmetic, readable as solver._core.build_info(): a golden file is
 # bit for bit only for the same compiler and instruction set (FMA contraction rounds)
 macros = [("BIAXDEM_MARCH", '"%s"' % (march if not debug else "")),

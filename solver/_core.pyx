@@ -770,56 +770,43 @@ cdef inline double tangential_force(double xi, double vt, double fn, double k_t,
 
 
 
-cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, double Ly,
-                                 double Dx, double Dy, const contact_law_t* law, double dt,
-                                 double* sxx, double* syy, Py_ssize_t* worst) noexcept nogil:
-    """Normal (``normal_force``) plus tangential (``tangential_force``)
-    contact forces and torques into ``W.force``, ``W.torque``; the
-    frictional twin of ``contact_forces``, same walk.  The springs advance
-    by v_t dt (dt = 0: evaluated, not advanced).
-
-    Contact point at distance a_i = r_i - delta/2 from the centre of i along
-    -n (and a_j = r_j - delta/2 from j along +n, so a_i + a_j = |l|).  Its
-    relative tangential velocity, the rate of the spring:
-    v_t = t . (v_i - v_j + D l) - (a_i omega_i + a_j omega_j),
-    peculiar velocities plus the affine flow across the periodic image, and
-    both rotations.  Force on i: f_n n + f_t t (on j the opposite); torques
-    tau_i = -a_i f_t and tau_j = -a_j f_t (the same lever arms as in v_t, so
-    the work of the contact forces is exactly minus the rate of the spring
-    energies).  A pair out of contact drops its spring (xi = 0).
-
-    ``law.tangential_affine = 0`` leaves the affine term D l out of v_t: the
-    contact kinematics of LAMMPS' ``fix deform ... remap x`` (whose velocities
-    are peculiar and whose pair styles never add the affine flow), used only
-    by the golden comparison with LAMMPS; the physics is 1.
-    """
-    cdef const double* pos = &P.pos[0, 0]
-    cdef const double* vel = &P.vel[0, 0]
-    cdef const double* omega = &P.omega[0]
-    cdef const double* radius = &P.radius[0]
-    cdef double* force = &W.force[0, 0]
-    cdef double* torque = &W.torque[0]
-    cdef const int* pair_j = &L.pair_j[0]
-    cdef const int* pair_start = &L.pair_start[0]
-    cdef const signed char* pair_shift = &L.pair_shift[0, 0]
-    cdef double* pair_xi = &L.pair_xi[0]
-    cdef signed char* pair_slip = &L.pair_slip[0]
-    cdef Py_ssize_t n = P.n
+cdef inline int _friction_forces_range(const double* pos, const double* vel, const double* omega,
+                                       const double* radius, double* force, double* torque, double* halo,
+                                       const int* pair_j, const int* pair_start, const signed char* pair_shift,
+                                       double* pair_xi, signed char* pair_slip, Py_ssize_t i0, Py_ssize_t i1,
+                                       double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
+                                       double dt, double* sums, Py_ssize_t* worst,
+                                       Py_ssize_t* halo_top) noexcept nogil:
+    """The frictional force walk over particles i0 .. i1-1 (see
+    ``contact_forces_friction``): +f and the torque of i stay with i, -f
+    and the torque of j > i go into ``force`` and ``torque`` when j is in
+    the range, else into ``halo`` at (j - i1) (stride 3: f_x, f_y, tau),
+    which the caller adds in afterwards.  The springs of the range's pairs
+    belong to the range alone.  Zeroes the range's own rows and the used
+    part of its halo (up to ``halo_top``).  Writes sum f_x l_x, sum f_y l_y
+    to sums[0:2]."""
     cdef double k = law.k, gamma_p = law.gamma_p, k_t = law.k_t, gamma_t = law.gamma_t, mu = law.mu
     cdef int clip = law.clip, affine_t = law.tangential_affine
-    cdef Py_ssize_t p, i, j, pend
+    cdef Py_ssize_t p, i, j, pend, top
     cdef double xi_, yi, vxi, vyi, wi, ri, rj, fxi, fyi, ti
     cdef double dx, dy, d2, rs, nx, ny, delta, fn, ft, fx, fy, dvx, dvy, ai, aj, vt, s
     cdef double rvx, rvy
+    cdef double* fj
+    cdef double* tj
     cdef double sum_xx = 0.0, sum_yy = 0.0
     cdef double overlap_limit = 0.5 * law.max_overlap
     cdef double inv_k_t = 1.0 / k_t
     cdef int status = STATUS_OK, sliding
-    for i in range(2 * n):
+    for i in range(2 * i0, 2 * i1):
         force[i] = 0.0
-    for i in range(n):
+    for i in range(i0, i1):
         torque[i] = 0.0
-    for i in range(n):
+    if halo != NULL:
+        top = _halo_extent(pair_j, pair_start, i0, i1)
+        halo_top[0] = top
+        for i in range(3 * (top + 1 - i1)):
+            halo[i] = 0.0
+    for i in range(i0, i1):
         xi_ = pos[2 * i]
         yi = pos[2 * i + 1]
         vxi = vel[2 * i]
@@ -861,9 +848,17 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
             fxi += fx
             fyi += fy
             ti -= ai * ft
-            force[2 * j] -= fx
-            force[2 * j + 1] -= fy
-            torque[j] -= aj * ft
+            # halo is NULL (a constant at the serial call site, where this is inlined):
+            # the serial walk keeps its plain stores
+            if halo == NULL or j < i1:
+                fj = &force[2 * j]
+                tj = &torque[j]
+            else:
+                fj = &halo[3 * (j - i1)]
+                tj = fj + 2
+            fj[0] -= fx
+            fj[1] -= fy
+            tj[0] -= aj * ft
             sum_xx += fx * dx
             sum_yy += fy * dy
             if delta > overlap_limit * rs:
@@ -872,8 +867,82 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
         force[2 * i] += fxi
         force[2 * i + 1] += fyi
         torque[i] += ti
-    sxx[0] = sum_xx
-    syy[0] = sum_yy
+    sums[0] = sum_xx
+    sums[1] = sum_yy
+    return status
+
+
+cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, double Ly,
+                                 double Dx, double Dy, const contact_law_t* law, double dt,
+                                 double* sxx, double* syy, Py_ssize_t* worst) noexcept nogil:
+    """Normal (``normal_force``) plus tangential (``tangential_force``)
+    contact forces and torques into ``W.force``, ``W.torque``; the
+    frictional twin of ``contact_forces``, same walk and the same parallel
+    split of a large packing into particle ranges (``_friction_forces_range``;
+    the halo carries the torque too).  The springs advance by v_t dt
+    (dt = 0: evaluated, not advanced).
+
+    Contact point at distance a_i = r_i - delta/2 from the centre of i along
+    -n (and a_j = r_j - delta/2 from j along +n, so a_i + a_j = |l|).  Its
+    relative tangential velocity, the rate of the spring:
+    v_t = t . (v_i - v_j + D l) - (a_i omega_i + a_j omega_j),
+    peculiar velocities plus the affine flow across the periodic image, and
+    both rotations.  Force on i: f_n n + f_t t (on j the opposite); torques
+    tau_i = -a_i f_t and tau_j = -a_j f_t (the same lever arms as in v_t, so
+    the work of the contact forces is exactly minus the rate of the spring
+    energies).  A pair out of contact drops its spring (xi = 0).
+
+    ``law.tangential_affine = 0`` leaves the affine term D l out of v_t: the
+    contact kinematics of LAMMPS' ``fix deform ... remap x`` (whose velocities
+    are peculiar and whose pair styles never add the affine flow), used only
+    by the golden comparison with LAMMPS; the physics is 1.
+    """
+    cdef const double* pos = &P.pos[0, 0]
+    cdef const double* vel = &P.vel[0, 0]
+    cdef const double* omega = &P.omega[0]
+    cdef const double* radius = &P.radius[0]
+    cdef double* force = &W.force[0, 0]
+    cdef double* torque = &W.torque[0]
+    cdef const int* pair_j = &L.pair_j[0]
+    cdef const int* pair_start = &L.pair_start[0]
+    cdef const signed char* pair_shift = &L.pair_shift[0, 0]
+    cdef double* pair_xi = &L.pair_xi[0]
+    cdef signed char* pair_slip = &L.pair_slip[0]
+    cdef Py_ssize_t n = P.n, nchunks = W.halo.shape[0], c, i1, j, top, hs = W.halo.shape[1]
+    cdef double sums[2 * MAX_CHUNKS]
+    cdef int status_c[MAX_CHUNKS]
+    cdef Py_ssize_t worst_c[MAX_CHUNKS]
+    cdef Py_ssize_t top_c[MAX_CHUNKS]
+    cdef double* halo
+    cdef int status = STATUS_OK
+    if nchunks <= 1:
+        status = _friction_forces_range(pos, vel, omega, radius, force, torque, NULL, pair_j, pair_start,
+                                        pair_shift, pair_xi, pair_slip, 0, n, Lx, Ly, Dx, Dy, law, dt, sums,
+                                        worst, &top)
+        sxx[0] = sums[0]
+        syy[0] = sums[1]
+        return status
+    halo = &W.halo[0, 0]
+    for c in prange(nchunks, schedule="static"):
+        worst_c[c] = -1
+        status_c[c] = _friction_forces_range(pos, vel, omega, radius, force, torque, halo + c * hs, pair_j,
+                                             pair_start, pair_shift, pair_xi, pair_slip,
+                                             _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1),
+                                             Lx, Ly, Dx, Dy, law, dt, &sums[2 * c], &worst_c[c], &top_c[c])
+    sxx[0] = 0.0
+    syy[0] = 0.0
+    for c in range(nchunks):
+        i1 = _chunk_start(n, nchunks, c + 1)
+        if c + 1 < nchunks:
+            for j in range(i1, top_c[c] + 1):
+                force[2 * j] += halo[c * hs + 3 * (j - i1)]
+                force[2 * j + 1] += halo[c * hs + 3 * (j - i1) + 1]
+                torque[j] += halo[c * hs + 3 * (j - i1) + 2]
+        sxx[0] += sums[2 * c]
+        syy[0] += sums[2 * c + 1]
+        if status_c[c] != STATUS_OK:
+            status = status_c[c]
+            worst[0] = worst_c[c]
     return status
 
 
@@ -946,45 +1015,144 @@ cdef void _accelerate_range(const double* force, double* vel, double* acc, const
             vel[2 * i + 1] += half * ay
 
 
-cdef inline int forces_and_accelerations(Particles P, Pairs L, Box B, Workspace W,
-                                         const contact_law_t* law, double half, int in_step,
-                                         Py_ssize_t* worst) noexcept nogil:
-    """Steps 5-6 of ``advance``: contact forces (eq. 5) at the current
-    positions and box rate, the contact stress into box[B_SXX], box[B_SYY],
-    a = (f - gamma_b v) / m (eq. 2, background damping on the peculiar
-    velocity), and, if ``in_step``, the half kick v += a dt/2.  Returns the
-    status of the force loop.
+cdef extern from *:
+    """
+    /* The fused sweep below spells out every multiply-add that the separate
+       loops it replaces had contracted (read off their machine code): GCC's
+       FMA-chain heuristic for Zen (-mtune=znver*) declines some contractions
+       when the loops are merged, which would round differently.  Without
+       FMA hardware BX_FMA is a plain multiply and add, as those loops were. */
+    #ifdef __FMA__
+    #define BX_FMA(a, b, c) __builtin_fma((a), (b), (c))
+    #else
+    #define BX_FMA(a, b, c) ((a) * (b) + (c))
+    #endif
+    """
+    double BX_FMA(double a, double b, double c) noexcept nogil
 
-    With friction the frictional loop runs instead (its springs advance by
-    v_t dt only ``in_step``: a force evaluation that is not a time step,
-    e.g. the first one of a run, leaves them) and the rotation gets
-    alpha = (tau - gamma_r r^2 omega) / I with I = m r^2 / 2, so
-    1/I = 2 (1/m) / r^2 and gamma_r r^2 / I = 2 gamma_r / m, and the half
-    kick of omega, in the same pass as the translation."""
-    cdef double[:, ::1] vel = P.vel
-    cdef double[:, ::1] acc = P.acc
-    cdef const double[::1] invm = P.invm
-    cdef const double[:, ::1] force = W.force
+
+cdef double _finish_and_start_range(double* pos, double* vel, double* acc, double* ref, const double* force,
+                                    const double* invm, double gamma_b, double half, double lam0, double lam1,
+                                    double dt, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
+    """One pass over particles i0 .. i1-1 that ends a step and starts the
+    next (frictionless): a = (f - gamma_b v)/m, the closing half kick
+    v += a dt/2, the opening half kick of the next step v += a dt/2 and its
+    drift x <- lam x + v dt with the affine remap of ``ref``; returns the
+    largest squared displacement since the last build.  The operations of
+    ``_accelerate_range``, ``_kick_range`` and ``_drift_range`` one after
+    the other, rounded as they round, in one sweep of the particle arrays
+    instead of three."""
+    cdef Py_ssize_t i
+    cdef double ax, ay, vx, vy, x, y, rx, ry, dx, dy, d2, md2 = 0.0
+    for i in range(i0, i1):
+        ax = BX_FMA(-gamma_b, vel[2 * i], force[2 * i]) * invm[i]
+        ay = BX_FMA(-gamma_b, vel[2 * i + 1], force[2 * i + 1]) * invm[i]
+        acc[2 * i] = ax
+        acc[2 * i + 1] = ay
+        vx = BX_FMA(half, ax, BX_FMA(half, ax, vel[2 * i]))
+        vy = BX_FMA(half, ay, BX_FMA(half, ay, vel[2 * i + 1]))
+        vel[2 * i] = vx
+        vel[2 * i + 1] = vy
+        x = BX_FMA(lam0, pos[2 * i], dt * vx)
+        y = BX_FMA(lam1, pos[2 * i + 1], dt * vy)
+        pos[2 * i] = x
+        pos[2 * i + 1] = y
+        rx = ref[2 * i] * lam0
+        ry = ref[2 * i + 1] * lam1
+        ref[2 * i] = rx
+        ref[2 * i + 1] = ry
+        dx = x - rx
+        dy = y - ry
+        d2 = BX_FMA(dx, dx, dy * dy)
+        if d2 > md2:
+            md2 = d2
+    return md2
+
+
+cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, double* ref, const double* force,
+                                       const double* invm, double* omega, double* alpha, const double* torque,
+                                       const double* radius, double gamma_b, double gamma_r, double half,
+                                       double lam0, double lam1, double dt, Py_ssize_t i0,
+                                       Py_ssize_t i1) noexcept nogil:
+    """``_finish_and_start_range`` with the rotation: alpha from the torque
+    (as in ``accelerate``) and both half kicks of omega."""
+    cdef Py_ssize_t i
+    cdef double ax, ay, al, vx, vy, inv_inertia, x, y, rx, ry, dx, dy, d2, md2 = 0.0
+    for i in range(i0, i1):
+        ax = BX_FMA(-gamma_b, vel[2 * i], force[2 * i]) * invm[i]
+        ay = BX_FMA(-gamma_b, vel[2 * i + 1], force[2 * i + 1]) * invm[i]
+        inv_inertia = (2.0 * invm[i]) / (radius[i] * radius[i])
+        al = BX_FMA(torque[i], inv_inertia, -(2.0 * gamma_r * invm[i] * omega[i]))
+        acc[2 * i] = ax
+        acc[2 * i + 1] = ay
+        alpha[i] = al
+        vx = BX_FMA(half, ax, BX_FMA(half, ax, vel[2 * i]))
+        vy = BX_FMA(half, ay, BX_FMA(half, ay, vel[2 * i + 1]))
+        omega[i] = BX_FMA(half, al, BX_FMA(half, al, omega[i]))
+        vel[2 * i] = vx
+        vel[2 * i + 1] = vy
+        x = BX_FMA(lam0, pos[2 * i], dt * vx)
+        y = BX_FMA(lam1, pos[2 * i + 1], dt * vy)
+        pos[2 * i] = x
+        pos[2 * i + 1] = y
+        rx = ref[2 * i] * lam0
+        ry = ref[2 * i + 1] * lam1
+        ref[2 * i] = rx
+        ref[2 * i + 1] = ry
+        dx = x - rx
+        dy = y - ry
+        d2 = BX_FMA(dx, dx, dy * dy)
+        if d2 > md2:
+            md2 = d2
+    return md2
+
+
+cdef inline int contact_stress(Particles P, Pairs L, Box B, Workspace W, const contact_law_t* law,
+                               double dt_spring, Py_ssize_t* worst) noexcept nogil:
+    """Step 5 of ``advance``: contact forces (eq. 5) into ``W.force`` (and
+    ``W.torque`` with friction) at the current positions and box rate, and
+    the contact stress into box[B_SXX], box[B_SYY].  With friction the
+    springs advance by v_t ``dt_spring`` (0: a force evaluation that is not
+    a time step, e.g. the first one of a run, leaves them).  Returns the
+    status of the force loop."""
     cdef double[::1] box = B.box
-    cdef Py_ssize_t i, n = P.n
-    cdef double sxx = 0.0, syy = 0.0, V, ax, ay, al, inv_inertia
-    cdef Py_ssize_t c, nchunks
+    cdef double sxx = 0.0, syy = 0.0, V
     cdef double Dx = box[B_LXDOT] / box[B_LX]
     cdef double Dy = box[B_LYDOT] / box[B_LY]
-    cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r
-    cdef double[::1] omega
-    cdef double[::1] alpha
-    cdef const double[::1] radius
-    cdef const double[::1] torque
     cdef int status
     if law.friction:
-        status = contact_forces_friction(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law,
-                                         2.0 * half if in_step else 0.0, &sxx, &syy, worst)
+        status = contact_forces_friction(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law, dt_spring, &sxx, &syy,
+                                         worst)
     else:
         status = contact_forces(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law, &sxx, &syy, worst)
     V = box[B_LX] * box[B_LY]
     box[B_SXX] = sxx / V
     box[B_SYY] = syy / V
+    return status
+
+
+cdef inline void accelerate(Particles P, Workspace W, const contact_law_t* law, double half,
+                            int in_step) noexcept nogil:
+    """Step 6 of ``advance`` on its own (the last step of a call, or after a
+    failure): a = (f - gamma_b v) / m (eq. 2, background damping on the
+    peculiar velocity) and, if ``in_step``, the half kick v += a dt/2.
+
+    With friction the rotation gets alpha = (tau - gamma_r r^2 omega) / I
+    with I = m r^2 / 2, so 1/I = 2 (1/m) / r^2 and gamma_r r^2 / I =
+    2 gamma_r / m, and the half kick of omega, in the same pass as the
+    translation."""
+    cdef double[:, ::1] vel = P.vel
+    cdef double[:, ::1] acc = P.acc
+    cdef const double[::1] invm = P.invm
+    cdef const double[:, ::1] force = W.force
+    cdef Py_ssize_t i, n = P.n
+    cdef double ax, ay, al, inv_inertia
+    cdef Py_ssize_t c, nchunks
+    cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r
+    cdef double[::1] omega
+    cdef double[::1] alpha
+    cdef const double[::1] radius
+    cdef const double[::1] torque
     if law.friction:
         omega = P.omega
         alpha = P.alpha
@@ -1002,13 +1170,13 @@ cdef inline int forces_and_accelerations(Particles P, Pairs L, Box B, Workspace 
                 vel[i, 0] += half * ax
                 vel[i, 1] += half * ay
                 omega[i] += half * al
-        return status
+        return
     if W.halo.shape[0] > 1:  # a large packing: its ranges in parallel, elementwise (no rounding change)
         nchunks = W.halo.shape[0]
         for c in prange(nchunks, schedule="static"):
             _accelerate_range(&force[0, 0], &vel[0, 0], &acc[0, 0], &invm[0], gamma_b, half, in_step,
                               _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
-        return status
+        return
     for i in range(n):
         ax = (force[i, 0] - gamma_b * vel[i, 0]) * invm[i]
         ay = (force[i, 1] - gamma_b * vel[i, 1]) * invm[i]
@@ -1017,7 +1185,72 @@ cdef inline int forces_and_accelerations(Particles P, Pairs L, Box B, Workspace 
         if in_step:
             vel[i, 0] += half * ax
             vel[i, 1] += half * ay
-    return status
+
+
+cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law, double half, double dt,
+                             const double* lam) noexcept nogil:
+    """Step 6 of a step and steps 1 and 3 of the next in one sweep of the
+    particle arrays (``_finish_and_start_range``, ``_finish_and_start_friction``):
+    accelerations, both half kicks and the drift with the affine remap
+    ``lam``; returns the largest squared displacement since the last build.
+    A large packing sweeps its ranges in parallel (elementwise, and the
+    largest displacement is exact in any order)."""
+    cdef Py_ssize_t n = P.n, nchunks = W.halo.shape[0], c
+    cdef double md2 = 0.0
+    cdef double md2_c[MAX_CHUNKS]
+    cdef double* pos = &P.pos[0, 0]
+    cdef double* vel = &P.vel[0, 0]
+    cdef double* acc = &P.acc[0, 0]
+    cdef double* ref = &P.ref[0, 0]
+    cdef const double* force = &W.force[0, 0]
+    cdef const double* invm = &P.invm[0]
+    cdef double* omega = &P.omega[0]
+    cdef double* alpha = &P.alpha[0]
+    cdef const double* torque = &W.torque[0]
+    cdef const double* radius = &P.radius[0]
+    cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r, lam0 = lam[0], lam1 = lam[1]
+    if nchunks <= 1:
+        if law.friction:
+            return _finish_and_start_friction(pos, vel, acc, ref, force, invm, omega, alpha, torque, radius,
+                                              gamma_b, gamma_r, half, lam0, lam1, dt, 0, n)
+        return _finish_and_start_range(pos, vel, acc, ref, force, invm, gamma_b, half, lam0, lam1, dt, 0, n)
+    for c in prange(nchunks, schedule="static"):
+        if law.friction:
+            md2_c[c] = _finish_and_start_friction(pos, vel, acc, ref, force, invm, omega, alpha, torque, radius,
+                                                  gamma_b, gamma_r, half, lam0, lam1, dt,
+                                                  _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
+        else:
+            md2_c[c] = _finish_and_start_range(pos, vel, acc, ref, force, invm, gamma_b, half, lam0, lam1, dt,
+                                               _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
+    for c in range(nchunks):
+        if md2_c[c] > md2:
+            md2 = md2_c[c]
+    return md2
+
+
+cdef inline void box_advance(double[::1] bv, const double[:, ::1] ctrl, double t, double dt, double half,
+                             double* lam) noexcept nogil:
+    """Step 2 of ``advance``: strain-controlled axes take L(t) from their
+    leg; stress-controlled axes do a half kick of Ldot (eqs. 7-8) and a
+    drift; writes the per-axis stretch lam = L'/L."""
+    cdef int a
+    cdef double Lnew[2]
+    cdef double Ldotnew[2]
+    cdef double L[2]
+    L[0] = bv[B_LX]
+    L[1] = bv[B_LY]
+    for a in range(2):
+        if ctrl[a, C_MODE] == MODE_STRAIN:
+            strain_leg(ctrl, a, t, &Lnew[a], &Ldotnew[a])
+        elif ctrl[a, C_MODE] == MODE_STRESS:
+            Ldotnew[a] = box_half_kick(bv, ctrl, a, L[1 - a], half)
+            Lnew[a] = L[a] + dt * Ldotnew[a]
+        else:
+            Lnew[a] = L[a]
+            Ldotnew[a] = 0.0
+        lam[a] = Lnew[a] / L[a]
+        bv[B_LX + a] = Lnew[a]
+        bv[B_LXDOT + a] = Ldotnew[a]
 
 
 # ----------------------------------------------------------------- the step loop
@@ -1074,14 +1307,11 @@ def advance(Particles particles not None,  # INOUT
     cdef const stepping_t* st = &stepping.c
     cdef Py_ssize_t n = particles.n, i, worst = -1
     cdef long long s
-    cdef int status = STATUS_OK, a, rebuild
+    cdef int status = STATUS_OK, a, rebuild, started = 0
     cdef double dt = st.dt, skin = st.skin, r_max = st.r_max
     cdef double half = 0.5 * dt
-    cdef double Lnew[2]
-    cdef double Ldotnew[2]
     cdef double lam[2]
-    cdef double L[2]
-    cdef double t, x, y, dx, dy, md2, lam_min, allowed
+    cdef double t, x, y, dx, dy, md2 = 0.0, lam_min, allowed
     cdef int friction = cl.friction
     cdef Py_ssize_t c, nchunks = work.halo.shape[0]
     cdef double md2_c[MAX_CHUNKS]
@@ -1090,7 +1320,8 @@ def advance(Particles particles not None,  # INOUT
             status = build_list(particles, pairs, box, work, st, count, friction)
         if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
             # velocity Verlet needs the forces of the initial positions
-            status = forces_and_accelerations(particles, pairs, box, work, cl, half, 0, &worst)
+            status = contact_stress(particles, pairs, box, work, cl, 0.0, &worst)
+            accelerate(particles, work, cl, half, 0)
             count[I_FORCES_READY] = 1
             if status != STATUS_OK:
                 count[I_FAIL_STEP] = count[I_STEP]
@@ -1098,57 +1329,45 @@ def advance(Particles particles not None,  # INOUT
                     count[I_FAIL_INDEX] = worst
         s = 0
         while s < nsteps and status == STATUS_OK:
-            t = (count[I_STEP] + 1) * dt
             if count[I_PENDING] == 0:
-                # 1. half kick
-                if nchunks > 1:
-                    for c in prange(nchunks, schedule="static"):
-                        _kick_range(&vel[0, 0], &acc[0, 0], &omega[0], &alpha[0], friction, half,
-                                    _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
-                elif friction:
-                    for i in range(n):
-                        vel[i, 0] += half * acc[i, 0]
-                        vel[i, 1] += half * acc[i, 1]
-                        omega[i] += half * alpha[i]
-                else:
-                    for i in range(n):
-                        vel[i, 0] += half * acc[i, 0]
-                        vel[i, 1] += half * acc[i, 1]
-                # 2. box
-                L[0] = bv[B_LX]
-                L[1] = bv[B_LY]
-                for a in range(2):
-                    if ctrl[a, C_MODE] == MODE_STRAIN:
-                        strain_leg(ctrl, a, t, &Lnew[a], &Ldotnew[a])
-                    elif ctrl[a, C_MODE] == MODE_STRESS:
-                        Ldotnew[a] = box_half_kick(bv, ctrl, a, L[1 - a], half)
-                        Lnew[a] = L[a] + dt * Ldotnew[a]
+                if not started:  # (else the previous step's closing sweep did steps 1-3)
+                    # 1. half kick
+                    if nchunks > 1:
+                        for c in prange(nchunks, schedule="static"):
+                            _kick_range(&vel[0, 0], &acc[0, 0], &omega[0], &alpha[0], friction, half,
+                                        _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
+                    elif friction:
+                        for i in range(n):
+                            vel[i, 0] += half * acc[i, 0]
+                            vel[i, 1] += half * acc[i, 1]
+                            omega[i] += half * alpha[i]
                     else:
-                        Lnew[a] = L[a]
-                        Ldotnew[a] = 0.0
-                    lam[a] = Lnew[a] / L[a]
-                    bv[B_LX + a] = Lnew[a]
-                    bv[B_LXDOT + a] = Ldotnew[a]
-                # 3. drift with affine remap; displacement since the last build
-                md2 = 0.0
-                if nchunks > 1:  # elementwise, and the largest displacement is exact in any order
-                    for c in prange(nchunks, schedule="static"):
-                        md2_c[c] = _drift_range(&pos[0, 0], &vel[0, 0], &ref[0, 0], lam[0], lam[1], dt,
-                                                _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
-                    for c in range(nchunks):
-                        if md2_c[c] > md2:
-                            md2 = md2_c[c]
-                for i in range(n if nchunks == 1 else 0):
-                    x = lam[0] * pos[i, 0] + dt * vel[i, 0]
-                    y = lam[1] * pos[i, 1] + dt * vel[i, 1]
-                    pos[i, 0] = x
-                    pos[i, 1] = y
-                    ref[i, 0] *= lam[0]
-                    ref[i, 1] *= lam[1]
-                    dx = x - ref[i, 0]
-                    dy = y - ref[i, 1]
-                    if dx * dx + dy * dy > md2:
-                        md2 = dx * dx + dy * dy
+                        for i in range(n):
+                            vel[i, 0] += half * acc[i, 0]
+                            vel[i, 1] += half * acc[i, 1]
+                    # 2. box
+                    box_advance(bv, ctrl, (count[I_STEP] + 1) * dt, dt, half, lam)
+                    # 3. drift with affine remap; displacement since the last build
+                    md2 = 0.0
+                    if nchunks > 1:  # elementwise, and the largest displacement is exact in any order
+                        for c in prange(nchunks, schedule="static"):
+                            md2_c[c] = _drift_range(&pos[0, 0], &vel[0, 0], &ref[0, 0], lam[0], lam[1], dt,
+                                                    _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
+                        for c in range(nchunks):
+                            if md2_c[c] > md2:
+                                md2 = md2_c[c]
+                    for i in range(n if nchunks == 1 else 0):
+                        x = lam[0] * pos[i, 0] + dt * vel[i, 0]
+                        y = lam[1] * pos[i, 1] + dt * vel[i, 1]
+                        pos[i, 0] = x
+                        pos[i, 1] = y
+                        ref[i, 0] *= lam[0]
+                        ref[i, 1] *= lam[1]
+                        dx = x - ref[i, 0]
+                        dy = y - ref[i, 1]
+                        if dx * dx + dy * dy > md2:
+                            md2 = dx * dx + dy * dy
+                started = 0
                 # 4. list validity: a pair beyond r_i+r_j+skin at build time is at
                 # least lam_min (r_i+r_j+skin) - 2 d_max apart now.
                 lam_min = bv[B_LX] / bv[B_LX_BUILD]
@@ -1173,13 +1392,21 @@ def advance(Particles particles not None,  # INOUT
                 if status != STATUS_OK:
                     count[I_FAIL_STEP] = count[I_STEP] + 1
                     break
-            # 5-6. forces at t + dt, second half kick of v, then of Ldot
-            status = forces_and_accelerations(particles, pairs, box, work, cl, half, 1, &worst)
+            # 5. forces at t + dt; 6. half kick of Ldot (it needs the stress only), then of v
+            status = contact_stress(particles, pairs, box, work, cl, dt, &worst)
             for a in range(2):
                 if ctrl[a, C_MODE] == MODE_STRESS:
                     bv[B_LXDOT + a] = box_half_kick(bv, ctrl, a, bv[B_LX + 1 - a], half)
             count[I_STEP] += 1
             s += 1
+            if status == STATUS_OK and s < nsteps and isfinite(bv[B_SXX]) and isfinite(bv[B_SYY]) \
+                    and isfinite(bv[B_LX]) and isfinite(bv[B_LY]):
+                # the half kick of v, and steps 1-3 of the next step, in one sweep
+                box_advance(bv, ctrl, (count[I_STEP] + 1) * dt, dt, half, lam)
+                md2 = finish_and_start(particles, work, cl, half, dt, lam)
+                started = 1
+                continue
+            accelerate(particles, work, cl, half, 1)
             if status != STATUS_OK:
                 count[I_FAIL_STEP] = count[I_STEP]
                 if worst >= 0:

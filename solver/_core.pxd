@@ -169,6 +169,7 @@ cdef class Workspace:
     cdef double[::1] stash_xi       # INOUT (capacity,) its spring
     cdef signed char[::1] stash_slip  # INOUT (capacity,) its sliding flag
     cdef double[:, ::1] halo        # OUT (chunks, 3 n): forces a particle range sends past its end
+    cdef double[:, ::1] packed      # OUT (n, 4): (x, y, v_x, v_y) rows the vector walk reads
 
 
 cdef class ContactRecord:

@@ -108,10 +108,13 @@ def build_info():
     """How this kernel was compiled: ``march`` (BIAXDEM_MARCH), the compile
     arguments, the compiler's version string and the instruction-set
     features the compiler targeted (FMA changes rounding: two builds agree
-    bit for bit only with the same compiler and features)."""
+    bit for bit only with the same compiler and features), and whether the
+    frictionless walk runs four pairs per AVX2 vector (``vector_walk``; it
+    rounds as the scalar walk does)."""
     return {"march": BIAXDEM_MARCH.decode(), "compile_args": BIAXDEM_COMPILE_ARGS.decode(),
             "compiler": BIAXDEM_COMPILER.decode(), "fma": bool(BIAXDEM_FMA), "avx2": bool(BIAXDEM_AVX2),
-            "avx512f": bool(BIAXDEM_AVX512F), "openmp": bool(BIAXDEM_OPENMP)}
+            "avx512f": bool(BIAXDEM_AVX512F), "openmp": bool(BIAXDEM_OPENMP),
+            "vector_walk": bool(BX_HAVE_AVX2)}
 
 
 def same_arithmetic(a, b):
@@ -237,8 +240,10 @@ cdef class Workspace:
     def __init__(self, *, double[:, ::1] force, double[::1] torque, double[:, ::1] scratch,
                  long long[::1] iscratch, int[::1] cell_start, int[::1] order, int[::1] stash_start,
                  long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip,
-                 double[:, ::1] halo):
+                 double[:, ::1] halo, double[:, ::1] packed):
         cdef Py_ssize_t n = force.shape[0]
+        if packed.shape[0] != n or packed.shape[1] != 4:
+            raise ValueError(f"packed has shape ({packed.shape[0]}, {packed.shape[1]}), expected ({n}, 4)")
         for name, got in (("torque", torque.shape[0]), ("scratch", scratch.shape[0]),
                           ("order", order.shape[0]), ("stash_start", stash_start.shape[0] - 1)):
             _need_length(name, got, n)
@@ -250,6 +255,7 @@ cdef class Workspace:
             raise ValueError(f"halo has shape ({halo.shape[0]}, {halo.shape[1]}): expected (1, any) or "
                              f"(chunks, >= 3 n) with 2 <= chunks <= {MAX_CHUNKS}")
         self.halo = halo
+        self.packed = packed
         self.force = force
         self.torque = torque
         self.scratch = scratch
@@ -604,11 +610,179 @@ cdef Py_ssize_t _halo_extent(const int* pair_j, const int* pair_start, Py_ssize_
     return top
 
 
-cdef inline int _normal_forces_range(const double* pos, const double* vel, double* force, double* halo,
-                              const double* radius, const int* pair_j, const int* pair_start,
-                              const signed char* pair_shift, Py_ssize_t i0, Py_ssize_t i1,
-                              double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
-                              double* sums, Py_ssize_t* worst, Py_ssize_t* halo_top) noexcept nogil:
+cdef extern from *:
+    """
+    /* The frictionless walk, four pairs per AVX2 vector (built only where the
+       compiler targets AVX2: -march=native on such a CPU; elsewhere
+       BX_HAVE_AVX2 is 0 and the scalar walk runs).  The pairs of a range
+       are taken in list order, four at a time: the i and j records
+       (x, y, v_x, v_y) are one 32-byte load each from ``packed`` and are
+       transposed into lanes; every lane evaluates the scalar force law with
+       the same expressions and contractions, so it rounds as the scalar walk
+       does; then, lane by lane in list order, +f goes to ``fi`` at i and -f
+       to ``fj`` at j (or the halo past the range), and f . l to the stress
+       sums (fused multiply-adds, as the scalar walk contracts them: GCC's
+       FMA-chain heuristic would otherwise leave this chain uncontracted).  With fi added to fj at the end that is the scalar walk's sum
+       order exactly (see _normal_forces_range), so both give the same bits. */
+    #if defined(__AVX2__) && defined(__FMA__)
+    #include <immintrin.h>
+    #define BX_HAVE_AVX2 1
+    typedef double bx_v4d __attribute__((vector_size(32)));
+
+    static inline void bx_lane_forces(double* restrict fi, double* restrict fj, double* restrict halo,
+                                      int with_halo, ptrdiff_t i1, int i, int j, __m128d f)
+    {
+        double* t = (!with_halo || j < i1) ? fj + 2 * j : halo + 2 * (j - i1);
+        _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), f));
+        _mm_storeu_pd(t, _mm_sub_pd(_mm_loadu_pd(t), f));
+    }
+
+    static inline __attribute__((always_inline)) int bx_walk_avx2_impl(
+        const int with_halo, const double* restrict packed, const double* restrict pos,
+        const double* restrict vel, const double* restrict radius, const int* restrict pair_i,
+        const int* restrict pair_j, const signed char* restrict shift, ptrdiff_t p0, ptrdiff_t p1,
+        ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k, double gamma_p, int clip,
+        double overlap_limit, double* restrict fi, double* restrict fj, double* restrict halo,
+        double* sums, ptrdiff_t* worst)
+    {
+        double sum_xx = 0.0, sum_yy = 0.0;
+        int status = 0;
+        ptrdiff_t p = p0;
+        const __m128i lanes = _mm_setr_epi8(0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        for (; p + 4 <= p1; p += 4) {
+            const int i0_ = pair_i[p], i1_ = pair_i[p + 1], i2_ = pair_i[p + 2], i3_ = pair_i[p + 3];
+            const int j0 = pair_j[p], j1 = pair_j[p + 1], j2 = pair_j[p + 2], j3 = pair_j[p + 3];
+            __m256d a0 = _mm256_loadu_pd(packed + 4 * i0_), a1 = _mm256_loadu_pd(packed + 4 * i1_);
+            __m256d a2 = _mm256_loadu_pd(packed + 4 * i2_), a3 = _mm256_loadu_pd(packed + 4 * i3_);
+            __m256d b0 = _mm256_loadu_pd(packed + 4 * j0), b1 = _mm256_loadu_pd(packed + 4 * j1);
+            __m256d b2 = _mm256_loadu_pd(packed + 4 * j2), b3 = _mm256_loadu_pd(packed + 4 * j3);
+            __m256d u0 = _mm256_unpacklo_pd(a0, a1), u1 = _mm256_unpackhi_pd(a0, a1);
+            __m256d u2 = _mm256_unpacklo_pd(a2, a3), u3 = _mm256_unpackhi_pd(a2, a3);
+            __m256d w0 = _mm256_unpacklo_pd(b0, b1), w1 = _mm256_unpackhi_pd(b0, b1);
+            __m256d w2 = _mm256_unpacklo_pd(b2, b3), w3 = _mm256_unpackhi_pd(b2, b3);
+            bx_v4d xi = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x20), vxi = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x31);
+            bx_v4d yi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x20), vyi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x31);
+            bx_v4d xj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x20), vxj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x31);
+            bx_v4d yj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x20), vyj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x31);
+            bx_v4d ri = (bx_v4d)_mm256_setr_pd(radius[i0_], radius[i1_], radius[i2_], radius[i3_]);
+            bx_v4d rj = (bx_v4d)_mm256_setr_pd(radius[j0], radius[j1], radius[j2], radius[j3]);
+            long long sh;
+            __builtin_memcpy(&sh, shift + 2 * p, 8);
+            __m128i s8 = _mm_shuffle_epi8(_mm_cvtsi64_si128(sh), lanes);   /* x shifts, then y shifts */
+            bx_v4d sx = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(s8));
+            bx_v4d sy = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(_mm_srli_si128(s8, 4)));
+            /* the scalar force law, lane-wise (normal_force) */
+            bx_v4d dx = xi - xj + sx * Lx;
+            bx_v4d dy = yi - yj + sy * Ly;
+            bx_v4d rs = ri + rj;
+            bx_v4d d2 = dx * dx + dy * dy;
+            bx_v4d dvx = vxi - vxj + Dx * dx;
+            bx_v4d dvy = vyi - vyj + Dy * dy;
+            bx_v4d d = (bx_v4d)_mm256_sqrt_pd((__m256d)d2);
+            bx_v4d inv = 1.0 / d;
+            bx_v4d nx = dx * inv;
+            bx_v4d ny = dy * inv;
+            bx_v4d delta = rs - d;
+            bx_v4d fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
+            __m256d fnv = (__m256d)fn;
+            if (clip)
+                fnv = _mm256_blendv_pd(fnv, _mm256_setzero_pd(), _mm256_cmp_pd(fnv, _mm256_setzero_pd(), _CMP_LT_OQ));
+            __m256d touching = _mm256_cmp_pd((__m256d)d2, (__m256d)(rs * rs), _CMP_NGE_UQ);  /* !(d2 >= rs^2) */
+            fn = (bx_v4d)_mm256_and_pd(fnv, touching);   /* a listed pair out of contact adds +0 */
+            bx_v4d fx = fn * nx;
+            bx_v4d fy = fn * ny;
+            __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
+            __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
+            bx_lane_forces(fi, fj, halo, with_halo, i1, i0_, j0, _mm256_castpd256_pd128(l0));
+            bx_lane_forces(fi, fj, halo, with_halo, i1, i1_, j1, _mm256_castpd256_pd128(l1));
+            bx_lane_forces(fi, fj, halo, with_halo, i1, i2_, j2, _mm256_extractf128_pd(l0, 1));
+            bx_lane_forces(fi, fj, halo, with_halo, i1, i3_, j3, _mm256_extractf128_pd(l1, 1));
+            sum_xx = __builtin_fma(fx[0], dx[0], sum_xx);
+            sum_yy = __builtin_fma(fy[0], dy[0], sum_yy);
+            sum_xx = __builtin_fma(fx[1], dx[1], sum_xx);
+            sum_yy = __builtin_fma(fy[1], dy[1], sum_yy);
+            sum_xx = __builtin_fma(fx[2], dx[2], sum_xx);
+            sum_yy = __builtin_fma(fy[2], dy[2], sum_yy);
+            sum_xx = __builtin_fma(fx[3], dx[3], sum_xx);
+            sum_yy = __builtin_fma(fy[3], dy[3], sum_yy);
+            int over = _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
+                                                        (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
+            if (__builtin_expect(over != 0, 0)) {
+                status = 2;  /* STATUS_OVERLAP, at the last such pair of the group */
+                *worst = p + 31 - __builtin_clz((unsigned)over);
+            }
+        }
+        for (; p < p1; p++) {   /* the last pairs, one at a time, with the same expressions */
+            const int i = pair_i[p], j = pair_j[p];
+            double dx = pos[2 * i] - pos[2 * j] + shift[2 * p] * Lx;
+            double dy = pos[2 * i + 1] - pos[2 * j + 1] + shift[2 * p + 1] * Ly;
+            double rs = radius[i] + radius[j];
+            double d2 = dx * dx + dy * dy;
+            if (d2 >= rs * rs)
+                continue;
+            double dvx = vel[2 * i] - vel[2 * j] + Dx * dx;
+            double dvy = vel[2 * i + 1] - vel[2 * j + 1] + Dy * dy;
+            double d = __builtin_sqrt(d2);
+            double inv = 1.0 / d;
+            double nx = dx * inv;
+            double ny = dy * inv;
+            double delta = rs - d;
+            double fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
+            if (clip && fn < 0.0)
+                fn = 0.0;
+            double fx = fn * nx;
+            double fy = fn * ny;
+            bx_lane_forces(fi, fj, halo, with_halo, i1, i, j, _mm_setr_pd(fx, fy));
+            sum_xx = __builtin_fma(fx, dx, sum_xx);
+            sum_yy = __builtin_fma(fy, dy, sum_yy);
+            if (delta > overlap_limit * rs) {
+                status = 2;
+                *worst = p;
+            }
+        }
+        sums[0] = sum_xx;
+        sums[1] = sum_yy;
+        return status;
+    }
+
+    static int bx_walk_avx2(const double* packed, const double* pos, const double* vel, const double* radius,
+                            const int* pair_i, const int* pair_j, const signed char* shift, ptrdiff_t p0,
+                            ptrdiff_t p1, ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k,
+                            double gamma_p, int clip, double overlap_limit, double* fi, double* fj,
+                            double* halo, double* sums, ptrdiff_t* worst)
+    {
+        if (halo == NULL)
+            return bx_walk_avx2_impl(0, packed, pos, vel, radius, pair_i, pair_j, shift, p0, p1, i1, Lx, Ly,
+                                     Dx, Dy, k, gamma_p, clip, overlap_limit, fi, fj, halo, sums, worst);
+        return bx_walk_avx2_impl(1, packed, pos, vel, radius, pair_i, pair_j, shift, p0, p1, i1, Lx, Ly,
+                                 Dx, Dy, k, gamma_p, clip, overlap_limit, fi, fj, halo, sums, worst);
+    }
+    #else
+    #define BX_HAVE_AVX2 0
+    static int bx_walk_avx2(const double* packed, const double* pos, const double* vel, const double* radius,
+                            const int* pair_i, const int* pair_j, const signed char* shift, ptrdiff_t p0,
+                            ptrdiff_t p1, ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k,
+                            double gamma_p, int clip, double overlap_limit, double* fi, double* fj,
+                            double* halo, double* sums, ptrdiff_t* worst)
+    {
+        return -1;  /* never called: BX_HAVE_AVX2 selects the scalar walk */
+    }
+    #endif
+    """
+    int BX_HAVE_AVX2
+    int bx_walk_avx2(const double* packed, const double* pos, const double* vel, const double* radius,
+                     const int* pair_i, const int* pair_j, const signed char* shift, Py_ssize_t p0,
+                     Py_ssize_t p1, Py_ssize_t i1, double Lx, double Ly, double Dx, double Dy, double k,
+                     double gamma_p, int clip, double overlap_limit, double* fi, double* fj, double* halo,
+                     double* sums, Py_ssize_t* worst) noexcept nogil
+
+
+cdef inline int _normal_forces_range(const double* pos, const double* vel, const double* packed,
+                                     double* force, double* fi, double* halo, const double* radius,
+                                     const int* pair_i, const int* pair_j, const int* pair_start,
+                                     const signed char* pair_shift, Py_ssize_t i0, Py_ssize_t i1,
+                                     double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
+                                     double* sums, Py_ssize_t* worst, Py_ssize_t* halo_top) noexcept nogil:
     """The frictionless force walk over particles i0 .. i1-1 of the CSR half
     list: their own pairs add to them, -f goes to j > i: into ``force`` when
     j is in the range, else into ``halo`` at (j - i1) (stride 2), which the
@@ -632,6 +806,15 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, doubl
         halo_top[0] = top
         for i in range(2 * (top + 1 - i1)):
             halo[i] = 0.0
+    if BX_HAVE_AVX2:
+        for i in range(2 * i0, 2 * i1):
+            fi[i] = 0.0
+        status = bx_walk_avx2(packed, pos, vel, radius, pair_i, pair_j, pair_shift, pair_start[i0],
+                              pair_start[i1], i1, Lx, Ly, Dx, Dy, k, gamma_p, clip, overlap_limit, fi, force,
+                              halo, sums, worst)
+        for i in range(2 * i0, 2 * i1):
+            force[i] += fi[i]
+        return status
     for i in range(i0, i1):
         xi = pos[2 * i]
         yi = pos[2 * i + 1]
@@ -673,6 +856,18 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, doubl
     return status
 
 
+cdef void _pack_range(const double* pos, const double* vel, double* packed, Py_ssize_t i0,
+                      Py_ssize_t i1) noexcept nogil:
+    """The (x, y, v_x, v_y) record of particles i0 .. i1-1, one 32-byte row
+    each, for the vector walk (copies: the state arrays stay the truth)."""
+    cdef Py_ssize_t i
+    for i in range(i0, i1):
+        packed[4 * i] = pos[2 * i]
+        packed[4 * i + 1] = pos[2 * i + 1]
+        packed[4 * i + 2] = vel[2 * i]
+        packed[4 * i + 3] = vel[2 * i + 1]
+
+
 cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly, double Dx, double Dy,
                         const contact_law_t* law, double* sxx, double* syy,
                         Py_ssize_t* worst) noexcept nogil:
@@ -699,6 +894,9 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     cdef const double* vel = &P.vel[0, 0]
     cdef const double* radius = &P.radius[0]
     cdef double* force = &W.force[0, 0]
+    cdef double* fi = &W.scratch[0, 0]
+    cdef double* packed = &W.packed[0, 0]
+    cdef const int* pair_i = &L.pair_i[0]
     cdef const int* pair_j = &L.pair_j[0]
     cdef const int* pair_start = &L.pair_start[0]
     cdef const signed char* pair_shift = &L.pair_shift[0, 0]
@@ -710,16 +908,21 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     cdef double* halo
     cdef int status = STATUS_OK
     if nchunks <= 1:
-        status = _normal_forces_range(pos, vel, force, NULL, radius, pair_j, pair_start, pair_shift, 0, n,
-                                      Lx, Ly, Dx, Dy, law, sums, worst, &top)
+        if BX_HAVE_AVX2:
+            _pack_range(pos, vel, packed, 0, n)
+        status = _normal_forces_range(pos, vel, packed, force, fi, NULL, radius, pair_i, pair_j, pair_start,
+                                      pair_shift, 0, n, Lx, Ly, Dx, Dy, law, sums, worst, &top)
         sxx[0] = sums[0]
         syy[0] = sums[1]
         return status
     halo = &W.halo[0, 0]
+    if BX_HAVE_AVX2:  # every record first: a range reads the records of its j beyond its end
+        for c in prange(nchunks, schedule="static"):
+            _pack_range(pos, vel, packed, _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
     for c in prange(nchunks, schedule="static"):
         worst_c[c] = -1
-        status_c[c] = _normal_forces_range(pos, vel, force, halo + c * hs, radius, pair_j, pair_start,
-                                           pair_shift, _chunk_start(n, nchunks, c),
+        status_c[c] = _normal_forces_range(pos, vel, packed, force, fi, halo + c * hs, radius, pair_i, pair_j,
+                                           pair_start, pair_shift, _chunk_start(n, nchunks, c),
                                            _chunk_start(n, nchunks, c + 1), Lx, Ly, Dx, Dy, law,
                                            &sums[2 * c], &worst_c[c], &top_c[c])
     sxx[0] = 0.0

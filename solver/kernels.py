@@ -28,6 +28,15 @@ PARALLEL_MIN_PARTICLES = 16384
 PARALLEL_CHUNKS = 8
 
 
+def _aligned_zeros(shape: tuple[int, int], alignment: int) -> np.ndarray:
+    """A C-contiguous float64 array of zeros whose data starts on an
+    ``alignment``-byte boundary (numpy guarantees less)."""
+    count = shape[0] * shape[1]
+    raw = np.zeros(count + alignment // 8)
+    offset = (-raw.ctypes.data % alignment) // 8
+    return raw[offset:offset + count].reshape(shape)
+
+
 class BoxControl:
     """Per-axis box control rows for the kernel: ``rows``, a (2, C_NSIZE)
     float64 array whose columns are the kernel's ``C_*`` slots."""
@@ -105,6 +114,9 @@ class Kernel:
         # split depends on n only, so the results do not depend on the number of threads
         chunks = PARALLEL_CHUNKS if n >= PARALLEL_MIN_PARTICLES else 1
         self.halo = np.zeros((chunks, 3 * n if chunks > 1 else 0))
+        # (x, y, v_x, v_y) per particle for the vector walk, rows on 32-byte boundaries
+        # (one aligned AVX load per record)
+        self.packed = _aligned_zeros((n, 4), 32)
         self.stash_start = np.zeros(n + 1, np.int32)
         self._alloc_stash(state.pair_i.shape[0])
         #: rebuild the neighbour list at every step (tests the history bookkeeping)
@@ -150,7 +162,8 @@ class Kernel:
         return _core.Workspace(force=self.force, torque=self.torque, scratch=self.scratch,
                                iscratch=self.iscratch, cell_start=self.cell_start, order=self.order,
                                stash_start=self.stash_start, stash_other=self.stash_other,
-                               stash_xi=self.stash_xi, stash_slip=self.stash_slip, halo=self.halo)
+                               stash_xi=self.stash_xi, stash_slip=self.stash_slip, halo=self.halo,
+                               packed=self.packed)
 
     def _law(self) -> _core.ContactLaw:
         return contact_law(self.material, self.numerics, tangential_affine=self.tangential_affine)

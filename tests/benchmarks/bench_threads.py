@@ -1,5 +1,7 @@
 """One large packing on every core: N = 64,000 (8 x 8 tiles of the dense
-1000-disk packing), pure shear, one thread against two, interleaved.
+1000-disk packing), pure shear, one thread against two, interleaved, for
+the frictionless and the frictional (mu = 0.5) walk (``MU``: a comma
+list, default "0,0.5").
 
 The walk is split into a fixed number of particle ranges (depending on n
 only), so both runs give bit-identical states; the benchmark checks that
@@ -25,13 +27,17 @@ pytestmark = pytest.mark.benchmark
 
 PARTICLES = int(os.environ.get("PARTICLES", "64000"))
 STEPS = int(os.environ.get("NSTEPS", "1000"))
+MUS = [float(m) for m in os.environ.get("MU", "0,0.5").split(",")]
 
 RUN = """
 import json, sys, time, numpy as np
 from solver.bench import dense_packing
 from solver.kernels import BoxControl, Kernel
+from solver.config import Material
 from solver.state import load_packing
 packing = load_packing(sys.argv[1])
+if float(sys.argv[4]) > 0:
+    packing.material = Material(mu=float(sys.argv[4]))
 st = packing.state
 k = Kernel(st, packing.material, packing.numerics)
 k.invalidate()
@@ -48,20 +54,23 @@ def test_two_threads_against_one(tmp_path):
     from solver.bench import dense_packing
 
     path = dense_packing(PARTICLES).save(tmp_path / "packing.npz")
-    rates = {1: [], 2: []}
+    rates = {(mu, t): [] for mu in MUS for t in (1, 2)}
     loads = [machine_load()]
     for r in range(REPEATS):
-        for threads in (1, 2):
-            env = dict(os.environ, OMP_NUM_THREADS=str(threads), PYTHONPATH=str(ROOT))
-            out = subprocess.run([sys.executable, "-c", RUN, str(path), str(STEPS), str(tmp_path / f"{threads}.npy")],
-                                 capture_output=True, text=True, check=True, env=env)
-            rates[threads].append(json.loads(out.stdout.strip().splitlines()[-1])["rate"])
-        assert np.array_equal(np.load(tmp_path / "1.npy"), np.load(tmp_path / "2.npy"))
+        for mu in MUS:
+            for threads in (1, 2):
+                env = dict(os.environ, OMP_NUM_THREADS=str(threads), PYTHONPATH=str(ROOT))
+                out = subprocess.run([sys.executable, "-c", RUN, str(path), str(STEPS),
+                                      str(tmp_path / f"{threads}.npy"), str(mu)],
+                                     capture_output=True, text=True, check=True, env=env)
+                rates[mu, threads].append(json.loads(out.stdout.strip().splitlines()[-1])["rate"])
+            assert np.array_equal(np.load(tmp_path / "1.npy"), np.load(tmp_path / "2.npy")), f"mu = {mu}"
         loads.append(machine_load())
-    med = {t: statistics.median(v) for t, v in rates.items()}
+    med = {key: statistics.median(v) for key, v in rates.items()}
     print(f"\n{cpu_name()}; N = {PARTICLES}; {STEPS} steps; median of {REPEATS}; "
           f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}")
     print("machine: " + "; ".join(loads))
-    for t, v in rates.items():
-        print(f"{t} thread(s): {med[t]:.4g} particle-steps/s (runs {', '.join(f'{x:.3g}' for x in v)})")
-    print(f"2 threads / 1 thread: {med[2] / med[1]:.2f}x; states bit-identical: yes")
+    for (mu, t), v in rates.items():
+        print(f"mu = {mu}, {t} thread(s): {med[mu, t]:.4g} particle-steps/s (runs {', '.join(f'{x:.3g}' for x in v)})")
+    for mu in MUS:
+        print(f"mu = {mu}: 2 threads / 1 thread: {med[mu, 2] / med[mu, 1]:.2f}x; states bit-identical: yes")

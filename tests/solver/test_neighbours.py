@@ -177,6 +177,16 @@ def test_parallel_walk_gives_the_same_bits_on_any_thread_count(small_packing, mu
     k_serial, k_parallel = Kernel(serial, mat, NUM), _chunked(Kernel(parallel, mat, NUM), 5)
     k_serial.invalidate(), k_parallel.invalidate()
     k_serial.ready(), k_parallel.ready()
-    scale = np.abs(serial.acc).max()
-    assert np.abs(serial.acc - parallel.acc).max() <= 1e-12 * scale
+    # regrouping a sum of m terms changes it by at most about 2 m eps times the sum of
+    # their magnitudes: the bound per particle, from its own contacts (a net force can be
+    # far smaller than the contact forces it balances, so max |acc| is no scale)
+    cs = contact_sums(serial, mat)
+    nc = cs.n_contacts
+    magnitude = np.hypot(cs.contact_data[:nc, 3], cs.contact_data[:nc, 4])
+    total = np.zeros(serial.n)
+    np.add.at(total, cs.contact_i[:nc], magnitude)
+    np.add.at(total, cs.contact_j[:nc], magnitude)
+    eps = np.finfo(float).eps
+    bound = (2 * (cs.contacts_per_particle + 1) * eps * total * serial.invm)[:, None] + 4 * eps * np.abs(serial.acc)
+    assert np.all(np.abs(serial.acc - parallel.acc) <= bound)
     assert abs(serial.box[B_SXX] - parallel.box[B_SXX]) <= 1e-12 * abs(serial.box[B_SXX])

@@ -240,8 +240,9 @@ cdef class Workspace:
     def __init__(self, *, double[:, ::1] force, double[::1] torque, double[:, ::1] scratch,
                  long long[::1] iscratch, int[::1] cell_start, int[::1] order, int[::1] stash_start,
                  long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip,
-                 double[:, ::1] halo, double[:, ::1] packed):
+                 double[:, ::1] halo, double[:, ::1] packed, double[::1] torque_i):
         cdef Py_ssize_t n = force.shape[0]
+        _need_length("torque_i", torque_i.shape[0], n)
         if packed.shape[0] != n or packed.shape[1] != 4:
             raise ValueError(f"packed has shape ({packed.shape[0]}, {packed.shape[1]}), expected ({n}, 4)")
         for name, got in (("torque", torque.shape[0]), ("scratch", scratch.shape[0]),
@@ -256,6 +257,7 @@ cdef class Workspace:
                              f"(chunks, >= 3 n) with 2 <= chunks <= {MAX_CHUNKS}")
         self.halo = halo
         self.packed = packed
+        self.torque_i = torque_i
         self.force = force
         self.torque = torque
         self.scratch = scratch
@@ -973,8 +975,248 @@ cdef inline double tangential_force(double xi, double vt, double fn, double k_t,
 
 
 
+cdef extern from *:
+    """
+    /* The frictional walk, four pairs per AVX2 vector: the frictionless walk's
+       layout (bx_walk_avx2) plus the spring of each pair (four contiguous
+       pair_xi), both rotations and the Cundall-Strack law with the Coulomb
+       limit as lane blends; each lane evaluates the scalar law of
+       _friction_forces_range with the same expressions, and forces, torques
+       and stress sums are added lane by lane in list order (+f, tau_i to the
+       fi and ti accumulators at i; -f, tau_j to j or the halo), so the walk
+       rounds as the scalar one does. */
+    #if defined(__AVX2__) && defined(__FMA__)
+    static inline __attribute__((always_inline)) int bx_friction_avx2_impl(
+        const int with_halo, const double* restrict packed, const double* restrict pos,
+        const double* restrict vel, const double* restrict omega, const double* restrict radius,
+        const int* restrict pair_i, const int* restrict pair_j, const signed char* restrict shift,
+        double* restrict pair_xi, signed char* restrict pair_slip, ptrdiff_t p0, ptrdiff_t p1, ptrdiff_t i1,
+        double Lx, double Ly, double Dx, double Dy, double k, double gamma_p, int clip, double k_t,
+        double inv_k_t, double gamma_t, double mu, double dt, int affine_t, double overlap_limit,
+        double* restrict fi, double* restrict ti, double* restrict force, double* restrict torque,
+        double* restrict halo, double* sums, ptrdiff_t* worst)
+    {
+        double sum_xx = 0.0, sum_yy = 0.0;
+        int status = 0;
+        ptrdiff_t p = p0;
+        const __m128i lanes = _mm_setr_epi8(0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        const __m256d zero = _mm256_setzero_pd();
+        for (; p + 4 <= p1; p += 4) {
+            const int ii[4] = {pair_i[p], pair_i[p + 1], pair_i[p + 2], pair_i[p + 3]};
+            const int jj[4] = {pair_j[p], pair_j[p + 1], pair_j[p + 2], pair_j[p + 3]};
+            __m256d a0 = _mm256_loadu_pd(packed + 4 * ii[0]), a1 = _mm256_loadu_pd(packed + 4 * ii[1]);
+            __m256d a2 = _mm256_loadu_pd(packed + 4 * ii[2]), a3 = _mm256_loadu_pd(packed + 4 * ii[3]);
+            __m256d b0 = _mm256_loadu_pd(packed + 4 * jj[0]), b1 = _mm256_loadu_pd(packed + 4 * jj[1]);
+            __m256d b2 = _mm256_loadu_pd(packed + 4 * jj[2]), b3 = _mm256_loadu_pd(packed + 4 * jj[3]);
+            __m256d u0 = _mm256_unpacklo_pd(a0, a1), u1 = _mm256_unpackhi_pd(a0, a1);
+            __m256d u2 = _mm256_unpacklo_pd(a2, a3), u3 = _mm256_unpackhi_pd(a2, a3);
+            __m256d w0 = _mm256_unpacklo_pd(b0, b1), w1 = _mm256_unpackhi_pd(b0, b1);
+            __m256d w2 = _mm256_unpacklo_pd(b2, b3), w3 = _mm256_unpackhi_pd(b2, b3);
+            bx_v4d xi_ = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x20), vxi = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x31);
+            bx_v4d yi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x20), vyi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x31);
+            bx_v4d xj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x20), vxj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x31);
+            bx_v4d yj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x20), vyj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x31);
+            bx_v4d ri = (bx_v4d)_mm256_setr_pd(radius[ii[0]], radius[ii[1]], radius[ii[2]], radius[ii[3]]);
+            bx_v4d rj = (bx_v4d)_mm256_setr_pd(radius[jj[0]], radius[jj[1]], radius[jj[2]], radius[jj[3]]);
+            bx_v4d wi = (bx_v4d)_mm256_setr_pd(omega[ii[0]], omega[ii[1]], omega[ii[2]], omega[ii[3]]);
+            bx_v4d wj = (bx_v4d)_mm256_setr_pd(omega[jj[0]], omega[jj[1]], omega[jj[2]], omega[jj[3]]);
+            bx_v4d xi_old = (bx_v4d)_mm256_loadu_pd(pair_xi + p);
+            long long sh;
+            __builtin_memcpy(&sh, shift + 2 * p, 8);
+            __m128i s8 = _mm_shuffle_epi8(_mm_cvtsi64_si128(sh), lanes);
+            bx_v4d sx = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(s8));
+            bx_v4d sy = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(_mm_srli_si128(s8, 4)));
+            bx_v4d dx = xi_ - xj + sx * Lx;
+            bx_v4d dy = yi - yj + sy * Ly;
+            bx_v4d rs = ri + rj;
+            bx_v4d d2 = dx * dx + dy * dy;
+            __m256d touching = _mm256_cmp_pd((__m256d)d2, (__m256d)(rs * rs), _CMP_NGE_UQ);
+            bx_v4d rvx = vxi - vxj;
+            bx_v4d rvy = vyi - vyj;
+            bx_v4d dvx = rvx + Dx * dx;
+            bx_v4d dvy = rvy + Dy * dy;
+            bx_v4d d = (bx_v4d)_mm256_sqrt_pd((__m256d)d2);
+            bx_v4d inv = 1.0 / d;
+            bx_v4d nx = dx * inv;
+            bx_v4d ny = dy * inv;
+            bx_v4d delta = rs - d;
+            bx_v4d fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
+            if (clip)
+                fn = (bx_v4d)_mm256_blendv_pd((__m256d)fn, zero, _mm256_cmp_pd((__m256d)fn, zero, _CMP_LT_OQ));
+            bx_v4d ai = ri - 0.5 * delta;
+            bx_v4d aj = rj - 0.5 * delta;
+            bx_v4d vt;
+            if (affine_t)
+                vt = -ny * dvx + nx * dvy - (ai * wi + aj * wj);
+            else
+                vt = -ny * rvx + nx * rvy - (ai * wi + aj * wj);
+            /* tangential_force, lane-wise */
+            bx_v4d s = xi_old + vt * dt;
+            bx_v4d ft = -k_t * s - gamma_t * vt;
+            bx_v4d lim = (bx_v4d)_mm256_and_pd((__m256d)(mu * fn), _mm256_cmp_pd((__m256d)fn, zero, _CMP_GT_OQ));
+            __m256d absft = _mm256_andnot_pd(_mm256_set1_pd(-0.0), (__m256d)ft);
+            __m256d slide = _mm256_cmp_pd(absft, (__m256d)lim, _CMP_GT_OQ);
+            bx_v4d ft_lim = (bx_v4d)_mm256_blendv_pd((__m256d)(-lim), (__m256d)lim,
+                                                     _mm256_cmp_pd((__m256d)ft, zero, _CMP_GT_OQ));
+            bx_v4d s_lim = -(ft_lim + gamma_t * vt) * inv_k_t;
+            ft = (bx_v4d)_mm256_blendv_pd((__m256d)ft, (__m256d)ft_lim, slide);
+            s = (bx_v4d)_mm256_blendv_pd((__m256d)s, (__m256d)s_lim, slide);
+            /* out of contact: no force; the spring goes (a zero spring stays as it is) */
+            fn = (bx_v4d)_mm256_and_pd((__m256d)fn, touching);
+            ft = (bx_v4d)_mm256_and_pd((__m256d)ft, touching);
+            __m256d xi_zero = _mm256_cmp_pd((__m256d)xi_old, zero, _CMP_EQ_OQ);
+            __m256d opened = _mm256_and_pd((__m256d)xi_old, xi_zero);   /* xi if xi == 0, else +0 */
+            _mm256_storeu_pd(pair_xi + p, _mm256_blendv_pd(opened, (__m256d)s, touching));
+            const int tmask = _mm256_movemask_pd(touching), smask = _mm256_movemask_pd(slide);
+            const int zmask = _mm256_movemask_pd(xi_zero);
+            for (int l = 0; l < 4; l++) {
+                if (tmask >> l & 1)
+                    pair_slip[p + l] = (signed char)(smask >> l & 1);
+                else if (!(zmask >> l & 1))
+                    pair_slip[p + l] = 0;
+            }
+            bx_v4d fx = fn * nx - ft * ny;
+            bx_v4d fy = fn * ny + ft * nx;
+            for (int l = 0; l < 4; l++) {
+                const int i = ii[l], j = jj[l];
+                double* fjp;
+                double* tjp;
+                if (!with_halo || j < i1) {
+                    fjp = force + 2 * j;
+                    tjp = torque + j;
+                } else {
+                    fjp = halo + 3 * (j - i1);
+                    tjp = fjp + 2;
+                }
+                fi[2 * i] += fx[l];
+                fi[2 * i + 1] += fy[l];
+                ti[i] = __builtin_fma(-ai[l], ft[l], ti[i]);
+                fjp[0] -= fx[l];
+                fjp[1] -= fy[l];
+                tjp[0] = __builtin_fma(-aj[l], ft[l], tjp[0]);
+                sum_xx = __builtin_fma(fx[l], dx[l], sum_xx);
+                sum_yy = __builtin_fma(fy[l], dy[l], sum_yy);
+            }
+            int over = _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
+                                                        (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
+            if (__builtin_expect(over != 0, 0)) {
+                status = 2;
+                *worst = p + 31 - __builtin_clz((unsigned)over);
+            }
+        }
+        for (; p < p1; p++) {   /* the last pairs, one at a time, with the same expressions */
+            const int i = pair_i[p], j = pair_j[p];
+            double dx = pos[2 * i] - pos[2 * j] + shift[2 * p] * Lx;
+            double dy = pos[2 * i + 1] - pos[2 * j + 1] + shift[2 * p + 1] * Ly;
+            double rj = radius[j], ri = radius[i];
+            double rs = ri + rj;
+            double d2 = dx * dx + dy * dy;
+            if (d2 >= rs * rs) {
+                if (pair_xi[p] != 0.0) {
+                    pair_xi[p] = 0.0;
+                    pair_slip[p] = 0;
+                }
+                continue;
+            }
+            double rvx = vel[2 * i] - vel[2 * j];
+            double rvy = vel[2 * i + 1] - vel[2 * j + 1];
+            double dvx = rvx + Dx * dx;
+            double dvy = rvy + Dy * dy;
+            double d = __builtin_sqrt(d2);
+            double inv = 1.0 / d;
+            double nx = dx * inv;
+            double ny = dy * inv;
+            double delta = rs - d;
+            double fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
+            if (clip && fn < 0.0)
+                fn = 0.0;
+            double ai = ri - 0.5 * delta;
+            double aj = rj - 0.5 * delta;
+            double vt = affine_t ? -ny * dvx + nx * dvy - (ai * omega[i] + aj * omega[j])
+                                 : -ny * rvx + nx * rvy - (ai * omega[i] + aj * omega[j]);
+            double s = pair_xi[p] + vt * dt;
+            double ft = -k_t * s - gamma_t * vt;
+            double lim = fn > 0.0 ? mu * fn : 0.0;
+            int sliding = 0;
+            if (__builtin_fabs(ft) > lim) {
+                ft = ft > 0.0 ? lim : -lim;
+                s = -(ft + gamma_t * vt) * inv_k_t;
+                sliding = 1;
+            }
+            pair_xi[p] = s;
+            pair_slip[p] = (signed char)sliding;
+            double fx = fn * nx - ft * ny;
+            double fy = fn * ny + ft * nx;
+            double* fjp;
+            double* tjp;
+            if (!with_halo || j < i1) {
+                fjp = force + 2 * j;
+                tjp = torque + j;
+            } else {
+                fjp = halo + 3 * (j - i1);
+                tjp = fjp + 2;
+            }
+            fi[2 * i] += fx;
+            fi[2 * i + 1] += fy;
+            ti[i] = __builtin_fma(-ai, ft, ti[i]);
+            fjp[0] -= fx;
+            fjp[1] -= fy;
+            tjp[0] = __builtin_fma(-aj, ft, tjp[0]);
+            sum_xx = __builtin_fma(fx, dx, sum_xx);
+            sum_yy = __builtin_fma(fy, dy, sum_yy);
+            if (delta > overlap_limit * rs) {
+                status = 2;
+                *worst = p;
+            }
+        }
+        sums[0] = sum_xx;
+        sums[1] = sum_yy;
+        return status;
+    }
+
+    static int bx_friction_avx2(const double* packed, const double* pos, const double* vel, const double* omega,
+                                const double* radius, const int* pair_i, const int* pair_j,
+                                const signed char* shift, double* pair_xi, signed char* pair_slip, ptrdiff_t p0,
+                                ptrdiff_t p1, ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k,
+                                double gamma_p, int clip, double k_t, double inv_k_t, double gamma_t, double mu,
+                                double dt, int affine_t, double overlap_limit, double* fi, double* ti,
+                                double* force, double* torque, double* halo, double* sums, ptrdiff_t* worst)
+    {
+        if (halo == NULL)
+            return bx_friction_avx2_impl(0, packed, pos, vel, omega, radius, pair_i, pair_j, shift, pair_xi,
+                                         pair_slip, p0, p1, i1, Lx, Ly, Dx, Dy, k, gamma_p, clip, k_t, inv_k_t,
+                                         gamma_t, mu, dt, affine_t, overlap_limit, fi, ti, force, torque, halo,
+                                         sums, worst);
+        return bx_friction_avx2_impl(1, packed, pos, vel, omega, radius, pair_i, pair_j, shift, pair_xi,
+                                     pair_slip, p0, p1, i1, Lx, Ly, Dx, Dy, k, gamma_p, clip, k_t, inv_k_t,
+                                     gamma_t, mu, dt, affine_t, overlap_limit, fi, ti, force, torque, halo,
+                                     sums, worst);
+    }
+    #else
+    static int bx_friction_avx2(const double* packed, const double* pos, const double* vel, const double* omega,
+                                const double* radius, const int* pair_i, const int* pair_j,
+                                const signed char* shift, double* pair_xi, signed char* pair_slip, ptrdiff_t p0,
+                                ptrdiff_t p1, ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k,
+                                double gamma_p, int clip, double k_t, double inv_k_t, double gamma_t, double mu,
+                                double dt, int affine_t, double overlap_limit, double* fi, double* ti,
+                                double* force, double* torque, double* halo, double* sums, ptrdiff_t* worst)
+    {
+        return -1;  /* never called: BX_HAVE_AVX2 selects the scalar walk */
+    }
+    #endif
+    """
+    int bx_friction_avx2(const double* packed, const double* pos, const double* vel, const double* omega,
+                         const double* radius, const int* pair_i, const int* pair_j, const signed char* shift,
+                         double* pair_xi, signed char* pair_slip, Py_ssize_t p0, Py_ssize_t p1, Py_ssize_t i1,
+                         double Lx, double Ly, double Dx, double Dy, double k, double gamma_p, int clip,
+                         double k_t, double inv_k_t, double gamma_t, double mu, double dt, int affine_t,
+                         double overlap_limit, double* fi, double* ti, double* force, double* torque,
+                         double* halo, double* sums, Py_ssize_t* worst) noexcept nogil
+
+
 cdef inline int _friction_forces_range(const double* pos, const double* vel, const double* omega,
-                                       const double* radius, double* force, double* torque, double* halo,
+                                       const double* radius, const double* packed, double* force,
+                                       double* torque, double* fi, double* tacc, double* halo, const int* pair_i,
                                        const int* pair_j, const int* pair_start, const signed char* pair_shift,
                                        double* pair_xi, signed char* pair_slip, Py_ssize_t i0, Py_ssize_t i1,
                                        double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
@@ -1009,6 +1251,20 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
         halo_top[0] = top
         for i in range(3 * (top + 1 - i1)):
             halo[i] = 0.0
+    if BX_HAVE_AVX2:
+        for i in range(2 * i0, 2 * i1):
+            fi[i] = 0.0
+        for i in range(i0, i1):
+            tacc[i] = 0.0
+        status = bx_friction_avx2(packed, pos, vel, omega, radius, pair_i, pair_j, pair_shift, pair_xi, pair_slip,
+                                  pair_start[i0], pair_start[i1], i1, Lx, Ly, Dx, Dy, k, gamma_p, clip, k_t,
+                                  inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit, fi, tacc, force, torque,
+                                  halo, sums, worst)
+        for i in range(2 * i0, 2 * i1):
+            force[i] += fi[i]
+        for i in range(i0, i1):
+            torque[i] += tacc[i]
+        return status
     for i in range(i0, i1):
         xi_ = pos[2 * i]
         yi = pos[2 * i + 1]
@@ -1111,6 +1367,10 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
     cdef const signed char* pair_shift = &L.pair_shift[0, 0]
     cdef double* pair_xi = &L.pair_xi[0]
     cdef signed char* pair_slip = &L.pair_slip[0]
+    cdef const int* pair_i = &L.pair_i[0]
+    cdef double* packed = &W.packed[0, 0]
+    cdef double* fi = &W.scratch[0, 0]
+    cdef double* ti = &W.torque_i[0]
     cdef Py_ssize_t n = P.n, nchunks = W.halo.shape[0], c, i1, j, top, hs = W.halo.shape[1]
     cdef double sums[2 * MAX_CHUNKS]
     cdef int status_c[MAX_CHUNKS]
@@ -1119,17 +1379,23 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
     cdef double* halo
     cdef int status = STATUS_OK
     if nchunks <= 1:
-        status = _friction_forces_range(pos, vel, omega, radius, force, torque, NULL, pair_j, pair_start,
-                                        pair_shift, pair_xi, pair_slip, 0, n, Lx, Ly, Dx, Dy, law, dt, sums,
-                                        worst, &top)
+        if BX_HAVE_AVX2:
+            _pack_range(pos, vel, packed, 0, n)
+        status = _friction_forces_range(pos, vel, omega, radius, packed, force, torque, fi, ti, NULL, pair_i,
+                                        pair_j, pair_start, pair_shift, pair_xi, pair_slip, 0, n, Lx, Ly, Dx, Dy,
+                                        law, dt, sums, worst, &top)
         sxx[0] = sums[0]
         syy[0] = sums[1]
         return status
     halo = &W.halo[0, 0]
+    if BX_HAVE_AVX2:  # every record first: a range reads the records of its j beyond its end
+        for c in prange(nchunks, schedule="static"):
+            _pack_range(pos, vel, packed, _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
     for c in prange(nchunks, schedule="static"):
         worst_c[c] = -1
-        status_c[c] = _friction_forces_range(pos, vel, omega, radius, force, torque, halo + c * hs, pair_j,
-                                             pair_start, pair_shift, pair_xi, pair_slip,
+        status_c[c] = _friction_forces_range(pos, vel, omega, radius, packed, force, torque, fi, ti,
+                                             halo + c * hs, pair_i, pair_j, pair_start, pair_shift, pair_xi,
+                                             pair_slip,
                                              _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1),
                                              Lx, Ly, Dx, Dy, law, dt, &sums[2 * c], &worst_c[c], &top_c[c])
     sxx[0] = 0.0

@@ -117,6 +117,7 @@ class Kernel:
         # (x, y, v_x, v_y) per particle for the vector walk, rows on 32-byte boundaries
         # (one aligned AVX load per record)
         self.packed = _aligned_zeros((n, 4), 32)
+        self.torque_i = np.zeros(n)
         self.stash_start = np.zeros(n + 1, np.int32)
         self._alloc_stash(state.pair_i.shape[0])
         #: rebuild the neighbour list at every step (tests the history bookkeeping)
@@ -163,7 +164,7 @@ class Kernel:
                                iscratch=self.iscratch, cell_start=self.cell_start, order=self.order,
                                stash_start=self.stash_start, stash_other=self.stash_other,
                                stash_xi=self.stash_xi, stash_slip=self.stash_slip, halo=self.halo,
-                               packed=self.packed)
+                               packed=self.packed, torque_i=self.torque_i)
 
     def _law(self) -> _core.ContactLaw:
         return contact_law(self.material, self.numerics, tangential_affine=self.tangential_affine)

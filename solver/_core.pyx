@@ -986,6 +986,11 @@ cdef extern from *:
        fi and ti accumulators at i; -f, tau_j to j or the halo), so the walk
        rounds as the scalar one does. */
     #if defined(__AVX2__) && defined(__FMA__)
+    /* bit l of a 4-bit lane mask -> byte l = 1 of a little-endian word (x86) */
+    static const unsigned bx_byte_ones[16] = {
+        0x00000000u, 0x00000001u, 0x00000100u, 0x00000101u, 0x00010000u, 0x00010001u, 0x00010100u, 0x00010101u,
+        0x01000000u, 0x01000001u, 0x01000100u, 0x01000101u, 0x01010000u, 0x01010001u, 0x01010100u, 0x01010101u};
+
     static inline __attribute__((always_inline)) int bx_friction_avx2_impl(
         const int with_halo, const double* restrict packed, const double* restrict pos,
         const double* restrict vel, const double* restrict omega, const double* restrict radius,
@@ -1067,16 +1072,22 @@ cdef extern from *:
             __m256d xi_zero = _mm256_cmp_pd((__m256d)xi_old, zero, _CMP_EQ_OQ);
             __m256d opened = _mm256_and_pd((__m256d)xi_old, xi_zero);   /* xi if xi == 0, else +0 */
             _mm256_storeu_pd(pair_xi + p, _mm256_blendv_pd(opened, (__m256d)s, touching));
-            const int tmask = _mm256_movemask_pd(touching), smask = _mm256_movemask_pd(slide);
-            const int zmask = _mm256_movemask_pd(xi_zero);
-            for (int l = 0; l < 4; l++) {
-                if (tmask >> l & 1)
-                    pair_slip[p + l] = (signed char)(smask >> l & 1);
-                else if (!(zmask >> l & 1))
-                    pair_slip[p + l] = 0;
-            }
+            /* the sliding flags, without a branch per lane (contact is unpredictable):
+               in contact -> the Coulomb test; opened -> 0; a zero spring keeps its flag */
+            const unsigned tmask = (unsigned)_mm256_movemask_pd(touching);
+            const unsigned smask = (unsigned)_mm256_movemask_pd(slide);
+            const unsigned keep = (unsigned)_mm256_movemask_pd(xi_zero) & ~tmask;
+            unsigned flags;
+            __builtin_memcpy(&flags, pair_slip + p, 4);
+            flags = (flags & bx_byte_ones[keep] * 0xffu) | bx_byte_ones[smask & tmask];
+            __builtin_memcpy(pair_slip + p, &flags, 4);
             bx_v4d fx = fn * nx - ft * ny;
             bx_v4d fy = fn * ny + ft * nx;
+            __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
+            __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
+            const __m128d fl[4] = {_mm256_castpd256_pd128(l0), _mm256_castpd256_pd128(l1),
+                                   _mm256_extractf128_pd(l0, 1), _mm256_extractf128_pd(l1, 1)};
+            const bx_v4d nai = -ai, naj = -aj;
             for (int l = 0; l < 4; l++) {
                 const int i = ii[l], j = jj[l];
                 double* fjp;
@@ -1088,12 +1099,10 @@ cdef extern from *:
                     fjp = halo + 3 * (j - i1);
                     tjp = fjp + 2;
                 }
-                fi[2 * i] += fx[l];
-                fi[2 * i + 1] += fy[l];
-                ti[i] = __builtin_fma(-ai[l], ft[l], ti[i]);
-                fjp[0] -= fx[l];
-                fjp[1] -= fy[l];
-                tjp[0] = __builtin_fma(-aj[l], ft[l], tjp[0]);
+                _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), fl[l]));
+                _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), fl[l]));
+                ti[i] = __builtin_fma(nai[l], ft[l], ti[i]);
+                tjp[0] = __builtin_fma(naj[l], ft[l], tjp[0]);
                 sum_xx = __builtin_fma(fx[l], dx[l], sum_xx);
                 sum_yy = __builtin_fma(fy[l], dy[l], sum_yy);
             }

@@ -90,6 +90,18 @@ cdef extern from *:
     int biaxdem_max_threads() noexcept nogil
 
 
+cdef int _vector_walk_on = 1
+
+
+def set_vector_walk(bint on):
+    """Let the walks run four pairs per AVX2 vector (the default where the
+    build has them, ``build_info()['vector_walk']``) or force the scalar
+    walks.  Both round alike, so this changes the speed only; the switch
+    exists so that the tests can hold the two to the same bits in one build."""
+    global _vector_walk_on
+    _vector_walk_on = on
+
+
 def set_num_threads(int n):
     """Threads of the parallel walk of a large packing (OpenMP's
     omp_set_num_threads; the default is OMP_NUM_THREADS or the cores).  The
@@ -808,7 +820,7 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
         halo_top[0] = top
         for i in range(2 * (top + 1 - i1)):
             halo[i] = 0.0
-    if BX_HAVE_AVX2:
+    if BX_HAVE_AVX2 and _vector_walk_on:
         for i in range(2 * i0, 2 * i1):
             fi[i] = 0.0
         status = bx_walk_avx2(packed, pos, vel, radius, pair_i, pair_j, pair_shift, pair_start[i0],
@@ -1260,7 +1272,7 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
         halo_top[0] = top
         for i in range(3 * (top + 1 - i1)):
             halo[i] = 0.0
-    if BX_HAVE_AVX2:
+    if BX_HAVE_AVX2 and _vector_walk_on:
         for i in range(2 * i0, 2 * i1):
             fi[i] = 0.0
         for i in range(i0, i1):

@@ -140,6 +140,39 @@ def test_run_resumed_after_list_overflows_equals_normal_run(small_packing, mu):
         assert np.count_nonzero(normal.pair_xi[:npairs]) > 100  # the history was real
 
 
+@pytest.mark.parametrize("chunks", [1, 5])
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_vector_walk_gives_the_scalar_walks_bits(small_packing, mu, chunks):
+    """The AVX2 walks (four pairs per vector) evaluate each pair with the
+    scalar law's expressions and add the forces, torques and stress sums in
+    the scalar walks' order: a stress-controlled compression and a shear,
+    serial and split into parallel ranges, give the same bits either way.
+    (A build without AVX2 runs the scalar walks both times.)"""
+    from solver import _core
+
+    mat = Material(mu=mu)
+    runs = []
+    try:
+        for vector in (True, False):
+            _core.set_vector_walk(vector)
+            state = small_packing.state.copy()
+            kernel = _chunked(Kernel(state, mat, NUM), chunks)
+            kernel.invalidate()
+            box_mass = 1e-3 * float(state.mass.sum())
+            kernel.advance(300, BoxControl().stress(0, 150.0, box_mass, 1.0).stress(1, 120.0, box_mass, 1.0))
+            T = 300 * kernel.dt
+            t0 = state.step * kernel.dt
+            kernel.advance(300, BoxControl().strain(0, state.Lx, 0.0, 0.01, t0, T).strain(1, state.Ly, 0.0, -0.01, t0, T))
+            runs.append(state)
+    finally:
+        _core.set_vector_walk(True)
+    for name in ("pos", "vel", "acc", "omega", "alpha", "box", "count", "pair_xi", "pair_slip"):
+        assert np.array_equal(getattr(runs[0], name), getattr(runs[1], name)), name
+    if mu > 0:
+        assert np.count_nonzero(runs[0].pair_slip) > 0  # the Coulomb branch was taken
+        assert np.count_nonzero(runs[0].pair_xi) > 100
+
+
 def _chunked(kernel, chunks):
     """Walk the packing as ``chunks`` parallel particle ranges (the split the
     kernel uses from PARALLEL_MIN_PARTICLES on), whatever its size."""

@@ -78,19 +78,27 @@ def test_momentum_conserved_with_contact_damping_and_deforming_box(small_packing
 def test_translation_across_periodic_boundaries_changes_nothing(small_packing):
     test = TestConfig(legs=[StrainLeg(d_eps_xx=0.01, d_eps_yy=-0.01, duration=0.02)], n_records=10)
     ref = Simulation(small_packing, test).run()
-    moved = small_packing.copy()
-    shift = np.array([0.37, 0.61]) * [moved.state.Lx, moved.state.Ly]
-    moved.state.pos[:] = moved.state.pos + shift
-    moved.state.count[I_NPAIRS] = 0  # force a fresh list from the shifted positions
-    sim = Simulation(moved, test)
-    sim.kernel.invalidate()
-    got = sim.run()
-    # round-off differs (positions differ by a shift), and the dynamics
-    # amplify it; 1e-9 of each tensor's own scale (the pressure for stress)
+
+    def moved_run(move):
+        moved = small_packing.copy()
+        moved.state.pos[:] = move(moved.state.pos)
+        moved.state.count[I_NPAIRS] = 0  # force a fresh list from the moved positions
+        sim = Simulation(moved, test)
+        sim.kernel.invalidate()
+        return sim.run()
+
+    got = moved_run(lambda pos: pos + np.array([0.37, 0.61]) * [small_packing.state.Lx, small_packing.state.Ly])
+    # the shifted positions round differently (by an ulp or so), and a dense packing's
+    # dynamics amplify round-off (by about 1e6 over this run, more without FMA): the
+    # oracle is the same run with every coordinate moved by one ulp, and the shift may
+    # change the curves no more than that (10x margin for the few ulps of the shift)
+    ulp = moved_run(lambda pos: np.nextafter(pos, np.inf))
     scales = {"sigma_xy": np.max(ref["sigma_v"])}
     for name in ("sigma_xx", "sigma_yy", "sigma_xy", "elastic_energy", "coordination", "F_xx", "C1111"):
         scale = scales.get(name, np.max(np.abs(ref[name])))
-        np.testing.assert_allclose(got[name], ref[name], rtol=0, atol=1e-9 * scale, err_msg=name)
+        chaos = np.max(np.abs(ulp[name] - ref[name]))
+        assert chaos <= 1e-6 * scale, name  # round-off amplification, not a change of state
+        assert np.max(np.abs(got[name] - ref[name])) <= 10 * chaos + 1e-12 * scale, name
 
 
 def test_stress_tensor_is_symmetric(small_packing):

@@ -64,8 +64,10 @@ def test_snapshot_contacts_reproduce_recorded_stiffness_fabric_and_rattlers(shea
         stiffness = oracles.stiffness_from_contacts(snap, k)
         C = stiffness["tensor"]
         # the minor and major symmetries of a sum of n n n n
+        # (numpy's sums of n n n n round by up to ~1e-16 of the tensor's scale: an element
+        # near zero, e.g. C1112, is held to that scale, not to its own size)
         for perm in ("jikl", "ijlk", "klij", "ikjl"):
-            np.testing.assert_allclose(np.einsum(f"ijkl->{perm}", C), C, rtol=1e-14, atol=0)
+            np.testing.assert_allclose(np.einsum(f"ijkl->{perm}", C), C, rtol=0, atol=1e-14 * np.abs(C).max())
         for name in TENSOR_CURVES:
             assert stiffness[name] == pytest.approx(curves[name][r], rel=1e-12, abs=1e-14), (name, r)
         fabric = oracles.fabric_from_contacts(snap)

@@ -1521,6 +1521,59 @@ cdef extern from *:
     double BX_FMA(double a, double b, double c) noexcept nogil
 
 
+cdef extern from *:
+    """
+    /* _finish_and_start_range for two particles per AVX2 vector, (x_i, y_i,
+       x_i+1, y_i+1): the same operations lane by lane, so the same bits.  The
+       squared displacement dx^2 + dy^2 is fma(dx, dx, dy*dy) as the scalar
+       sweep rounds it (lane 0 and 2 of fma(d, d, swap(d)^2)), and the largest
+       one a running lane maximum (exact in any order).  Returns -1 where the
+       build has no AVX2 (never called then). */
+    #if defined(__AVX2__) && defined(__FMA__)
+    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
+                                const double* invm, double gamma_b, double half, double lam0, double lam1,
+                                double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+    {
+        const __m256d ngb = _mm256_set1_pd(-gamma_b), h = _mm256_set1_pd(half), vdt = _mm256_set1_pd(dt);
+        const __m256d lam = _mm256_setr_pd(lam0, lam1, lam0, lam1);
+        __m256d md2 = _mm256_setzero_pd();
+        ptrdiff_t i = i0;
+        for (; i + 2 <= i1; i += 2) {
+            __m256d v = _mm256_loadu_pd(vel + 2 * i);
+            __m256d m = _mm256_setr_pd(invm[i], invm[i], invm[i + 1], invm[i + 1]);
+            __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, _mm256_loadu_pd(force + 2 * i)), m);
+            _mm256_storeu_pd(acc + 2 * i, a);
+            v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
+            _mm256_storeu_pd(vel + 2 * i, v);
+            __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
+            _mm256_storeu_pd(pos + 2 * i, x);
+            __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
+            _mm256_storeu_pd(ref + 2 * i, r);
+            __m256d d = _mm256_sub_pd(x, r);
+            __m256d sw = _mm256_permute_pd(d, 0x5);   /* (dy, dx, dy', dx') */
+            __m256d d2 = _mm256_fmadd_pd(d, d, _mm256_mul_pd(sw, sw));
+            md2 = _mm256_max_pd(d2, md2);          /* d2 > md2 ? d2 : md2, per lane */
+        }
+        *done = i;
+        double lanes[4];
+        _mm256_storeu_pd(lanes, md2);
+        return lanes[0] > lanes[2] ? lanes[0] : lanes[2];
+    }
+    #else
+    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
+                                const double* invm, double gamma_b, double half, double lam0, double lam1,
+                                double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+    {
+        *done = i0;
+        return -1.0;
+    }
+    #endif
+    """
+    double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
+                         const double* invm, double gamma_b, double half, double lam0, double lam1, double dt,
+                         Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
+
+
 cdef double _finish_and_start_range(double* pos, double* vel, double* acc, double* ref, const double* force,
                                     const double* invm, double gamma_b, double half, double lam0, double lam1,
                                     double dt, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
@@ -1532,9 +1585,11 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
     ``_accelerate_range``, ``_kick_range`` and ``_drift_range`` one after
     the other, rounded as they round, in one sweep of the particle arrays
     instead of three."""
-    cdef Py_ssize_t i
+    cdef Py_ssize_t i, start = i0
     cdef double ax, ay, vx, vy, x, y, rx, ry, dx, dy, d2, md2 = 0.0
-    for i in range(i0, i1):
+    if BX_HAVE_AVX2 and _vector_walk_on:
+        md2 = bx_sweep_avx2(pos, vel, acc, ref, force, invm, gamma_b, half, lam0, lam1, dt, i0, i1, &start)
+    for i in range(start, i1):
         ax = BX_FMA(-gamma_b, vel[2 * i], force[2 * i]) * invm[i]
         ay = BX_FMA(-gamma_b, vel[2 * i + 1], force[2 * i + 1]) * invm[i]
         acc[2 * i] = ax

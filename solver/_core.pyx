@@ -1559,6 +1559,48 @@ cdef extern from *:
         _mm256_storeu_pd(lanes, md2);
         return lanes[0] > lanes[2] ? lanes[0] : lanes[2];
     }
+
+    /* the same with the rotation (_finish_and_start_friction): omega, alpha,
+       torque, radius and 1/m of the two particles as 128-bit vectors */
+    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
+                                         const double* invm, double* omega, double* alpha, const double* torque,
+                                         const double* radius, double gamma_b, double gamma_r, double half,
+                                         double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
+                                         ptrdiff_t* done)
+    {
+        const __m256d ngb = _mm256_set1_pd(-gamma_b), h = _mm256_set1_pd(half), vdt = _mm256_set1_pd(dt);
+        const __m256d lam = _mm256_setr_pd(lam0, lam1, lam0, lam1);
+        const __m128d two = _mm_set1_pd(2.0), gr2 = _mm_set1_pd(2.0 * gamma_r), h2 = _mm_set1_pd(half);
+        __m256d md2 = _mm256_setzero_pd();
+        ptrdiff_t i = i0;
+        for (; i + 2 <= i1; i += 2) {
+            __m256d v = _mm256_loadu_pd(vel + 2 * i);
+            __m128d m2 = _mm_loadu_pd(invm + i);                       /* (1/m_i, 1/m_i+1) */
+            __m256d m = _mm256_permute4x64_pd(_mm256_castpd128_pd256(m2), 0x50);   /* (a, a, b, b) */
+            __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, _mm256_loadu_pd(force + 2 * i)), m);
+            __m128d r2 = _mm_loadu_pd(radius + i);
+            __m128d inv_inertia = _mm_div_pd(_mm_mul_pd(two, m2), _mm_mul_pd(r2, r2));
+            __m128d w = _mm_loadu_pd(omega + i);
+            __m128d al = _mm_fmsub_pd(_mm_loadu_pd(torque + i), inv_inertia, _mm_mul_pd(_mm_mul_pd(gr2, m2), w));
+            _mm256_storeu_pd(acc + 2 * i, a);
+            _mm_storeu_pd(alpha + i, al);
+            v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
+            _mm_storeu_pd(omega + i, _mm_fmadd_pd(h2, al, _mm_fmadd_pd(h2, al, w)));
+            _mm256_storeu_pd(vel + 2 * i, v);
+            __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
+            _mm256_storeu_pd(pos + 2 * i, x);
+            __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
+            _mm256_storeu_pd(ref + 2 * i, r);
+            __m256d d = _mm256_sub_pd(x, r);
+            __m256d sw = _mm256_permute_pd(d, 0x5);
+            __m256d d2 = _mm256_fmadd_pd(d, d, _mm256_mul_pd(sw, sw));
+            md2 = _mm256_max_pd(d2, md2);
+        }
+        *done = i;
+        double lanes[4];
+        _mm256_storeu_pd(lanes, md2);
+        return lanes[0] > lanes[2] ? lanes[0] : lanes[2];
+    }
     #else
     static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
                                 const double* invm, double gamma_b, double half, double lam0, double lam1,
@@ -1567,8 +1609,22 @@ cdef extern from *:
         *done = i0;
         return -1.0;
     }
+    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
+                                         const double* invm, double* omega, double* alpha, const double* torque,
+                                         const double* radius, double gamma_b, double gamma_r, double half,
+                                         double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
+                                         ptrdiff_t* done)
+    {
+        *done = i0;
+        return -1.0;
+    }
     #endif
     """
+    double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
+                                  const double* invm, double* omega, double* alpha, const double* torque,
+                                  const double* radius, double gamma_b, double gamma_r, double half, double lam0,
+                                  double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1,
+                                  Py_ssize_t* done) noexcept nogil
     double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
                          const double* invm, double gamma_b, double half, double lam0, double lam1, double dt,
                          Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
@@ -1621,9 +1677,12 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, do
                                        Py_ssize_t i1) noexcept nogil:
     """``_finish_and_start_range`` with the rotation: alpha from the torque
     (as in ``accelerate``) and both half kicks of omega."""
-    cdef Py_ssize_t i
+    cdef Py_ssize_t i, start = i0
     cdef double ax, ay, al, vx, vy, inv_inertia, x, y, rx, ry, dx, dy, d2, md2 = 0.0
-    for i in range(i0, i1):
+    if BX_HAVE_AVX2 and _vector_walk_on:
+        md2 = bx_sweep_friction_avx2(pos, vel, acc, ref, force, invm, omega, alpha, torque, radius, gamma_b,
+                                     gamma_r, half, lam0, lam1, dt, i0, i1, &start)
+    for i in range(start, i1):
         ax = BX_FMA(-gamma_b, vel[2 * i], force[2 * i]) * invm[i]
         ay = BX_FMA(-gamma_b, vel[2 * i + 1], force[2 * i + 1]) * invm[i]
         inv_inertia = (2.0 * invm[i]) / (radius[i] * radius[i])

@@ -122,17 +122,25 @@ def build_info():
     features the compiler targeted (FMA changes rounding: two builds agree
     bit for bit only with the same compiler and features), and whether the
     frictionless walk runs four pairs per AVX2 vector (``vector_walk``; it
-    rounds as the scalar walk does)."""
+    rounds as the scalar walk does) and the order of the stress sums
+    (``stress_sums``)."""
     return {"march": BIAXDEM_MARCH.decode(), "compile_args": BIAXDEM_COMPILE_ARGS.decode(),
             "compiler": BIAXDEM_COMPILER.decode(), "fma": bool(BIAXDEM_FMA), "avx2": bool(BIAXDEM_AVX2),
             "avx512f": bool(BIAXDEM_AVX512F), "openmp": bool(BIAXDEM_OPENMP),
-            "vector_walk": bool(BX_HAVE_AVX2)}
+            "vector_walk": bool(BX_HAVE_AVX2), "stress_sums": STRESS_SUMS}
+
+
+#: the order in which the force walks add the contact stress: four interleaved partial
+#: sums (pair index mod 4 within a range), added ((s0 + s1) + s2) + s3; kernels before
+#: this order summed sequentially (their build_info has no such key)
+STRESS_SUMS = "four interleaved partial sums"
 
 
 def same_arithmetic(a, b):
-    """True when two ``build_info()`` dicts round alike (compiler and
-    instruction-set features equal; the spelling of -march may differ)."""
-    keys = ("compiler", "fma", "avx2", "avx512f")
+    """True when two ``build_info()`` dicts round alike (compiler,
+    instruction-set features and the kernel's stress-sum order equal; the
+    spelling of -march may differ)."""
+    keys = ("compiler", "fma", "avx2", "avx512f", "stress_sums")
     return all(a.get(k) == b.get(k) for k in keys)
 
 
@@ -659,7 +667,8 @@ cdef extern from *:
         double overlap_limit, double* restrict fi, double* restrict fj, double* restrict halo,
         double* sums, ptrdiff_t* worst)
     {
-        double sum_xx = 0.0, sum_yy = 0.0;
+        __m256d vsx = _mm256_setzero_pd(), vsy = _mm256_setzero_pd();
+        double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
         const __m128i lanes = _mm_setr_epi8(0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15);
@@ -711,14 +720,8 @@ cdef extern from *:
             bx_lane_forces(fi, fj, halo, with_halo, i1, i1_, j1, _mm256_castpd256_pd128(l1));
             bx_lane_forces(fi, fj, halo, with_halo, i1, i2_, j2, _mm256_extractf128_pd(l0, 1));
             bx_lane_forces(fi, fj, halo, with_halo, i1, i3_, j3, _mm256_extractf128_pd(l1, 1));
-            sum_xx = __builtin_fma(fx[0], dx[0], sum_xx);
-            sum_yy = __builtin_fma(fy[0], dy[0], sum_yy);
-            sum_xx = __builtin_fma(fx[1], dx[1], sum_xx);
-            sum_yy = __builtin_fma(fy[1], dy[1], sum_yy);
-            sum_xx = __builtin_fma(fx[2], dx[2], sum_xx);
-            sum_yy = __builtin_fma(fy[2], dy[2], sum_yy);
-            sum_xx = __builtin_fma(fx[3], dx[3], sum_xx);
-            sum_yy = __builtin_fma(fy[3], dy[3], sum_yy);
+            vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, vsx);   /* the stress sums in four lanes */
+            vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, vsy);
             int over = _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
                                                         (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
             if (__builtin_expect(over != 0, 0)) {
@@ -726,6 +729,8 @@ cdef extern from *:
                 *worst = p + 31 - __builtin_clz((unsigned)over);
             }
         }
+        _mm256_storeu_pd(sx4, vsx);
+        _mm256_storeu_pd(sy4, vsy);
         for (; p < p1; p++) {   /* the last pairs, one at a time, with the same expressions */
             const int i = pair_i[p], j = pair_j[p];
             double dx = pos[2 * i] - pos[2 * j] + shift[2 * p] * Lx;
@@ -747,15 +752,15 @@ cdef extern from *:
             double fx = fn * nx;
             double fy = fn * ny;
             bx_lane_forces(fi, fj, halo, with_halo, i1, i, j, _mm_setr_pd(fx, fy));
-            sum_xx = __builtin_fma(fx, dx, sum_xx);
-            sum_yy = __builtin_fma(fy, dy, sum_yy);
+            sx4[(p - p0) & 3] = __builtin_fma(fx, dx, sx4[(p - p0) & 3]);
+            sy4[(p - p0) & 3] = __builtin_fma(fy, dy, sy4[(p - p0) & 3]);
             if (delta > overlap_limit * rs) {
                 status = 2;
                 *worst = p;
             }
         }
-        sums[0] = sum_xx;
-        sums[1] = sum_yy;
+        sums[0] = ((sx4[0] + sx4[1]) + sx4[2]) + sx4[3];
+        sums[1] = ((sy4[0] + sy4[1]) + sy4[2]) + sy4[3];
         return status;
     }
 
@@ -810,9 +815,14 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
     cdef double xi, yi, vxi, vyi, ri, rj, fxi, fyi
     cdef double dx, dy, d2, rs, nx, ny, delta, fn, fx, fy
     cdef double* fj
-    cdef double sum_xx = 0.0, sum_yy = 0.0
+    cdef double sx4[4]
+    cdef double sy4[4]
+    cdef Py_ssize_t q, p_first = pair_start[i0]
     cdef double overlap_limit = 0.5 * law.max_overlap  # times r_i + r_j
     cdef int status = STATUS_OK
+    for q in range(4):
+        sx4[q] = 0.0
+        sy4[q] = 0.0
     for i in range(2 * i0, 2 * i1):
         force[i] = 0.0
     if halo != NULL:
@@ -858,15 +868,16 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
             fj = &force[2 * j] if (halo == NULL or j < i1) else &halo[2 * (j - i1)]
             fj[0] -= fx
             fj[1] -= fy
-            sum_xx += fx * dx
-            sum_yy += fy * dy
+            q = (p - p_first) & 3  # the stress sums in four interleaved partial sums (pair index mod 4)
+            sx4[q] = BX_FMA(fx, dx, sx4[q])
+            sy4[q] = BX_FMA(fy, dy, sy4[q])
             if delta > overlap_limit * rs:
                 status = STATUS_OVERLAP
                 worst[0] = p
         force[2 * i] += fxi
         force[2 * i + 1] += fyi
-    sums[0] = sum_xx
-    sums[1] = sum_yy
+    sums[0] = ((sx4[0] + sx4[1]) + sx4[2]) + sx4[3]
+    sums[1] = ((sy4[0] + sy4[1]) + sy4[2]) + sy4[3]
     return status
 
 
@@ -1013,7 +1024,8 @@ cdef extern from *:
         double* restrict fi, double* restrict ti, double* restrict force, double* restrict torque,
         double* restrict halo, double* sums, ptrdiff_t* worst)
     {
-        double sum_xx = 0.0, sum_yy = 0.0;
+        __m256d vsx = _mm256_setzero_pd(), vsy = _mm256_setzero_pd();
+        double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
         const __m128i lanes = _mm_setr_epi8(0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15);
@@ -1115,9 +1127,9 @@ cdef extern from *:
                 _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), fl[l]));
                 ti[i] = __builtin_fma(nai[l], ft[l], ti[i]);
                 tjp[0] = __builtin_fma(naj[l], ft[l], tjp[0]);
-                sum_xx = __builtin_fma(fx[l], dx[l], sum_xx);
-                sum_yy = __builtin_fma(fy[l], dy[l], sum_yy);
             }
+            vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, vsx);   /* the stress sums in four lanes */
+            vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, vsy);
             int over = _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
                                                         (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
             if (__builtin_expect(over != 0, 0)) {
@@ -1125,6 +1137,8 @@ cdef extern from *:
                 *worst = p + 31 - __builtin_clz((unsigned)over);
             }
         }
+        _mm256_storeu_pd(sx4, vsx);
+        _mm256_storeu_pd(sy4, vsy);
         for (; p < p1; p++) {   /* the last pairs, one at a time, with the same expressions */
             const int i = pair_i[p], j = pair_j[p];
             double dx = pos[2 * i] - pos[2 * j] + shift[2 * p] * Lx;
@@ -1183,15 +1197,15 @@ cdef extern from *:
             fjp[0] -= fx;
             fjp[1] -= fy;
             tjp[0] = __builtin_fma(-aj, ft, tjp[0]);
-            sum_xx = __builtin_fma(fx, dx, sum_xx);
-            sum_yy = __builtin_fma(fy, dy, sum_yy);
+            sx4[(p - p0) & 3] = __builtin_fma(fx, dx, sx4[(p - p0) & 3]);
+            sy4[(p - p0) & 3] = __builtin_fma(fy, dy, sy4[(p - p0) & 3]);
             if (delta > overlap_limit * rs) {
                 status = 2;
                 *worst = p;
             }
         }
-        sums[0] = sum_xx;
-        sums[1] = sum_yy;
+        sums[0] = ((sx4[0] + sx4[1]) + sx4[2]) + sx4[3];
+        sums[1] = ((sy4[0] + sy4[1]) + sy4[2]) + sy4[3];
         return status;
     }
 
@@ -1259,10 +1273,15 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
     cdef double rvx, rvy
     cdef double* fj
     cdef double* tj
-    cdef double sum_xx = 0.0, sum_yy = 0.0
+    cdef double sx4[4]
+    cdef double sy4[4]
+    cdef Py_ssize_t q, p_first = pair_start[i0]
     cdef double overlap_limit = 0.5 * law.max_overlap
     cdef double inv_k_t = 1.0 / k_t
     cdef int status = STATUS_OK, sliding
+    for q in range(4):
+        sx4[q] = 0.0
+        sy4[q] = 0.0
     for i in range(2 * i0, 2 * i1):
         force[i] = 0.0
     for i in range(i0, i1):
@@ -1339,16 +1358,17 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
             fj[0] -= fx
             fj[1] -= fy
             tj[0] -= aj * ft
-            sum_xx += fx * dx
-            sum_yy += fy * dy
+            q = (p - p_first) & 3  # the stress sums in four interleaved partial sums (pair index mod 4)
+            sx4[q] = BX_FMA(fx, dx, sx4[q])
+            sy4[q] = BX_FMA(fy, dy, sy4[q])
             if delta > overlap_limit * rs:
                 status = STATUS_OVERLAP
                 worst[0] = p
         force[2 * i] += fxi
         force[2 * i + 1] += fyi
         torque[i] += ti
-    sums[0] = sum_xx
-    sums[1] = sum_yy
+    sums[0] = ((sx4[0] + sx4[1]) + sx4[2]) + sx4[3]
+    sums[1] = ((sy4[0] + sy4[1]) + sy4[2]) + sy4[3]
     return status
 
 

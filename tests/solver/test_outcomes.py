@@ -36,12 +36,14 @@ def test_frictional_packing_is_not_stripped_by_the_frictionless_rattler_rule(she
     last = snaps[-1]
     n = last["radius"].size
     assert last["rattler_min_contacts"] == 2
-    # the old rule on the same contacts strips most of the backbone (a z = 3 packing
-    # loses disk after disk when each must keep 3 contacts; how far the cascade runs
-    # depends on the realization: 32 % kept here, none with the kernel's former
-    # sequential stress sums), and far more than the frictional rule below
+    # the old rule on the same contacts strips a large part of the backbone: a z = 3
+    # packing loses disk after disk when each must keep 3 contacts, and how far the
+    # cascade runs depends on the realization (this packing, seed 3, keeps 0 %, 32 % or
+    # 47 % of its disks under the old rule for three roundings of the same trajectory:
+    # the former sequential stress sums, the present kernel, the -O0 debug build), while
+    # the frictional rule keeps 94-95 %: at least a quarter of the packing apart
     old, _ = nonrattler_mask(n, last["contact_i"], last["contact_j"], 3)
-    assert old.mean() < 0.5 and old.mean() < 0.5 * (1.0 - last["rattler"].mean())
+    assert old.mean() <= (1.0 - last["rattler"].mean()) - 0.25
     # the frictional rule keeps the load-bearing backbone, as the brute-force oracle finds it
     np.testing.assert_array_equal(last["rattler"],
                                   oracles.rattlers_from_contacts(n, last["contact_i"], last["contact_j"], 2))

@@ -314,6 +314,24 @@ cdef inline void strain_leg(const double[:, ::1] ctrl, int a, double t,
 
 # ----------------------------------------------------------------- neighbour list
 
+cdef inline int _row_rank(int cy, int ncy, int folded) noexcept nogil:
+    """Memory rank of cell row ``cy``: cy itself, or, ``folded``, the rows
+    of the periodic ring interleaved from both ends, 0, ncy-1, 1, ncy-2, ...
+    (rank 2 cy below the middle, 2 (ncy-1-cy) + 1 above), so that the rows
+    on either side of every row, the periodic seam included, are at most
+    two ranks away."""
+    if not folded:
+        return cy
+    return 2 * cy if 2 * cy < ncy else 2 * (ncy - 1 - cy) + 1
+
+
+cdef inline int _rank_row(int rank, int ncy, int folded) noexcept nogil:
+    """The cell row of memory rank ``rank`` (inverse of ``_row_rank``)."""
+    if not folded:
+        return rank
+    return rank // 2 if rank % 2 == 0 else ncy - 1 - rank // 2
+
+
 cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* st,
                     long long[::1] count, int friction) noexcept nogil:
     """Sort particles by cell and rebuild the half Verlet list.
@@ -324,6 +342,16 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
     list cutoff 2 r_max + skin; with fewer than three cells along an axis only
     the distinct neighbour cells are visited, so no pair is counted twice
     (the small-box rule of MDAnalysis' nsgrid).  Returns a status.
+
+    Cell rows are stored in row order, except for a walk split into
+    particle ranges (``W.halo`` with more than one row: n >=
+    PARALLEL_MIN_PARTICLES), where they are folded (``_row_rank``): in row
+    order the pairs across the periodic seam in y join the first cell row
+    to the last, so the first range's halo spans nearly all n particles
+    (zeroed and added in at every step: about a fifth of a step at 1e6
+    disks); folded, every pair's j lies within a few cell rows of i.  The
+    order changes the force sums' order (round-off), so packings walked in
+    one range keep row order, bit for bit.
 
     With ``friction``, the tangential spring history belongs to the contact,
     not to the list slot: before the reorder, the pairs with a non-zero
@@ -359,6 +387,7 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
     cdef double dx, dy, rc, d2, x, y
     cdef signed char sx, sy
     cdef long long lo, hi, idi, idj
+    cdef int folded = W.halo.shape[0] > 1, rank
     if Lx < 2.0 * cut or Ly < 2.0 * cut:
         return STATUS_BOX_TOO_SMALL
     if friction and count[I_STASHED] == 0:
@@ -389,7 +418,7 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
             cx = ncx - 1
         if cy >= ncy:
             cy = ncy - 1
-        order[i] = cy * ncx + cx
+        order[i] = _row_rank(cy, ncy, folded) * ncx + cx
     for c in range(ncell + 1):
         cell_start[c] = 0
     for i in range(n):
@@ -433,14 +462,16 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
         noy = 1; offy[0] = 0
     # particles are now sorted by cell, so visiting cells in order visits i in
     # increasing order: the list comes out grouped by i (CSR, pair_start)
-    for cy in range(ncy):
+    for rank in range(ncy):
+        cy = _rank_row(rank, ncy, folded)
         for cx in range(ncx):
-            c = cy * ncx + cx
+            c = rank * ncx + cx
             for i in range(cell_start[c], cell_start[c + 1]):
                 pair_start[i] = <int>npairs
                 for a in range(noy):
                     for b in range(nox):
-                        c2 = ((cy + offy[a] + ncy) % ncy) * ncx + (cx + offx[b] + ncx) % ncx
+                        c2 = (_row_rank((cy + offy[a] + ncy) % ncy, ncy, folded) * ncx
+                              + (cx + offx[b] + ncx) % ncx)
                         for j in range(cell_start[c2], cell_start[c2 + 1]):
                             if j <= i:
                                 continue

@@ -16,10 +16,10 @@ from .errors import Cancelled, SimulationError
 from .kernels import BoxControl, Kernel, contact_sums
 from .measure import measure_with_snapshot
 from .simulation import Simulation
-from ._core import S_ELASTIC, S_FX_LX, S_FY_LY
+from ._core import C_MASS, S_ELASTIC, S_FX_LX, S_FY_LY
 from .state import B_LXDOT, B_LYDOT, Packing, State
 
-__all__ = ["random_gas", "prepare", "run_test", "tile"]
+__all__ = ["random_gas", "prepare", "preparation_control", "run_test", "tile"]
 
 
 def random_gas(n: int, material: Material, packing_fraction: float, rng: np.random.Generator,
@@ -72,6 +72,17 @@ def random_gas(n: int, material: Material, packing_fraction: float, rng: np.rand
     return pos, radius, L
 
 
+def preparation_control(config: PrepareConfig, mass: np.ndarray) -> BoxControl:
+    """The preparation's box for particles of masses ``mass`` [kg], shape (n,):
+    both axes stress-controlled at p0 (eqs. 7-8) with ``config.box_mass`` or
+    ``default_box_mass`` (independent of n), gamma_L and the rate cap."""
+    box_mass = config.box_mass if config.box_mass is not None else default_box_mass(mass.sum(), mass.shape[0])
+    control = BoxControl()
+    for axis in (0, 1):
+        control.stress(axis, config.p0, box_mass, config.gamma_L, config.max_strain_rate)
+    return control
+
+
 def prepare(config: PrepareConfig = PrepareConfig(),
             progress: Optional[Callable[[float], None]] = None,
             cancel: Optional[Callable[[], bool]] = None) -> Packing:
@@ -99,10 +110,8 @@ def prepare(config: PrepareConfig = PrepareConfig(),
     vel = rng.normal(0.0, config.initial_speed / math.sqrt(2.0), size=pos.shape) if config.initial_speed else None
     state = State.new(pos, radius, mass, L, L, velocities=vel)
     kernel = Kernel(state, m, config.numerics)
-    box_mass = config.box_mass if config.box_mass is not None else default_box_mass(mass.sum())
-    control = BoxControl()
-    for axis in (0, 1):
-        control.stress(axis, config.p0, box_mass, config.gamma_L, config.max_strain_rate)
+    control = preparation_control(config, mass)
+    box_mass = float(control.rows[0, C_MASS])
     max_steps = int(math.ceil(config.max_time / kernel.dt))
     p0 = config.p0
     wall = _time.perf_counter()

@@ -123,7 +123,7 @@ class Simulation:
             elif target is not None:
                 box_mass = self.test.box_mass
                 if box_mass is None:
-                    box_mass = default_box_mass(float(self.state.mass.sum()))
+                    box_mass = default_box_mass(float(self.state.mass.sum()), self.state.n)
                 control.stress(axis, target, box_mass, self.test.gamma_L)
             else:
                 control.fixed(axis)

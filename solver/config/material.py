@@ -12,7 +12,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from ..errors import ConfigError
 
 __all__ = ["Material", "Numerics", "PrepareConfig", "contact_time", "default_time_step", "default_box_mass",
-           "FRICTION_FIELDS", "numeric_type", "P0_OVER_K_MIN", "check_p0"]
+           "FRICTION_FIELDS", "numeric_type", "P0_OVER_K_MIN", "check_p0",
+           "BOX_MASS_REFERENCE_N", "MAX_PARTICLES"]
 
 
 def _merged(base: dict, changes: dict) -> dict:
@@ -147,16 +148,37 @@ def default_time_step(material: Material, divisor: float = 50.0) -> float:
     return contact_time(material) / divisor
 
 
-def default_box_mass(total_particle_mass: float) -> float:
-    """Default box mass m_L [kg]: 1e-3 of the total particle mass.
+#: Largest packing the preparation accepts: about a million disks fit one machine's memory
+#: (docs/performance.md, "A million disks").
+MAX_PARTICLES = 2_000_000
 
-    The paper gives none.  With gamma_L = 10 N s/m the box then moves in the
-    overdamped regime (gamma_L^2 > 4 m_L K_box with K_box ~ 2B ~ 1e4 N/m), so
-    it settles at p0 without oscillating and without ramming the jammed
-    packing; a heavy box (of the order of the particle mass) overshoots into
-    overlaps of tens of percent.
+#: The packing size from which the default box mass stops growing with N.
+BOX_MASS_REFERENCE_N = 1000
+
+
+def default_box_mass(total_particle_mass: float, n_particles: int) -> float:
+    """Default box mass m_L [kg]: 1e-3 of the total particle mass, at most
+    that of ``BOX_MASS_REFERENCE_N`` = 1000 disks (above 1000 disks: the
+    mean particle mass, 1e-3 * total * 1000 / N).
+
+    The paper gives none.  Divided by L, eqs. 7-8 are the box's strain
+    equation m_L eps'' = -gamma_L eps' + (sigma_aa - p_a) L_other / L
+    (eps' = L'/L; sigma - p_a ~ B eps with the 2D bulk modulus B ~ 1e3-1e4
+    N/m): every coefficient is intensive except m_L.  Up to 1000 disks
+    m_L <= 2e-3 kg keeps the box overdamped (gamma_L^2 > 4 m_L K_box with
+    gamma_L = 10 N s/m and K_box ~ 2B ~ 1e4 N/m): it relaxes in
+    gamma_L / K_box, independent of N, settles at p0 without oscillating and
+    without ramming the jammed packing, and its inertia time m_L / gamma_L
+    is a few steps.  A box mass growing with N beyond that (1e-3 of any
+    packing's mass, the former default) makes the box's damping ratio
+    gamma_L / (2 sqrt(m_L B)) fall as 1/sqrt(N) and its ring-down time
+    2 m_L / gamma_L grow as N (6 s at 1e6 disks, m_L = 32 kg): measured, the
+    preparation of 64,000 disks took 1.8x the steps of 1000 (119,000 against
+    67,500).  Up to 1000 disks the box mass is the former default to the bit.
     """
-    return 1e-3 * total_particle_mass
+    if n_particles < 1:
+        raise ValueError(f"n_particles = {n_particles} must be >= 1")
+    return 1e-3 * total_particle_mass * min(1.0, BOX_MASS_REFERENCE_N / n_particles)
 
 
 class Numerics(_Frozen):
@@ -221,13 +243,17 @@ class PrepareConfig(_Frozen):
     |sigma_xx - sigma_yy| <= 2 pressure_rtol p0.
     """
 
-    n_particles: int = Field(1000, ge=2, le=200_000, description="number of disks N")
+    n_particles: int = Field(
+        1000, ge=2, le=MAX_PARTICLES,
+        description="number of disks N (a packing needs about 0.3 kB of memory per disk while it is prepared)",
+    )
     seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of the radii, positions and velocities")
     p0: float = Field(100.0, gt=0, le=1e9, description="target pressure p0 [N/m]")
     gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping gamma_L [N s/m] (eqs. 7-8)")
     box_mass: Optional[float] = Field(
         None, gt=0, le=1e9,
-        description="box mass m_L [kg]; default 1e-3 of the total particle mass (the paper gives none)",
+        description="box mass m_L [kg]; default 1e-3 of the total particle mass, at most that of 1000 such disks "
+                    "(``default_box_mass``; the paper gives none)",
     )
     max_strain_rate: float = Field(
         5.0, ge=0, le=1e6,

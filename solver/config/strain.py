@@ -92,7 +92,7 @@ class TestConfig(_Frozen):
     box_mass: Optional[float] = Field(
         None, gt=0, le=1e9,
         description="box mass m_L for stress-controlled axes [kg]; default 1e-3 of the total particle mass, "
-                    "as in the preparation (a box of the order of the particle mass oscillates by several %)",
+                    "at most that of 1000 such disks, as in the preparation (a box of the order of the particle mass oscillates by several %)",
     )
     gamma_L: float = Field(10.0, ge=0, le=1e9, description="box damping for stress-controlled axes [N s/m]")
 

@@ -38,17 +38,52 @@ def random_config(rng, n, Lx, Ly, edges=False):
     return pos, radius
 
 
+@pytest.mark.parametrize("chunks", [1, 3])
 @pytest.mark.parametrize("cutoffs", [(2.05, 2.05), (2.5, 3.0), (3.0, 2.2), (4.7, 6.3), (12.0, 9.5)])
-def test_list_equals_brute_force(cutoffs):
+def test_list_equals_brute_force(cutoffs, chunks):
+    """Row-ordered cells (one walk range) and the folded cell rows of a
+    walk split into ranges (``_chunked``) list the same pairs as the oracle."""
     rng = np.random.default_rng(int(100 * cutoffs[0] + cutoffs[1]))
     Lx, Ly = cutoffs[0] * CUT, cutoffs[1] * CUT
     for trial in range(25):
         n = int(rng.integers(8, 60))
         pos, radius = random_config(rng, n, Lx, Ly, edges=trial % 2 == 0)
         st = State.new(pos, radius, np.ones(n), Lx, Ly, capacity=4)  # tiny: exercises growth
-        Kernel(st, MAT, NUM).build()
+        _chunked(Kernel(st, MAT, NUM), chunks).build()
         oracle = brute_force_pairs(pos, radius, Lx, Ly, SKIN)
         assert listed_pairs(st) == oracle
+
+
+def test_split_walk_keeps_every_pair_within_a_few_cell_rows(small_packing):
+    """The regression the folded cell order fixes: in row order the pairs
+    across the periodic seam in y join the first cell row to the last, so
+    the first range of a split walk sent forces to (and zeroed and added in
+    a halo of) nearly the whole packing at every step.  Folded, the rows on
+    either side of every row are at most two rows away in memory: j - i
+    stays below four rows' worth of particles (two rows up, one along the
+    row's own wrap in x, and one for the cell's own extent), the seam
+    included.  The walk's forces are those of the row-ordered list up to
+    round-off (another order of the same sums)."""
+    from solver.protocols import tile
+
+    tall = tile(small_packing, 1, 4).state  # a dense packing of many cell rows
+    Lx, Ly = tall.Lx, tall.Ly
+    pos, radius = tall.wrapped_positions(), tall.radius
+    folded, rows = tall.copy(), tall.copy()
+    _chunked(Kernel(folded, MAT, NUM), 4).build()
+    Kernel(rows, MAT, NUM).build()
+    assert listed_pairs(folded) == listed_pairs(rows) == brute_force_pairs(pos, radius, Lx, Ly, SKIN)
+    ncy = int(Ly / CUT)
+    per_row = np.bincount(np.minimum((pos[:, 1] / Ly * ncy).astype(int), ncy - 1), minlength=ncy)
+    reach = lambda st: int((st.pair_j[: st.npairs] - st.pair_i[: st.npairs]).max())  # noqa: E731
+    assert reach(folded) < 4 * per_row.max()
+    assert reach(rows) > (ncy - 2) * per_row.min()  # the seam, in row order
+    k_rows, k_folded = Kernel(rows, MAT, NUM), _chunked(Kernel(folded, MAT, NUM), 4)
+    k_rows.ready(), k_folded.ready()
+    force = lambda st, k: st.by_id(k.force)  # noqa: E731
+    scale = np.abs(k_rows.force).max()
+    assert scale > 0
+    assert np.abs(force(rows, k_rows) - force(folded, k_folded)).max() <= 1e-12 * scale
 
 
 def test_list_equals_brute_force_unwrapped_input():
@@ -178,5 +213,6 @@ def test_parallel_walk_gives_the_same_bits_on_any_thread_count(small_packing, mu
     k_serial.invalidate(), k_parallel.invalidate()
     k_serial.ready(), k_parallel.ready()
     scale = np.abs(serial.acc).max()
-    assert np.abs(serial.acc - parallel.acc).max() <= 1e-12 * scale
+    # the split walk's cell rows are folded: the same particles in another memory order
+    assert np.abs(serial.by_id(serial.acc) - parallel.by_id(parallel.acc)).max() <= 1e-12 * scale
     assert abs(serial.box[B_SXX] - parallel.box[B_SXX]) <= 1e-12 * abs(serial.box[B_SXX])

@@ -167,3 +167,35 @@ def test_uncapped_compression_of_the_gas_at_high_pressure_blows_up():
     the gas faster than the contacts push back."""
     with pytest.raises(SimulationError, match="overlap"):
         prepare(PrepareConfig(n_particles=150, seed=1, p0=1000.0, max_strain_rate=0.0))
+
+
+def test_box_dynamics_of_the_preparation_do_not_depend_on_n(small_packing):
+    """The regression the N-independent default box mass fixes: m_L was 1e-3
+    of the total particle mass, so the preparation's box got heavier with N
+    (underdamped from a few thousand disks on, its ring-down time growing as
+    N) and the preparation's step count grew with N.  Tiled 3 x 3 and 6 x 6,
+    one packing is the same periodic system (both above 1000 disks); under
+    the preparation's box (``preparation_control``: p0 raised by 10 %, a
+    step the box must follow) both boxes must strain alike, L(t)/L(0) equal
+    to round-off (with the former default they differed by a quarter of the
+    strain: the 4x heavier box overshoots)."""
+    from solver.config import PrepareConfig
+    from solver.protocols import preparation_control, tile
+    from solver.kernels import Kernel
+
+    config = PrepareConfig(p0=110.0)
+    strains = []
+    for reps in (3, 6):
+        packing = tile(small_packing, reps, reps)
+        state = packing.state
+        kernel = Kernel(state, packing.material, packing.numerics)
+        control = preparation_control(config, 1.0 / state.invm)
+        L0 = state.Lx
+        eps = []
+        for _ in range(30):
+            kernel.advance(50, control)
+            eps.append(-np.log(state.Lx / L0))
+        strains.append(np.array(eps))
+    small, large = strains
+    assert small[-1] > 1e-4  # the box followed the raised target
+    assert np.abs(small - large).max() <= 1e-9 * np.abs(small).max()

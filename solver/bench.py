@@ -3,7 +3,8 @@
 ``run_bench`` prepares (or loads) a packing at p0 = 100 N/m and times
 ``steps`` steps of pure shear at a constant true strain rate (each axis
 +-rate, constant area: the LAMMPS ``fix deform ... trate`` workload of
-tests/benchmarks/lammps/shear.in) on one thread, excluding measurement.
+tests/benchmarks/lammps/shear.in) on one thread (``threads``), excluding
+measurement.
 """
 from __future__ import annotations
 
@@ -54,12 +55,33 @@ def packing_from_lammps_dump(path, material=None):
 
 
 def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed: int = 0,
-              packing_path=None, material=None) -> dict:
+              packing_path=None, material=None, threads: int | None = 1) -> dict:
     """Time pure shear; returns figures including ``particle_steps_per_s``.
 
     ``material`` (e.g. ``Material(mu=0.5)``) replaces the packing's for the
     timed shear: the packing is prepared frictionless, the shear is timed
-    with that material's friction (the LAMMPS ``MU=0.5`` variant)."""
+    with that material's friction (the LAMMPS ``MU=0.5`` variant).
+
+    ``threads``: OpenMP threads of the walk of a large packing (from
+    ``PARALLEL_MIN_PARTICLES`` on), 1 by default; None keeps the OpenMP
+    default (all cores).  A per-core figure must not depend on what the other
+    cores do: with two threads and the other core busy, every parallel region
+    of a step waits for the thread the scheduler parked.
+    """
+    from . import _core
+
+    before = _core.max_threads()
+    if threads is not None:
+        _core.set_num_threads(threads)
+    try:
+        result = _timed_shear(particles, steps, rate, seed, packing_path, material)
+        result["threads"] = _core.max_threads()
+        return result
+    finally:
+        _core.set_num_threads(before)
+
+
+def _timed_shear(particles, steps, rate, seed, packing_path, material) -> dict:
     if packing_path and str(packing_path).endswith(".dump"):
         packing = packing_from_lammps_dump(packing_path)
     elif packing_path:

@@ -120,14 +120,14 @@ def _cmd_bench(args) -> int:
     friction = _fields(args, Material)
     material = validate(Material, **friction) if friction else None
     result = run_bench(args.particles, args.steps, rate=args.rate, seed=args.seed,
-                       packing_path=args.packing, material=material)
+                       packing_path=args.packing, material=material, threads=args.threads or None)
     if args.json:
         print(json.dumps(result))
     else:
         print(f"N={result['particles']} steps={result['steps']} wall={result['wall_seconds']:.3f} s "
               f"-> {result['particle_steps_per_s']:.4g} particle-steps/s "
               f"({result['ns_per_particle_step']:.2f} ns per particle-step), "
-              f"{result['rebuilds']} list rebuilds, mu={result['mu']}")
+              f"{result['rebuilds']} list rebuilds, mu={result['mu']}, {result['threads']} thread(s)")
     return 0
 
 
@@ -320,6 +320,8 @@ def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.
     pb.add_argument("--seed", type=int, default=0)
     pb.add_argument("--packing", type=Path, default=None, help="use this packing instead of preparing one")
     pb.add_argument("--json", action="store_true", help="one JSON line with particle_steps_per_s")
+    pb.add_argument("--threads", type=int, default=1,
+                    help="threads of the walk of a large packing (default 1: a per-core figure; 0: all cores)")
     _model_options(pb, Material, FRICTION_FIELDS)
     pb.set_defaults(func=_cmd_bench)
 

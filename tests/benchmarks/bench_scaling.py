@@ -1,32 +1,97 @@
-"""Cost per particle-step of pure shear against N, from 250 to 1,024,000.
+"""Cost and memory per particle against N: pure shear from 250 to 1,024,000
+disks, and the preparation from the gas (steps and wall against N).
 
-Above 1000 particles the dense packing is a periodic tiling of a prepared
-1000-disk packing (same pressure and structure).  One thread (OMP_NUM_THREADS=1 for the parallel walk of the large sizes).
+Above 1000 particles the sheared packing is a periodic tiling of a prepared
+1000-disk packing (same pressure and structure).  Every size runs in its own
+subprocess, pinned to core ``CPU`` (default 0) with one thread, so that its
+peak resident memory (``VmHWM``) is its own: printed per particle next to
+the cost.  The sizes run in order; ``REPEATS`` rounds (default 1) are
+interleaved and the median printed.
 
     python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py
+    SIZES=1000,1024000 REPEATS=3 python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py::test_cost_per_particle_step_is_flat
+    PREPARE_SIZES=1000,4000,16000,64000 python -m pytest -m benchmark -s \\
+        tests/benchmarks/bench_scaling.py::test_preparation_steps_against_n
 """
+import json
 import os
+import statistics
+import subprocess
+import sys
 
 import pytest
 
-from solver.bench import run_bench
+from harness import REPEATS, ROOT, cpu_name, machine_load
 
 pytestmark = pytest.mark.benchmark
 
 SIZES = [int(n) for n in os.environ.get("SIZES", "250,1000,4000,16000,64000,256000,1024000").split(",")]
+PREPARE_SIZES = [int(n) for n in os.environ.get("PREPARE_SIZES", "1000,4000,16000").split(",")]
+CPU = os.environ.get("CPU", "0")
+
+SHEAR = """
+import json, sys
+from solver.bench import run_bench
+n, steps = int(sys.argv[1]), int(sys.argv[2])
+r = run_bench(n, steps, threads=1)
+r["vm_hwm_bytes"] = next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
+                         if line.startswith("VmHWM"))
+print(json.dumps(r))
+"""
+
+PREPARE = """
+import json, sys, time
+from solver import _core
+from solver.config import PrepareConfig
+from solver.protocols import prepare
+_core.set_num_threads(1)
+n, seed = int(sys.argv[1]), int(sys.argv[2])
+t = time.perf_counter()
+d = prepare(PrepareConfig(n_particles=n, seed=seed)).provenance["diagnostics"]
+d["total_seconds"] = time.perf_counter() - t
+d["vm_hwm_bytes"] = next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
+                         if line.startswith("VmHWM"))
+print(json.dumps(d))
+"""
+
+
+def _run(script: str, *args) -> dict:
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+    out = subprocess.run(["taskset", "-c", CPU, sys.executable, "-c", script, *map(str, args)],
+                         capture_output=True, text=True, check=True, env=env, cwd=ROOT)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def test_cost_per_particle_step_is_flat():
-    from solver import _core
-
-    _core.set_num_threads(1)
-    rows = []
+    steps = {n: max(300, min(10000, int(2e8 / n))) for n in SIZES}  # 10k steps (rebuilds included) to 20,000 disks
+    runs = {n: [] for n in SIZES}
+    loads = [machine_load()]
+    for _ in range(REPEATS):
+        for n in SIZES:
+            runs[n].append(_run(SHEAR, n, steps[n]))
+        loads.append(machine_load())
+    base = statistics.median(r["ns_per_particle_step"] for r in runs[1000]) if 1000 in runs else None
+    print(f"\n{cpu_name()}; core {CPU}, one thread; median of {REPEATS}; {'; '.join(loads)}")
+    print("       N   ns/particle-step   vs N=1000   rebuilds   steps   peak RSS [MB]   bytes/particle")
     for n in SIZES:
-        steps = max(300, min(10000, int(2e8 / n)))  # 10k steps (list rebuilds included) up to 20,000 disks
-        r = run_bench(n, steps)
-        rows.append((n, r["ns_per_particle_step"], r["particle_steps_per_s"], r["rebuilds"], steps))
-    base = min(r[1] for r in rows)
-    print("\n     N   ns/particle-step   particle-steps/s   rebuilds   steps   vs best")
-    for n, ns, rate, rebuilds, steps in rows:
-        print(f"{n:6d}   {ns:16.2f}   {rate:16.4g}   {rebuilds:8d}   {steps:5d}   {ns / base:6.2f}")
-    print(f"spread (max/min): {max(r[1] for r in rows) / base:.2f}")
+        ns = statistics.median(r["ns_per_particle_step"] for r in runs[n])
+        hwm = max(r["vm_hwm_bytes"] for r in runs[n])
+        ratio = f"{ns / base:9.2f}" if base else "        -"
+        print(f"{n:8d}   {ns:16.2f}   {ratio}   {runs[n][0]['rebuilds']:8d}   {steps[n]:5d}   "
+              f"{hwm / 2**20:13.0f}   {hwm / n:14.0f}")
+    spread = [statistics.median(r["ns_per_particle_step"] for r in runs[n]) for n in SIZES]
+    print(f"spread (max/min): {max(spread) / min(spread):.2f}")
+
+
+def test_preparation_steps_against_n():
+    """Steps and wall of ``prepare`` from the gas (seed 0, defaults) against N.
+    The step count varies from seed to seed (at N = 1000: 46,000-67,500 over
+    seeds 0-3), so read a trend, not one row."""
+    runs = {n: _run(PREPARE, n, 0) for n in PREPARE_SIZES}
+    print(f"\n{cpu_name()}; core {CPU}, one thread; {machine_load()}")
+    print("       N    steps   vs first   prepare [s]   ns/particle-step   box mass [kg]   bytes/particle")
+    base = runs[PREPARE_SIZES[0]]["steps"]
+    for n, d in runs.items():
+        print(f"{n:8d}   {d['steps']:6d}   {d['steps'] / base:8.2f}   {d['total_seconds']:11.1f}   "
+              f"{1e9 * d['wall_seconds'] / (n * d['steps']):16.1f}   {d['box_mass']:13.3g}   "
+              f"{d['vm_hwm_bytes'] / n:14.0f}")

@@ -127,3 +127,25 @@ def test_experiment_options_make_the_experiment_config():
     assert config.n_particles == 80 and config.shear_realizations == QUICK["shear_realizations"]
     assert [path.name for path in config.validation] == ["biaxial", "shear_reversal"]
     assert config.material.mu == 0.3 and config.prepare_material.mu == 0.0
+
+
+def test_bench_is_a_one_thread_figure_unless_asked(tmp_path):
+    """``biaxdem bench`` times one thread by default (a per-core figure that
+    does not depend on what the other cores do: with the OpenMP default of
+    all cores and another core busy, each parallel region of a step waits
+    for the thread the scheduler parked), ``--threads N`` asks for N, and
+    the caller's thread count is restored afterwards."""
+    from solver import _core
+    from solver.bench import run_bench
+
+    out = biaxdem("bench", "--particles", "100", "--steps", "50", "--json", cwd=tmp_path)
+    assert json.loads(out.stdout.strip().splitlines()[-1])["threads"] == 1
+    before = _core.max_threads()
+    try:
+        _core.set_num_threads(2)
+        assert run_bench(100, 50)["threads"] == 1
+        assert _core.max_threads() == 2
+        if _core.build_info()["openmp"]:
+            assert run_bench(100, 50, threads=2)["threads"] == 2
+    finally:
+        _core.set_num_threads(before)

@@ -343,8 +343,8 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
     the distinct neighbour cells are visited, so no pair is counted twice
     (the small-box rule of MDAnalysis' nsgrid).  Returns a status.
 
-    Cell rows are stored in row order, except for a walk split into
-    particle ranges (``W.halo`` with more than one row: n >=
+    Cell rows are stored in row order, except for a frictionless walk split
+    into particle ranges (``W.halo`` with more than one row: n >=
     PARALLEL_MIN_PARTICLES), where they are folded (``_row_rank``): in row
     order the pairs across the periodic seam in y join the first cell row
     to the last, so the first range's halo spans nearly all n particles
@@ -387,7 +387,8 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
     cdef double dx, dy, rc, d2, x, y
     cdef signed char sx, sy
     cdef long long lo, hi, idi, idj
-    cdef int folded = W.halo.shape[0] > 1, rank
+    # the frictional walk is one serial range (no halo): its rows stay in row order
+    cdef int folded = W.halo.shape[0] > 1 and not friction, rank
     if Lx < 2.0 * cut or Ly < 2.0 * cut:
         return STATUS_BOX_TOO_SMALL
     if friction and count[I_STASHED] == 0:

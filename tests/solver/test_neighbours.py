@@ -213,6 +213,6 @@ def test_parallel_walk_gives_the_same_bits_on_any_thread_count(small_packing, mu
     k_serial.invalidate(), k_parallel.invalidate()
     k_serial.ready(), k_parallel.ready()
     scale = np.abs(serial.acc).max()
-    # the split walk's cell rows are folded: the same particles in another memory order
+    # the frictionless split walk's cell rows are folded: the same particles in another memory order
     assert np.abs(serial.by_id(serial.acc) - parallel.by_id(parallel.acc)).max() <= 1e-12 * scale
     assert abs(serial.box[B_SXX] - parallel.box[B_SXX]) <= 1e-12 * abs(serial.box[B_SXX])

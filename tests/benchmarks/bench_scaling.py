@@ -12,6 +12,13 @@ interleaved and the median printed.
     SIZES=1000,1024000 REPEATS=3 python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py::test_cost_per_particle_step_is_flat
     PREPARE_SIZES=1000,4000,16000,64000 python -m pytest -m benchmark -s \\
         tests/benchmarks/bench_scaling.py::test_preparation_steps_against_n
+    python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py::test_large_against_small_alternating
+
+The last shears the 1,024,000-disk tiling (``LARGE``) and N = 1000 in one
+process, in alternating timed chunks (``ROUNDS`` of 50 and 20,000 steps), and
+prints the min and median cost of each and their ratio: machine noise (another
+job's memory traffic) then hits both sizes alike, which separate runs minutes
+apart do not.
 """
 import json
 import os
@@ -25,6 +32,8 @@ from harness import REPEATS, ROOT, cpu_name, machine_load
 
 pytestmark = pytest.mark.benchmark
 
+LARGE = int(os.environ.get("LARGE", "1024000"))
+ROUNDS = int(os.environ.get("ROUNDS", "10"))
 SIZES = [int(n) for n in os.environ.get("SIZES", "250,1000,4000,16000,64000,256000,1024000").split(",")]
 PREPARE_SIZES = [int(n) for n in os.environ.get("PREPARE_SIZES", "1000,4000,16000").split(",")]
 CPU = os.environ.get("CPU", "0")
@@ -52,6 +61,29 @@ d["total_seconds"] = time.perf_counter() - t
 d["vm_hwm_bytes"] = next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
                          if line.startswith("VmHWM"))
 print(json.dumps(d))
+"""
+
+ALTERNATING = """
+import json, statistics, sys, time
+from solver import _core
+from solver.bench import dense_packing
+from solver.kernels import BoxControl, Kernel
+_core.set_num_threads(1)
+runs = {}
+for n, steps in ((int(sys.argv[1]), 50), (1000, 20000)):
+    packing = dense_packing(n)
+    st = packing.state
+    k = Kernel(st, packing.material, packing.numerics)
+    T = 10**6 * k.dt
+    c = BoxControl().strain(0, st.Lx, 0.0, 0.2 * T, 0.0, T, "linear").strain(1, st.Ly, 0.0, -0.2 * T, 0.0, T, "linear")
+    k.advance(1, c)  # the list build and first forces outside the timing
+    runs[n] = (k, c, st, steps, [])
+for _ in range(int(sys.argv[2])):
+    for k, c, st, steps, ns in runs.values():
+        t = time.perf_counter()
+        k.advance(steps, c)
+        ns.append(1e9 * (time.perf_counter() - t) / (st.n * steps))
+print(json.dumps({n: [min(v[4]), statistics.median(v[4])] for n, v in runs.items()}))
 """
 
 
@@ -95,3 +127,12 @@ def test_preparation_steps_against_n():
         print(f"{n:8d}   {d['steps']:6d}   {d['steps'] / base:8.2f}   {d['total_seconds']:11.1f}   "
               f"{1e9 * d['wall_seconds'] / (n * d['steps']):16.1f}   {d['box_mass']:13.3g}   "
               f"{d['vm_hwm_bytes'] / n:14.0f}")
+
+
+def test_large_against_small_alternating():
+    r = _run(ALTERNATING, LARGE, ROUNDS)
+    (large_min, large_med), (small_min, small_med) = r[str(LARGE)], r["1000"]
+    print(f"\n{cpu_name()}; core {CPU}, one thread; {ROUNDS} alternating rounds; {machine_load()}")
+    print(f"N = {LARGE}: {large_min:.2f} ns (min), {large_med:.2f} ns (median) per particle-step")
+    print(f"N = 1000: {small_min:.2f} ns (min), {small_med:.2f} ns (median) per particle-step")
+    print(f"ratio: {large_min / small_min:.2f} (min), {large_med / small_med:.2f} (median)")

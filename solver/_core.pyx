@@ -348,7 +348,7 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
     PARALLEL_MIN_PARTICLES), where they are folded (``_row_rank``): in row
     order the pairs across the periodic seam in y join the first cell row
     to the last, so the first range's halo spans nearly all n particles
-    (zeroed and added in at every step: about a fifth of a step at 1e6
+    (zeroed and added in at every step: about 7 % of a step at 1e6
     disks); folded, every pair's j lies within a few cell rows of i.  The
     order changes the force sums' order (round-off), so packings walked in
     one range keep row order, bit for bit.

@@ -75,7 +75,8 @@ def random_gas(n: int, material: Material, packing_fraction: float, rng: np.rand
 def preparation_control(config: PrepareConfig, mass: np.ndarray) -> BoxControl:
     """The preparation's box for particles of masses ``mass`` [kg], shape (n,):
     both axes stress-controlled at p0 (eqs. 7-8) with ``config.box_mass`` or
-    ``default_box_mass`` (independent of n), gamma_L and the rate cap."""
+    ``default_box_mass`` (independent of n above 1000 disks), gamma_L and the
+    rate cap."""
     box_mass = config.box_mass if config.box_mass is not None else default_box_mass(mass.sum(), mass.shape[0])
     control = BoxControl()
     for axis in (0, 1):

@@ -245,7 +245,7 @@ class PrepareConfig(_Frozen):
 
     n_particles: int = Field(
         1000, ge=2, le=MAX_PARTICLES,
-        description="number of disks N (a packing needs about 0.3 kB of memory per disk while it is prepared)",
+        description="number of disks N (the preparation needs about 0.43 kB of memory per disk: 426 MB for 1e6)",
     )
     seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of the radii, positions and velocities")
     p0: float = Field(100.0, gt=0, le=1e9, description="target pressure p0 [N/m]")

@@ -6,8 +6,10 @@ The default is the full default experiment (1000 disks, 10 isotropic and
 identified and ranked): about a quarter of an hour per tree on an idle
 2-core machine.  ``SCALE`` (default 1) divides every realization count
 (rounded up, at least 1), so ``SCALE=10`` times a tenth of the ensemble
-with the same per-realization work (same N, protocols, rates); the wall
-time ratio of the two trees is what the benchmark reports.
+with the same per-realization work (same N, protocols, rates) and the
+shear fit's plateau check loosened (a tenth of the ensemble is too noisy
+for it; the identification costs the same); the wall time ratio of the
+two trees is what the benchmark reports.
 
 * ``BIAXDEM_REF``: the reference source tree, built in place (see
   harness.py); without it only this tree is timed;
@@ -40,6 +42,11 @@ def _config(path):
     base = experiment_config(validate=VALIDATION_NAMES)
     fields = {name: max(1, math.ceil(getattr(base, name) / SCALE))
               for name in ("iso_realizations", "shear_realizations", "validation_realizations")}
+    if SCALE > 1:
+        # a fraction of the ensemble is too noisy for the default plateau check of the
+        # shear fit (10 realizations: s varied by 9 % across the window); the cost of the
+        # identification is the same either way
+        fields["fit"] = base.fit.model_copy(update={"plateau_tolerance": 1.0})
     config = experiment_config(validate=VALIDATION_NAMES, **fields)
     path.write_text(config.model_dump_json())
     return fields
@@ -50,9 +57,11 @@ def _reproduce(tree, config, out) -> float:
     if os.environ.get("WORKERS"):
         cmd += ["--workers", os.environ["WORKERS"]]
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)),
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t
+    done = subprocess.run(cmd, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)), capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if done.returncode != 0:
+        pytest.fail(f"reproduce of {tree} failed ({done.returncode}): {done.stderr[-3000:]}")
+    return wall
 
 
 def test_reproduce_wall_time_against_reference(tmp_path):
@@ -69,7 +78,8 @@ def test_reproduce_wall_time_against_reference(tmp_path):
             assert results["validation"], f"{name}: no validation paths in results.json"
         loads.append(machine_load())
     med = {name: statistics.median(v) for name, v in walls.items()}
-    print(f"\n{cpu_name()}; {os.cpu_count()} cores; reproduce --validate all with {fields} "
+    shown = {k: v for k, v in fields.items() if k != "fit"}
+    print(f"\n{cpu_name()}; {os.cpu_count()} cores; reproduce --validate all with {shown} "
           f"(SCALE = {SCALE:g}); median of {REPEATS}")
     print("machine: " + "; ".join(loads))
     for name, v in walls.items():

@@ -674,10 +674,13 @@ cdef extern from *:
        transposed into lanes; every lane evaluates the scalar force law with
        the same expressions and contractions, so it rounds as the scalar walk
        does; then, lane by lane in list order, +f goes to ``fi`` at i and -f
-       to ``fj`` at j (or the halo past the range), and f . l to the stress
-       sums (fused multiply-adds, as the scalar walk contracts them: GCC's
-       FMA-chain heuristic would otherwise leave this chain uncontracted).  With fi added to fj at the end that is the scalar walk's sum
-       order exactly (see _normal_forces_range), so both give the same bits. */
+       to ``fj`` at j (or the halo past the range); f . l goes to four
+       interleaved partial stress sums (pair index mod 4 within the range, one
+       vector fused multiply-add per four pairs; a single sequential chain of
+       them bound the walk by its latency), which the scalar walk keeps in the
+       same order.  With fi added to fj at the end that is the scalar walk's
+       sum order exactly (see _normal_forces_range), so both give the same
+       bits. */
     #if defined(__AVX2__) && defined(__FMA__)
     #include <immintrin.h>
     #define BX_HAVE_AVX2 1
@@ -839,7 +842,10 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
     j is in the range, else into ``halo`` at (j - i1) (stride 2), which the
     caller adds in afterwards.  The range's own force rows and the used part
     of its halo (up to ``halo_top``, the largest j reached) are zeroed here.
-    Writes sum f_x l_x, sum f_y l_y to sums[0:2].
+    Writes sum f_x l_x, sum f_y l_y to sums[0:2], each as four interleaved
+    partial sums by pair index mod 4 within the range (``STRESS_SUMS``).
+    With AVX2 the walk runs four pairs per vector (``bx_walk_avx2``), with
+    the same bits.
     """
     cdef double k = law.k, gamma_p = law.gamma_p
     cdef int clip = law.clip

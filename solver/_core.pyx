@@ -686,6 +686,60 @@ cdef extern from *:
     #define BX_HAVE_AVX2 1
     typedef double bx_v4d __attribute__((vector_size(32)));
 
+    /* The geometry of four listed pairs p .. p+3 (the first stage of the
+       walks): branch vectors (x_i - x_j + shift L, y ...), their squared
+       lengths, lengths and inverse lengths, with the scalar law's
+       expressions.  The walks compute it one group ahead, so that the
+       latency of the square root and the division (about 30 cycles in a
+       chain) is hidden behind the previous group's force law. */
+    typedef struct { bx_v4d dx, dy, d2, d, inv; } bx_geom4;
+
+    static inline __attribute__((always_inline)) __m256d bx_pair_halves(const double* packed, int a, int b,
+                                                                         int half)
+    {
+        /* (rec_a[half], rec_a[half + 1], rec_b[half], rec_b[half + 1]) */
+        return _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(packed + 4 * a + half)),
+                                    _mm_loadu_pd(packed + 4 * b + half), 1);
+    }
+
+    static inline __attribute__((always_inline)) void bx_lanes4(const double* packed, const int* idx, int half,
+                                                                bx_v4d* u, bx_v4d* v)
+    {
+        /* fields half and half + 1 of the four records idx[0..3], as lanes */
+        __m256d r02 = bx_pair_halves(packed, idx[0], idx[2], half);   /* (u0, v0, u2, v2) */
+        __m256d r13 = bx_pair_halves(packed, idx[1], idx[3], half);   /* (u1, v1, u3, v3) */
+        *u = (bx_v4d)_mm256_unpacklo_pd(r02, r13);
+        *v = (bx_v4d)_mm256_unpackhi_pd(r02, r13);
+    }
+
+    static inline __attribute__((always_inline)) void bx_velocities4(const double* packed, const int* idx,
+                                                                     bx_v4d* vx, bx_v4d* vy)
+    {
+        bx_lanes4(packed, idx, 2, vx, vy);
+    }
+
+    static inline __attribute__((always_inline)) bx_geom4 bx_geom4_of(
+        const double* restrict packed, const int* restrict pair_i, const int* restrict pair_j,
+        const signed char* restrict shift, ptrdiff_t p, double Lx, double Ly)
+    {
+        static const unsigned char lanes_[16] = {0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15};
+        bx_geom4 g;
+        bx_v4d xi, yi, xj, yj;
+        bx_lanes4(packed, pair_i + p, 0, &xi, &yi);
+        bx_lanes4(packed, pair_j + p, 0, &xj, &yj);
+        long long sh;
+        __builtin_memcpy(&sh, shift + 2 * p, 8);
+        __m128i s8 = _mm_shuffle_epi8(_mm_cvtsi64_si128(sh), _mm_loadu_si128((const __m128i*)lanes_));
+        bx_v4d sx = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(s8));   /* x shifts, then y shifts */
+        bx_v4d sy = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(_mm_srli_si128(s8, 4)));
+        g.dx = xi - xj + sx * Lx;
+        g.dy = yi - yj + sy * Ly;
+        g.d2 = g.dx * g.dx + g.dy * g.dy;
+        g.d = (bx_v4d)_mm256_sqrt_pd((__m256d)g.d2);
+        g.inv = 1.0 / g.d;
+        return g;
+    }
+
     static inline void bx_lane_forces(double* restrict fi, double* restrict fj, double* restrict halo,
                                       int with_halo, ptrdiff_t i1, int i, int j, __m128d f)
     {
@@ -706,38 +760,26 @@ cdef extern from *:
         double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
-        const __m128i lanes = _mm_setr_epi8(0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        bx_geom4 g, g_next;
+        if (p + 4 <= p1)
+            g = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
         for (; p + 4 <= p1; p += 4) {
+            /* the next group's geometry first: its square root and division
+               then run while this group's force law and scatter execute */
+            if (p + 8 <= p1)
+                g_next = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
             const int i0_ = pair_i[p], i1_ = pair_i[p + 1], i2_ = pair_i[p + 2], i3_ = pair_i[p + 3];
             const int j0 = pair_j[p], j1 = pair_j[p + 1], j2 = pair_j[p + 2], j3 = pair_j[p + 3];
-            __m256d a0 = _mm256_loadu_pd(packed + 4 * i0_), a1 = _mm256_loadu_pd(packed + 4 * i1_);
-            __m256d a2 = _mm256_loadu_pd(packed + 4 * i2_), a3 = _mm256_loadu_pd(packed + 4 * i3_);
-            __m256d b0 = _mm256_loadu_pd(packed + 4 * j0), b1 = _mm256_loadu_pd(packed + 4 * j1);
-            __m256d b2 = _mm256_loadu_pd(packed + 4 * j2), b3 = _mm256_loadu_pd(packed + 4 * j3);
-            __m256d u0 = _mm256_unpacklo_pd(a0, a1), u1 = _mm256_unpackhi_pd(a0, a1);
-            __m256d u2 = _mm256_unpacklo_pd(a2, a3), u3 = _mm256_unpackhi_pd(a2, a3);
-            __m256d w0 = _mm256_unpacklo_pd(b0, b1), w1 = _mm256_unpackhi_pd(b0, b1);
-            __m256d w2 = _mm256_unpacklo_pd(b2, b3), w3 = _mm256_unpackhi_pd(b2, b3);
-            bx_v4d xi = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x20), vxi = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x31);
-            bx_v4d yi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x20), vyi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x31);
-            bx_v4d xj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x20), vxj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x31);
-            bx_v4d yj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x20), vyj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x31);
+            bx_v4d vxi, vyi, vxj, vyj;
+            bx_velocities4(packed, pair_i + p, &vxi, &vyi);
+            bx_velocities4(packed, pair_j + p, &vxj, &vyj);
             bx_v4d ri = (bx_v4d)_mm256_setr_pd(radius[i0_], radius[i1_], radius[i2_], radius[i3_]);
             bx_v4d rj = (bx_v4d)_mm256_setr_pd(radius[j0], radius[j1], radius[j2], radius[j3]);
-            long long sh;
-            __builtin_memcpy(&sh, shift + 2 * p, 8);
-            __m128i s8 = _mm_shuffle_epi8(_mm_cvtsi64_si128(sh), lanes);   /* x shifts, then y shifts */
-            bx_v4d sx = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(s8));
-            bx_v4d sy = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(_mm_srli_si128(s8, 4)));
             /* the scalar force law, lane-wise (normal_force) */
-            bx_v4d dx = xi - xj + sx * Lx;
-            bx_v4d dy = yi - yj + sy * Ly;
+            const bx_v4d dx = g.dx, dy = g.dy, d2 = g.d2, d = g.d, inv = g.inv;
             bx_v4d rs = ri + rj;
-            bx_v4d d2 = dx * dx + dy * dy;
             bx_v4d dvx = vxi - vxj + Dx * dx;
             bx_v4d dvy = vyi - vyj + Dy * dy;
-            bx_v4d d = (bx_v4d)_mm256_sqrt_pd((__m256d)d2);
-            bx_v4d inv = 1.0 / d;
             bx_v4d nx = dx * inv;
             bx_v4d ny = dy * inv;
             bx_v4d delta = rs - d;
@@ -763,6 +805,7 @@ cdef extern from *:
                 status = 2;  /* STATUS_OVERLAP, at the last such pair of the group */
                 *worst = p + 31 - __builtin_clz((unsigned)over);
             }
+            g = g_next;
         }
         _mm256_storeu_pd(sx4, vsx);
         _mm256_storeu_pd(sy4, vsy);
@@ -1066,44 +1109,30 @@ cdef extern from *:
         double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
-        const __m128i lanes = _mm_setr_epi8(0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         const __m256d zero = _mm256_setzero_pd();
+        bx_geom4 g, g_next;
+        if (p + 4 <= p1)
+            g = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
         for (; p + 4 <= p1; p += 4) {
+            if (p + 8 <= p1)   /* the next group's geometry first, as in bx_walk_avx2 */
+                g_next = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
             const int ii[4] = {pair_i[p], pair_i[p + 1], pair_i[p + 2], pair_i[p + 3]};
             const int jj[4] = {pair_j[p], pair_j[p + 1], pair_j[p + 2], pair_j[p + 3]};
-            __m256d a0 = _mm256_loadu_pd(packed + 4 * ii[0]), a1 = _mm256_loadu_pd(packed + 4 * ii[1]);
-            __m256d a2 = _mm256_loadu_pd(packed + 4 * ii[2]), a3 = _mm256_loadu_pd(packed + 4 * ii[3]);
-            __m256d b0 = _mm256_loadu_pd(packed + 4 * jj[0]), b1 = _mm256_loadu_pd(packed + 4 * jj[1]);
-            __m256d b2 = _mm256_loadu_pd(packed + 4 * jj[2]), b3 = _mm256_loadu_pd(packed + 4 * jj[3]);
-            __m256d u0 = _mm256_unpacklo_pd(a0, a1), u1 = _mm256_unpackhi_pd(a0, a1);
-            __m256d u2 = _mm256_unpacklo_pd(a2, a3), u3 = _mm256_unpackhi_pd(a2, a3);
-            __m256d w0 = _mm256_unpacklo_pd(b0, b1), w1 = _mm256_unpackhi_pd(b0, b1);
-            __m256d w2 = _mm256_unpacklo_pd(b2, b3), w3 = _mm256_unpackhi_pd(b2, b3);
-            bx_v4d xi_ = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x20), vxi = (bx_v4d)_mm256_permute2f128_pd(u0, u2, 0x31);
-            bx_v4d yi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x20), vyi = (bx_v4d)_mm256_permute2f128_pd(u1, u3, 0x31);
-            bx_v4d xj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x20), vxj = (bx_v4d)_mm256_permute2f128_pd(w0, w2, 0x31);
-            bx_v4d yj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x20), vyj = (bx_v4d)_mm256_permute2f128_pd(w1, w3, 0x31);
+            bx_v4d vxi, vyi, vxj, vyj;
+            bx_velocities4(packed, pair_i + p, &vxi, &vyi);
+            bx_velocities4(packed, pair_j + p, &vxj, &vyj);
             bx_v4d ri = (bx_v4d)_mm256_setr_pd(radius[ii[0]], radius[ii[1]], radius[ii[2]], radius[ii[3]]);
             bx_v4d rj = (bx_v4d)_mm256_setr_pd(radius[jj[0]], radius[jj[1]], radius[jj[2]], radius[jj[3]]);
             bx_v4d wi = (bx_v4d)_mm256_setr_pd(omega[ii[0]], omega[ii[1]], omega[ii[2]], omega[ii[3]]);
             bx_v4d wj = (bx_v4d)_mm256_setr_pd(omega[jj[0]], omega[jj[1]], omega[jj[2]], omega[jj[3]]);
             bx_v4d xi_old = (bx_v4d)_mm256_loadu_pd(pair_xi + p);
-            long long sh;
-            __builtin_memcpy(&sh, shift + 2 * p, 8);
-            __m128i s8 = _mm_shuffle_epi8(_mm_cvtsi64_si128(sh), lanes);
-            bx_v4d sx = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(s8));
-            bx_v4d sy = (bx_v4d)_mm256_cvtepi32_pd(_mm_cvtepi8_epi32(_mm_srli_si128(s8, 4)));
-            bx_v4d dx = xi_ - xj + sx * Lx;
-            bx_v4d dy = yi - yj + sy * Ly;
+            const bx_v4d dx = g.dx, dy = g.dy, d2 = g.d2, d = g.d, inv = g.inv;
             bx_v4d rs = ri + rj;
-            bx_v4d d2 = dx * dx + dy * dy;
             __m256d touching = _mm256_cmp_pd((__m256d)d2, (__m256d)(rs * rs), _CMP_NGE_UQ);
             bx_v4d rvx = vxi - vxj;
             bx_v4d rvy = vyi - vyj;
             bx_v4d dvx = rvx + Dx * dx;
             bx_v4d dvy = rvy + Dy * dy;
-            bx_v4d d = (bx_v4d)_mm256_sqrt_pd((__m256d)d2);
-            bx_v4d inv = 1.0 / d;
             bx_v4d nx = dx * inv;
             bx_v4d ny = dy * inv;
             bx_v4d delta = rs - d;
@@ -1174,6 +1203,7 @@ cdef extern from *:
                 status = 2;
                 *worst = p + 31 - __builtin_clz((unsigned)over);
             }
+            g = g_next;
         }
         _mm256_storeu_pd(sx4, vsx);
         _mm256_storeu_pd(sy4, vsy);

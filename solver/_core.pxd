@@ -171,6 +171,7 @@ cdef class Workspace:
     cdef double[:, ::1] halo        # OUT (chunks, 3 n): forces a particle range sends past its end
     cdef double[:, ::1] packed      # OUT (n, 4): (x, y, v_x, v_y) rows the vector walk reads
     cdef double[::1] torque_i       # OUT (n,): torques the vector walk adds at i (scratch: their forces)
+    cdef double[::1] pair_rs        # OUT (capacity,): r_i + r_j of each listed pair, written with the list
 
 
 cdef class ContactRecord:

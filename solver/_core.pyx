@@ -260,7 +260,7 @@ cdef class Workspace:
     def __init__(self, *, double[:, ::1] force, double[::1] torque, double[:, ::1] scratch,
                  long long[::1] iscratch, int[::1] cell_start, int[::1] order, int[::1] stash_start,
                  long long[::1] stash_other, double[::1] stash_xi, signed char[::1] stash_slip,
-                 double[:, ::1] halo, double[:, ::1] packed, double[::1] torque_i):
+                 double[:, ::1] halo, double[:, ::1] packed, double[::1] torque_i, double[::1] pair_rs):
         cdef Py_ssize_t n = force.shape[0]
         _need_length("torque_i", torque_i.shape[0], n)
         if packed.shape[0] != n or packed.shape[1] != 4:
@@ -278,6 +278,7 @@ cdef class Workspace:
         self.halo = halo
         self.packed = packed
         self.torque_i = torque_i
+        self.pair_rs = pair_rs
         self.force = force
         self.torque = torque
         self.scratch = scratch
@@ -403,6 +404,7 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
     cdef signed char[:, ::1] pair_shift = L.pair_shift
     cdef double[::1] pair_xi = L.pair_xi
     cdef signed char[::1] pair_slip = L.pair_slip
+    cdef double[::1] pair_rs = W.pair_rs
     cdef double skin = st.skin
     cdef Py_ssize_t n = P.n
     cdef double Lx = box[B_LX], Ly = box[B_LY]
@@ -530,6 +532,7 @@ cdef int build_list(Particles P, Pairs L, Box B, Workspace W, const stepping_t* 
                                 pair_j[npairs] = <int>j
                                 pair_shift[npairs, 0] = sx
                                 pair_shift[npairs, 1] = sy
+                                pair_rs[npairs] = radius[i] + radius[j]
                                 npairs += 1
     pair_start[n] = <int>npairs
     count[I_NPAIRS] = npairs
@@ -750,8 +753,9 @@ cdef extern from *:
 
     static inline __attribute__((always_inline)) int bx_walk_avx2_impl(
         const int with_halo, const double* restrict packed, const double* restrict pos,
-        const double* restrict vel, const double* restrict radius, const int* restrict pair_i,
-        const int* restrict pair_j, const signed char* restrict shift, ptrdiff_t p0, ptrdiff_t p1,
+        const double* restrict vel, const double* restrict radius, const double* restrict pair_rs,
+        const int* restrict pair_i, const int* restrict pair_j, const signed char* restrict shift,
+        ptrdiff_t p0, ptrdiff_t p1,
         ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k, double gamma_p, int clip,
         double overlap_limit, double* restrict fi, double* restrict fj, double* restrict halo,
         double* sums, ptrdiff_t* worst)
@@ -773,11 +777,9 @@ cdef extern from *:
             bx_v4d vxi, vyi, vxj, vyj;
             bx_velocities4(packed, pair_i + p, &vxi, &vyi);
             bx_velocities4(packed, pair_j + p, &vxj, &vyj);
-            bx_v4d ri = (bx_v4d)_mm256_setr_pd(radius[i0_], radius[i1_], radius[i2_], radius[i3_]);
-            bx_v4d rj = (bx_v4d)_mm256_setr_pd(radius[j0], radius[j1], radius[j2], radius[j3]);
-            /* the scalar force law, lane-wise (normal_force) */
+            /* the scalar force law, lane-wise (normal_force); r_i + r_j from the list */
             const bx_v4d dx = g.dx, dy = g.dy, d2 = g.d2, d = g.d, inv = g.inv;
-            bx_v4d rs = ri + rj;
+            const bx_v4d rs = (bx_v4d)_mm256_loadu_pd(pair_rs + p);
             bx_v4d dvx = vxi - vxj + Dx * dx;
             bx_v4d dvy = vyi - vyj + Dy * dy;
             bx_v4d nx = dx * inv;
@@ -843,21 +845,21 @@ cdef extern from *:
     }
 
     static int bx_walk_avx2(const double* packed, const double* pos, const double* vel, const double* radius,
-                            const int* pair_i, const int* pair_j, const signed char* shift, ptrdiff_t p0,
+                            const double* pair_rs, const int* pair_i, const int* pair_j, const signed char* shift, ptrdiff_t p0,
                             ptrdiff_t p1, ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k,
                             double gamma_p, int clip, double overlap_limit, double* fi, double* fj,
                             double* halo, double* sums, ptrdiff_t* worst)
     {
         if (halo == NULL)
-            return bx_walk_avx2_impl(0, packed, pos, vel, radius, pair_i, pair_j, shift, p0, p1, i1, Lx, Ly,
+            return bx_walk_avx2_impl(0, packed, pos, vel, radius, pair_rs, pair_i, pair_j, shift, p0, p1, i1, Lx, Ly,
                                      Dx, Dy, k, gamma_p, clip, overlap_limit, fi, fj, halo, sums, worst);
-        return bx_walk_avx2_impl(1, packed, pos, vel, radius, pair_i, pair_j, shift, p0, p1, i1, Lx, Ly,
+        return bx_walk_avx2_impl(1, packed, pos, vel, radius, pair_rs, pair_i, pair_j, shift, p0, p1, i1, Lx, Ly,
                                  Dx, Dy, k, gamma_p, clip, overlap_limit, fi, fj, halo, sums, worst);
     }
     #else
     #define BX_HAVE_AVX2 0
     static int bx_walk_avx2(const double* packed, const double* pos, const double* vel, const double* radius,
-                            const int* pair_i, const int* pair_j, const signed char* shift, ptrdiff_t p0,
+                            const double* pair_rs, const int* pair_i, const int* pair_j, const signed char* shift, ptrdiff_t p0,
                             ptrdiff_t p1, ptrdiff_t i1, double Lx, double Ly, double Dx, double Dy, double k,
                             double gamma_p, int clip, double overlap_limit, double* fi, double* fj,
                             double* halo, double* sums, ptrdiff_t* worst)
@@ -868,7 +870,7 @@ cdef extern from *:
     """
     int BX_HAVE_AVX2
     int bx_walk_avx2(const double* packed, const double* pos, const double* vel, const double* radius,
-                     const int* pair_i, const int* pair_j, const signed char* shift, Py_ssize_t p0,
+                     const double* pair_rs, const int* pair_i, const int* pair_j, const signed char* shift, Py_ssize_t p0,
                      Py_ssize_t p1, Py_ssize_t i1, double Lx, double Ly, double Dx, double Dy, double k,
                      double gamma_p, int clip, double overlap_limit, double* fi, double* fj, double* halo,
                      double* sums, Py_ssize_t* worst) noexcept nogil
@@ -876,6 +878,7 @@ cdef extern from *:
 
 cdef inline int _normal_forces_range(const double* pos, const double* vel, const double* packed,
                                      double* force, double* fi, double* halo, const double* radius,
+                                     const double* pair_rs,
                                      const int* pair_i, const int* pair_j, const int* pair_start,
                                      const signed char* pair_shift, Py_ssize_t i0, Py_ssize_t i1,
                                      double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
@@ -914,7 +917,7 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
     if BX_HAVE_AVX2 and _vector_walk_on:
         for i in range(2 * i0, 2 * i1):
             fi[i] = 0.0
-        status = bx_walk_avx2(packed, pos, vel, radius, pair_i, pair_j, pair_shift, pair_start[i0],
+        status = bx_walk_avx2(packed, pos, vel, radius, pair_rs, pair_i, pair_j, pair_shift, pair_start[i0],
                               pair_start[i1], i1, Lx, Ly, Dx, Dy, k, gamma_p, clip, overlap_limit, fi, force,
                               halo, sums, worst)
         for i in range(2 * i0, 2 * i1):
@@ -999,6 +1002,7 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     cdef const double* pos = &P.pos[0, 0]
     cdef const double* vel = &P.vel[0, 0]
     cdef const double* radius = &P.radius[0]
+    cdef const double* pair_rs = &W.pair_rs[0]
     cdef double* force = &W.force[0, 0]
     cdef double* fi = &W.scratch[0, 0]
     cdef double* packed = &W.packed[0, 0]
@@ -1016,7 +1020,7 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     if nchunks <= 1:
         if BX_HAVE_AVX2:
             _pack_range(pos, vel, packed, 0, n)
-        status = _normal_forces_range(pos, vel, packed, force, fi, NULL, radius, pair_i, pair_j, pair_start,
+        status = _normal_forces_range(pos, vel, packed, force, fi, NULL, radius, pair_rs, pair_i, pair_j, pair_start,
                                       pair_shift, 0, n, Lx, Ly, Dx, Dy, law, sums, worst, &top)
         sxx[0] = sums[0]
         syy[0] = sums[1]
@@ -1027,7 +1031,7 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
             _pack_range(pos, vel, packed, _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
     for c in prange(nchunks, schedule="static"):
         worst_c[c] = -1
-        status_c[c] = _normal_forces_range(pos, vel, packed, force, fi, halo + c * hs, radius, pair_i, pair_j,
+        status_c[c] = _normal_forces_range(pos, vel, packed, force, fi, halo + c * hs, radius, pair_rs, pair_i, pair_j,
                                            pair_start, pair_shift, _chunk_start(n, nchunks, c),
                                            _chunk_start(n, nchunks, c + 1), Lx, Ly, Dx, Dy, law,
                                            &sums[2 * c], &worst_c[c], &top_c[c])
@@ -1987,6 +1991,7 @@ def advance(Particles particles not None,  # INOUT
     _need_length("count", count.shape[0], I_NSIZE)
     _need_length("force", work.force.shape[0], particles.n)
     _need_length("pair_start", pairs.pair_start.shape[0], particles.n + 1)
+    _need_length("pair_rs", work.pair_rs.shape[0], pairs.capacity)
     cdef double[:, ::1] pos = particles.pos
     cdef double[:, ::1] vel = particles.vel
     cdef double[:, ::1] acc = particles.acc
@@ -2123,6 +2128,7 @@ def build_pairs(Particles particles not None,  # INOUT (sorted by cell)
     the spring history over with friction); returns a status."""
     _need_length("count", count.shape[0], I_NSIZE)
     _need_length("pair_start", pairs.pair_start.shape[0], particles.n + 1)
+    _need_length("pair_rs", work.pair_rs.shape[0], pairs.capacity)
     cdef int status
     with nogil:
         status = build_list(particles, pairs, box, work, &stepping.c, count, law.c.friction)

@@ -16,7 +16,7 @@ from ._core import (C_DAMP, C_DEPS, C_EPS0, C_LREF, C_MASS, C_MODE, C_NSIZE, C_P
                     S_MAX_OVERLAP, S_NSIZE, STATUS_LIST_OVERFLOW, STATUS_OVERLAP)
 from .config import Material, Numerics
 from .errors import SimulationError, raise_for_status
-from .state import B_LXDOT, B_LYDOT, I_FAIL_STEP, I_FORCES_READY, I_PENDING, State
+from .state import B_LXDOT, B_LYDOT, I_FAIL_STEP, I_FORCES_READY, I_PENDING, I_REBUILDS, State
 
 __all__ = ["Kernel", "BoxControl", "ContactSums", "contact_sums", "contact_law"]
 
@@ -132,6 +132,10 @@ class Kernel:
             state.pair_slip[:] = 0
 
     def _alloc_stash(self, capacity: int) -> None:
+        # r_i + r_j of every listed pair, which the vector walk reads with the list (the kernel
+        # writes it at each build; _pair_radii fills it for a list built elsewhere)
+        self.pair_rs = np.zeros(capacity)
+        self._pair_rs_of = None
         new = (np.zeros(capacity, np.int64), np.zeros(capacity), np.zeros(capacity, np.int8))
         for arr, old in zip(new, getattr(self, "_stash", ())):
             arr[: old.shape[0]] = old  # a stash pending across a list overflow survives the growth
@@ -164,7 +168,23 @@ class Kernel:
                                iscratch=self.iscratch, cell_start=self.cell_start, order=self.order,
                                stash_start=self.stash_start, stash_other=self.stash_other,
                                stash_xi=self.stash_xi, stash_slip=self.stash_slip, halo=self.halo,
-                               packed=self.packed, torque_i=self.torque_i)
+                               packed=self.packed, torque_i=self.torque_i, pair_rs=self._pair_radii())
+
+    def _pair_radii(self) -> np.ndarray:
+        """``pair_rs`` made valid for the state's current list: the kernel writes
+        it at every build; a list it did not build (a loaded state, another
+        kernel on this state) is recognised by its build count, its length
+        and its arrays, and filled here with the kernel's sums, bit for bit."""
+        s = self.state
+        if self._pair_rs_of != self._list_key():
+            n = s.npairs
+            np.add(s.radius[s.pair_i[:n]], s.radius[s.pair_j[:n]], out=self.pair_rs[:n])
+            self._pair_rs_of = self._list_key()
+        return self.pair_rs
+
+    def _list_key(self) -> tuple:
+        s = self.state
+        return (int(s.count[I_REBUILDS]), s.npairs, id(s.pair_i), id(s.pair_j), id(s.radius))
 
     def _law(self) -> _core.ContactLaw:
         return contact_law(self.material, self.numerics, tangential_affine=self.tangential_affine)
@@ -188,6 +208,7 @@ class Kernel:
         while s.step < target or force_rebuild or not s.count[I_FORCES_READY]:
             status = _core.advance(particles, pairs, box, law, stepping, work, s.count,
                                    nsteps=target - s.step, force_rebuild=force_rebuild)
+            self._pair_rs_of = self._list_key()  # its builds wrote pair_rs
             force_rebuild = False
             if status == STATUS_LIST_OVERFLOW:
                 self._grow()
@@ -215,6 +236,7 @@ class Kernel:
             self._law(), self._stepping()
         while True:
             status = _core.build_pairs(particles, self._pairs(), box, law, stepping, self._workspace(), s.count)
+            self._pair_rs_of = self._list_key()
             if status == STATUS_LIST_OVERFLOW:
                 self._grow()
                 continue

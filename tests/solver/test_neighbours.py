@@ -208,6 +208,37 @@ def test_vector_walk_gives_the_scalar_walks_bits(small_packing, mu, chunks):
         assert np.count_nonzero(runs[0].pair_xi) > 100
 
 
+def test_vector_walk_reads_the_pair_radii_of_a_list_it_did_not_build(small_packing):
+    """The vector walk reads r_i + r_j with the list (``Kernel.pair_rs``,
+    written at each build).  A list built by another kernel on the same
+    state (here: B shears it, rebuilding and re-sorting it) is recognised
+    and its radii filled in: kernel A then continues exactly as a fresh
+    scalar-walk kernel on a copy of that state does."""
+    from solver import _core
+
+    mat = Material()
+    state = small_packing.state.copy()
+    a = Kernel(state, mat, NUM)
+    a.advance(20, BoxControl())
+    b = Kernel(state, mat, NUM)
+    T = 1500 * b.dt
+    t0 = state.step * b.dt
+    b.advance(1500, BoxControl().strain(0, state.Lx, 0.0, 0.02, t0, T).strain(1, state.Ly, 0.0, -0.02, t0, T))
+    n = state.npairs
+    stale = a.pair_rs[:n] != state.radius[state.pair_i[:n]] + state.radius[state.pair_j[:n]]
+    assert stale.any()  # A's own radii no longer fit the list
+    copy = state.copy()
+    a.advance(30, BoxControl())
+    assert np.array_equal(a.pair_rs[:n], state.radius[state.pair_i[:n]] + state.radius[state.pair_j[:n]])
+    try:
+        _core.set_vector_walk(False)
+        Kernel(copy, mat, NUM).advance(30, BoxControl())
+    finally:
+        _core.set_vector_walk(True)
+    for name in ("pos", "vel", "acc", "box", "count"):
+        assert np.array_equal(getattr(state, name), getattr(copy, name)), name
+
+
 def _chunked(kernel, chunks):
     """Walk the packing as ``chunks`` parallel particle ranges (the split the
     kernel uses from PARALLEL_MIN_PARTICLES on), whatever its size."""

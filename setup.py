@@ -53,4 +53,8 @@ extensions = [
     Extension("solver._core", ["solver/_core.pyx"], extra_compile_args=compile_args + openmp,
               extra_link_args=openmp, define_macros=macros + [("BIAXDEM_OPENMP", "1" if openmp else "0")]),
 ]
+# the model laws (solver.model._laws) round as Python's float arithmetic does: no FMA
+# contraction, whatever -march or CFLAGS say, so predictions keep the bits they had in Python
+extensions.append(Extension("solver.model._laws", ["solver/model/_laws.pyx"],
+                            extra_compile_args=(["-O2"] if not debug else ["-O0", "-g"]) + ["-ffp-contract=off"]))
 setup(ext_modules=cythonize(extensions, compiler_directives=directives, annotate=False))

@@ -318,8 +318,10 @@ class EnsembleCurves:
     @property
     def strain(self) -> np.ndarray:
         """The common strain grid, shape (m,): the mean over realizations
-        (they agree to round-off: strain is prescribed in time)."""
-        return self.mean[self.strain_name]
+        (they agree to round-off: strain is prescribed in time); ``mean`` of
+        that one curve, without reducing the others (a fit asks for it at every
+        evaluation)."""
+        return _skipping_nan(np.mean, np.nanmean, self.realizations[self.strain_name], self.strain_name)
 
     @property
     def single(self) -> dict[str, np.ndarray]:

@@ -79,7 +79,9 @@ def _resolve(module: str, path: Path, node, known: set[str]) -> set[str]:
 def import_graph() -> dict[str, set[str]]:
     """module -> the modules of ``solver`` and ``service`` it imports."""
     modules = _modules()
-    known = set(modules)
+    # compiled modules (solver/_core.pyx, solver/model/_laws.pyx) are imported as
+    # modules too: known, so `from . import _laws` is an edge to it, not to the package
+    known = set(modules) | {_module_name(path) for package in PACKAGES for path in (ROOT / package).rglob("*.pyx")}
     graph = {}
     for module, path in modules.items():
         tree = ast.parse(path.read_text(), filename=str(path))

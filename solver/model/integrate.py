@@ -17,7 +17,7 @@ import numpy as np
 
 from ..config.model import ModelParameters
 from ..errors import ModelError
-from . import paper
+from . import _laws, paper
 from .variants import DILATANCY, ELASTIC_COUPLING, REVERSAL_MEMORY
 
 __all__ = ["LAWS", "law_of", "integrate", "integrate_mixed"]
@@ -41,6 +41,11 @@ class _PaperLaw:
     def increment(params, state, de, dg, substeps, k):
         return paper.increment(params, state, de, dg, substeps, k)
 
+    @staticmethod
+    def strain_path(params, state, d_eps, d_gam, substeps, out):
+        _laws.strain_path(params, False, False, False, state, d_eps, d_gam, substeps,
+                          out["sigma_v"], out["sigma_dev"], out["A"], out["S"])
+
 
 #: variant name -> its law (``start``, ``initial_S``, ``increment``, ``equations``)
 LAWS = {law.name: law for law in (_PaperLaw(), ELASTIC_COUPLING, REVERSAL_MEMORY, DILATANCY)}
@@ -63,9 +68,7 @@ def _run(params: ModelParameters, sigma_v0: float, sigma_dev0: float, m: int, su
     stress-controlled axis to solve against), then advance the state by it."""
     law = law_of(params)
     state = law.start(params, sigma_v0, sigma_dev0, float(params.A0))
-    out = {name: np.empty(m) for name in ("sigma_v", "sigma_dev", "A", "S")}
-    out["sigma_v"][0], out["sigma_dev"][0], out["A"][0] = sigma_v0, sigma_dev0, float(params.A0)
-    out["S"][0] = 1.0
+    out = _first_point(params, sigma_v0, sigma_dev0, m)
     for k in range(m - 1):
         def trial(de: float, dg: float, start=state, k=k):
             return law.increment(params, start, de, dg, substeps, k)
@@ -75,6 +78,13 @@ def _run(params: ModelParameters, sigma_v0: float, sigma_dev0: float, m: int, su
         out["sigma_v"][k + 1], out["sigma_dev"][k + 1], out["A"][k + 1] = state[0], state[1], state[2]
         out["S"][k + 1] = S
     return out, law
+
+
+def _first_point(params: ModelParameters, sigma_v0: float, sigma_dev0: float, m: int) -> dict[str, np.ndarray]:
+    out = {name: np.empty(m) for name in ("sigma_v", "sigma_dev", "A", "S")}
+    out["sigma_v"][0], out["sigma_dev"][0], out["A"][0] = sigma_v0, sigma_dev0, float(params.A0)
+    out["S"][0] = 1.0
+    return out
 
 
 def _as_path(name: str, values) -> np.ndarray:
@@ -172,8 +182,14 @@ def integrate(params: ModelParameters, eps_v, gamma, sigma_v0: float, sigma_dev0
     m = eps_v.size
     d_eps = np.diff(eps_v) / substeps
     d_gam = np.diff(gamma) / substeps
-    out, law = _run(params, sigma_v0, sigma_dev0, m, substeps,
-                    lambda k, trial: (float(d_eps[k]), float(d_gam[k])))
+    # the loop of _run for prescribed increments, in C (solver.model._laws): the same bits
+    law = law_of(params)
+    out = _first_point(params, sigma_v0, sigma_dev0, m)
+    try:
+        law.strain_path(params, law.start(params, sigma_v0, sigma_dev0, float(params.A0)), d_eps, d_gam,
+                        substeps, out)
+    except _laws.IncrementFailure as exc:
+        raise ModelError(paper.nonpositive_message(*exc.args)) from None
     first = (float(eps_v[1] - eps_v[0]), float(gamma[1] - gamma[0])) if m > 1 else (0.0, 0.0)
     out["S"][0] = law.initial_S(params, (sigma_v0, sigma_dev0), *first)
     return out

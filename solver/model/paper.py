@@ -14,12 +14,12 @@ Stresses and moduli are in N/m (force per unit length).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from ..config.model import ModelParameters
 from ..errors import ModelError
+from . import _laws
 
 __all__ = ["EQUATIONS", "anisotropy_closed_form", "start", "initial_S", "increment", "phi", "nonpositive_message"]
 
@@ -59,14 +59,8 @@ def anisotropy_closed_form(gamma, A_max: float, beta_a: float, A0: float = 0.0) 
     return np.sign(gamma) * A_max * (1.0 - decay) + A0 * decay
 
 
-def phi(x: float) -> float:
-    """(1 - exp(-x))/x, continuous at x = 0; the mean of exp(-x t) over t in [0, 1]."""
-    if abs(x) < 1e-8:
-        return 1.0 - 0.5 * x
-    return -math.expm1(-x) / x
-
-
-_phi = phi
+#: (1 - exp(-x))/x, continuous at x = 0; the mean of exp(-x t) over t in [0, 1]
+phi = _laws.phi
 
 
 def start(params: ModelParameters, sigma_v: float, sigma_dev: float, A: float) -> tuple:
@@ -86,47 +80,22 @@ def increment(params: ModelParameters, state: tuple, de: float, dg: float, subst
     """``substeps`` sub-increments (de, dg) of the exponential midpoint
     scheme (``solver.model.integrate``) from state (sigma_v, sigma_dev, A);
     returns the new state and S at the end (``k``: the increment's index,
-    for the error message)."""
-    sv, sd, A, S = _increment(params, state[0], state[1], state[2], de, dg, substeps, k)
-    return (sv, sd, A), S
+    for the error message).  Per sub-increment, with sgn = sign(d gamma) and
+    phi(x) = (1 - exp(-x))/x (the arithmetic is ``solver.model._laws._paper``):
 
-
-def _increment(params: ModelParameters, sv: float, sd: float, A: float, de: float, dg: float,
-               substeps: int, k: int) -> tuple[float, float, float, float]:
-    """``substeps`` sub-increments (de, dg) of the scheme of ``integrate``
-    from (sigma_v, sigma_dev, A); returns them and S at the end (``k``: the
-    increment's index, for the error message)."""
-    B, G, s_max = params.B, params.G, params.s_max
-    A_max, beta_a = params.A_max, params.beta_a
-    rate_is_S = params.anisotropy_rate_factor == "S"
-    sgn = math.copysign(1.0, dg) if dg != 0.0 else 0.0
-    abs_dg = abs(dg)
-    target = sgn * A_max
-    for _ in range(substeps):
-        # stage 1: first-order state at the midpoint, coefficients from the start
-        S0 = 1.0 - sgn * sd / (s_max * sv)
-        r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
-        mean_A_half = target + (A - target) * _phi(0.5 * r0)
-        sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half)
-        lam0 = 2.0 * G * abs_dg / (s_max * sv)
-        q0 = de * mean_A_half + 2.0 * G * dg
-        sd_half = sd + 0.5 * (q0 - lam0 * sd) * _phi(0.5 * lam0)
-        if sv_half <= 0.0:
-            raise ModelError(nonpositive_message(k, sv_half))
-
-        # stage 2: full sub-increment with coefficients frozen at the midpoint
-        S_half = 1.0 - sgn * sd_half / (s_max * sv_half)
-        r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
-        mean_A = target + (A - target) * _phi(r)
-        lam = 2.0 * G * abs_dg / (s_max * sv_half)
-        q = de * mean_A + 2.0 * G * dg
-        sd = sd + (q - lam * sd) * _phi(lam)
-        sv = sv + 2.0 * B * de + dg * mean_A
-        A = target + (A - target) * math.exp(-r)
-        if sv <= 0.0:
-            raise ModelError(nonpositive_message(k, sv))
-    return sv, sd, A, 1.0 - sgn * sd / (s_max * sv)
-
+    * stage 1, coefficients at the start: S0 = 1 - sgn s/s_max,
+      r0 = beta_a |dg| (S0 or 1), A-mean over the half step
+      target + (A - target) phi(r0/2), and the midpoint state
+      sigma_v,half = sigma_v + (2B de + dg A-mean)/2, sigma_dev,half from
+      the linear equation with lam0 = 2G|dg|/(s_max sigma_v) over half a step;
+    * stage 2, the full sub-increment with the coefficients frozen at the
+      midpoint: sigma_dev by the exact solution of its linear equation,
+      sigma_v += 2B de + dg A-mean, A = target + (A - target) exp(-r).
+    """
+    try:
+        return _laws.paper_increment(params, state, de, dg, substeps, k)
+    except _laws.IncrementFailure as exc:
+        raise ModelError(nonpositive_message(*exc.args)) from None
 
 
 def nonpositive_message(k: int, sigma_v: float) -> str:

@@ -51,12 +51,12 @@ the noise of the recorded gamma, of order 1e-17).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from ..config.model import ModelParameters
 from ..errors import ModelError
-from .paper import nonpositive_message, phi
+from . import _laws
+from .paper import nonpositive_message
 
 __all__ = ["VariantLaw", "ELASTIC_COUPLING", "REVERSAL_MEMORY", "DILATANCY", "ROUNDOFF_REL", "ROUNDOFF_ABS",
            "roundoff_sign"]
@@ -64,18 +64,12 @@ __all__ = ["VariantLaw", "ELASTIC_COUPLING", "REVERSAL_MEMORY", "DILATANCY", "RO
 #: |d gamma| <= ROUNDOFF_REL |d eps_v| + ROUNDOFF_ABS is round-off: sign 0.
 #: The recorded gamma of an isotropic leg is ~3e-17 (lengths of order 1
 #: subtracted); any prescribed shear increment is many orders larger.
-ROUNDOFF_REL = 1e-9
-ROUNDOFF_ABS = 1e-15
-#: smallest s_max - sign(d gamma) s_r, as a fraction of s_max: a guard for a
-#: reversal recorded beyond the critical ratio (the model's own s never is)
-_MIN_SPAN = 1e-3
-
-
-def roundoff_sign(de: float, dg: float) -> float:
-    """sign(d gamma), 0 where |d gamma| is at round-off of the strains."""
-    if abs(dg) <= ROUNDOFF_REL * abs(de) + ROUNDOFF_ABS:
-        return 0.0
-    return math.copysign(1.0, dg)
+#: (The floor of s_max - sign(d gamma) s_r, a guard for a reversal recorded
+#: beyond the critical ratio, is ``_laws.MIN_SPAN`` = 1e-3 of s_max.)
+ROUNDOFF_REL = _laws.ROUNDOFF_REL
+ROUNDOFF_ABS = _laws.ROUNDOFF_ABS
+#: sign(d gamma), 0 where |d gamma| <= ROUNDOFF_REL |d eps_v| + ROUNDOFF_ABS
+roundoff_sign = _laws.roundoff_sign
 
 
 @dataclass(frozen=True)
@@ -106,54 +100,18 @@ class VariantLaw:
         """``substeps`` sub-increments (de, dg) of the exponential midpoint
         scheme of ``solver.model.integrate``; returns the new state and S at
         the end.  The volumetric row uses S_e at the start (stage 1) and at
-        the midpoint (stage 2), like the anisotropy's rate factor."""
-        B, G, s_max = params.B, params.G, params.s_max
-        A_max, beta_a = params.A_max, params.beta_a
-        # the critical-state relaxation rate per unit plastic shear (0: none)
-        relax = 1.0 / params.gamma_cs if self.dilatancy else 0.0
-        offset = params.D * params.gamma_cs if self.dilatancy else 0.0   # p_cs - sigma_v,start at the start volume
-        rate_is_S = params.anisotropy_rate_factor == "S"
-        sv, sd, A, s_r, last, eps_v, p_start = state
-        sgn = roundoff_sign(de, dg)
-        if sgn != 0.0:
-            if self.memory and last != 0.0 and sgn != last:
-                s_r = sd / sv          # a reversal: S restarts from 1 here
-            last = sgn
-        span = max(s_max - sgn * s_r, _MIN_SPAN * s_max)
-        abs_dg = abs(dg)
-        target = sgn * A_max
-        lam_scale = 2.0 * G * abs_dg / span
-        q_shear = 2.0 * G * dg * (s_max / span)
+        the midpoint (stage 2), like the anisotropy's rate factor; a change
+        of sign of d gamma records s_r = s first (with ``memory``).  The
+        arithmetic is ``solver.model._laws._variant``."""
+        try:
+            return _laws.variant_increment(params, self.memory, self.dilatancy, state, de, dg, substeps, k)
+        except _laws.IncrementFailure as exc:
+            raise ModelError(nonpositive_message(*exc.args)) from None
 
-        # S = 1 - sign(d gamma) (s - s_r)/span, written out (the hot loop of every fit)
-        inv_span = sgn / span
-        for _ in range(substeps):
-            S0 = 1.0 - inv_span * (sd / sv - s_r)
-            Se0 = 0.0 if S0 < 0.0 else (1.0 if S0 > 1.0 else S0)
-            r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
-            mean_A_half = target + (A - target) * phi(0.5 * r0)
-            plastic0 = relax * (sv - p_start - offset - 2.0 * B * eps_v) * (1.0 - Se0) * abs_dg
-            sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half * Se0 - plastic0)
-            lam0 = lam_scale / sv
-            q0 = de * mean_A_half + q_shear
-            sd_half = sd + 0.5 * (q0 - lam0 * sd) * phi(0.5 * lam0)
-            if sv_half <= 0.0:
-                raise ModelError(nonpositive_message(k, sv_half))
-
-            S_half = 1.0 - inv_span * (sd_half / sv_half - s_r)
-            Se = 0.0 if S_half < 0.0 else (1.0 if S_half > 1.0 else S_half)
-            r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
-            mean_A = target + (A - target) * phi(r)
-            lam = lam_scale / sv_half
-            q = de * mean_A + q_shear
-            sd = sd + (q - lam * sd) * phi(lam)
-            plastic = relax * (sv_half - p_start - offset - 2.0 * B * (eps_v + 0.5 * de)) * (1.0 - Se) * abs_dg
-            sv = sv + 2.0 * B * de + dg * mean_A * Se - plastic
-            eps_v = eps_v + de
-            A = target + (A - target) * math.exp(-r)
-            if sv <= 0.0:
-                raise ModelError(nonpositive_message(k, sv))
-        return (sv, sd, A, s_r, last, eps_v, p_start), 1.0 - inv_span * (sd / sv - s_r)
+    def strain_path(self, params: ModelParameters, state: tuple, d_eps, d_gam, substeps: int, out: dict) -> None:
+        """Every increment of a strain-controlled path into ``out`` (from index 1)."""
+        _laws.strain_path(params, True, self.memory, self.dilatancy, state, d_eps, d_gam, substeps,
+                          out["sigma_v"], out["sigma_dev"], out["A"], out["S"])
 
 
 ELASTIC_COUPLING = VariantLaw(

@@ -82,5 +82,10 @@ def test_an_interrupted_study_resumes_per_realization(make_client):
     from solver.study import StudyConfig
 
     points = StudyConfig.model_validate(study["config"]).points()
-    total = sum(len(make_tasks(point)) for _, point in points)
+    # a point the first attempt finished whole (ensemble and fit, cached) is reused as a
+    # point; every realization of the others is either read back or run
+    assert len(done["points"]) == len(points)
+    total = sum(len(make_tasks(point)) for (_, point), summary in zip(points, done["points"])
+                if not summary["reused"])
+    assert provenance["reused_points"] == sum(summary["reused"] for summary in done["points"])
     assert provenance["resumed_realizations"] + provenance["realizations_run"] == total

@@ -89,3 +89,96 @@ def coordination_nonrattler_from_contacts(n: int, contact_i, contact_j, min_cont
     kept = ~rattler[np.asarray(contact_i)] & ~rattler[np.asarray(contact_j)]
     n_kept = int((~rattler).sum())
     return 2.0 * int(kept.sum()) / n_kept if n_kept else float("nan")
+
+
+# ----------------------------------------------------------------------------- the model laws in Python
+# The exponential midpoint scheme of solver.model.integrate as the package had it in
+# Python before solver.model._laws: the C increments must give these bits.
+
+def _phi(x: float) -> float:
+    import math
+    if abs(x) < 1e-8:
+        return 1.0 - 0.5 * x
+    return -math.expm1(-x) / x
+
+
+def paper_increment_py(params, state, de, dg, substeps):
+    """The paper's law, (sigma_v, sigma_dev, A) -> (new state, S), or None where sigma_v <= 0."""
+    import math
+    B, G, s_max = params.B, params.G, params.s_max
+    A_max, beta_a = params.A_max, params.beta_a
+    rate_is_S = params.anisotropy_rate_factor == "S"
+    sv, sd, A = state
+    sgn = math.copysign(1.0, dg) if dg != 0.0 else 0.0
+    abs_dg = abs(dg)
+    target = sgn * A_max
+    for _ in range(substeps):
+        S0 = 1.0 - sgn * sd / (s_max * sv)
+        r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
+        mean_A_half = target + (A - target) * _phi(0.5 * r0)
+        sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half)
+        lam0 = 2.0 * G * abs_dg / (s_max * sv)
+        q0 = de * mean_A_half + 2.0 * G * dg
+        sd_half = sd + 0.5 * (q0 - lam0 * sd) * _phi(0.5 * lam0)
+        if sv_half <= 0.0:
+            return None
+        S_half = 1.0 - sgn * sd_half / (s_max * sv_half)
+        r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
+        mean_A = target + (A - target) * _phi(r)
+        lam = 2.0 * G * abs_dg / (s_max * sv_half)
+        q = de * mean_A + 2.0 * G * dg
+        sd = sd + (q - lam * sd) * _phi(lam)
+        sv = sv + 2.0 * B * de + dg * mean_A
+        A = target + (A - target) * math.exp(-r)
+        if sv <= 0.0:
+            return None
+    return (sv, sd, A), 1.0 - sgn * sd / (s_max * sv)
+
+
+def variant_increment_py(params, memory, dilatancy, state, de, dg, substeps):
+    """The variant law, (sigma_v, sigma_dev, A, s_r, last sign, eps_v, p_start) -> (new state, S),
+    or None where sigma_v <= 0."""
+    import math
+    B, G, s_max = params.B, params.G, params.s_max
+    A_max, beta_a = params.A_max, params.beta_a
+    relax = 1.0 / params.gamma_cs if dilatancy else 0.0
+    offset = params.D * params.gamma_cs if dilatancy else 0.0
+    rate_is_S = params.anisotropy_rate_factor == "S"
+    sv, sd, A, s_r, last, eps_v, p_start = state
+    sgn = 0.0 if abs(dg) <= 1e-9 * abs(de) + 1e-15 else math.copysign(1.0, dg)
+    if sgn != 0.0:
+        if memory and last != 0.0 and sgn != last:
+            s_r = sd / sv
+        last = sgn
+    span = max(s_max - sgn * s_r, 1e-3 * s_max)
+    abs_dg = abs(dg)
+    target = sgn * A_max
+    lam_scale = 2.0 * G * abs_dg / span
+    q_shear = 2.0 * G * dg * (s_max / span)
+    inv_span = sgn / span
+    for _ in range(substeps):
+        S0 = 1.0 - inv_span * (sd / sv - s_r)
+        Se0 = 0.0 if S0 < 0.0 else (1.0 if S0 > 1.0 else S0)
+        r0 = beta_a * abs_dg * (S0 if rate_is_S else 1.0)
+        mean_A_half = target + (A - target) * _phi(0.5 * r0)
+        plastic0 = relax * (sv - p_start - offset - 2.0 * B * eps_v) * (1.0 - Se0) * abs_dg
+        sv_half = sv + 0.5 * (2.0 * B * de + dg * mean_A_half * Se0 - plastic0)
+        lam0 = lam_scale / sv
+        q0 = de * mean_A_half + q_shear
+        sd_half = sd + 0.5 * (q0 - lam0 * sd) * _phi(0.5 * lam0)
+        if sv_half <= 0.0:
+            return None
+        S_half = 1.0 - inv_span * (sd_half / sv_half - s_r)
+        Se = 0.0 if S_half < 0.0 else (1.0 if S_half > 1.0 else S_half)
+        r = beta_a * abs_dg * (S_half if rate_is_S else 1.0)
+        mean_A = target + (A - target) * _phi(r)
+        lam = lam_scale / sv_half
+        q = de * mean_A + q_shear
+        sd = sd + (q - lam * sd) * _phi(lam)
+        plastic = relax * (sv_half - p_start - offset - 2.0 * B * (eps_v + 0.5 * de)) * (1.0 - Se) * abs_dg
+        sv = sv + 2.0 * B * de + dg * mean_A * Se - plastic
+        eps_v = eps_v + de
+        A = target + (A - target) * math.exp(-r)
+        if sv <= 0.0:
+            return None
+    return (sv, sd, A, s_r, last, eps_v, p_start), 1.0 - inv_span * (sd / sv - s_r)

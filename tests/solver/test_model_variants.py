@@ -5,6 +5,7 @@ import pytest
 
 from solver.config import (DilatancyParameters, ElasticCouplingParameters, ModelParameters,
                            ReversalMemoryParameters)
+from solver.errors import ModelError
 from solver.model import EQUATIONS, MODEL_VARIANTS, integrate, integrate_mixed, law_of
 
 SHARED = dict(B=5000.0, G=800.0, s_max=0.08, A_max=250.0, beta_a=60.0, A0=20.0)
@@ -222,3 +223,56 @@ def test_paper_variant_is_bit_identical_to_the_model_before_the_variants():
                           np.full(m, np.nan), 100.0, 0.0, substeps=4)
     for key in ("eps_xx", "sigma_v", "sigma_dev", "A", "S"):
         assert out[key].tolist() == case[key], key
+
+
+def _oracle_path(params, eps_v, gamma, sigma_v0, sigma_dev0, substeps):
+    """The strain-controlled path of ``integrate`` with the Python increments
+    of before solver.model._laws (tests/solver/oracles.py)."""
+    from oracles import paper_increment_py, variant_increment_py
+
+    law = law_of(params)
+    state = law.start(params, sigma_v0, sigma_dev0, float(params.A0))
+    d_eps, d_gam = np.diff(eps_v) / substeps, np.diff(gamma) / substeps
+    rows = []
+    for de, dg in zip(d_eps.tolist(), d_gam.tolist()):
+        if law.name == "paper":
+            step = paper_increment_py(params, state, de, dg, substeps)
+        else:
+            step = variant_increment_py(params, law.memory, law.dilatancy, state, de, dg, substeps)
+        if step is None:
+            return rows, len(rows)   # sigma_v <= 0 in increment k = len(rows)
+        state, S = step
+        rows.append((state[0], state[1], state[2], S))
+    return rows, None
+
+
+@pytest.mark.parametrize("rate", ["one", "S"])
+@pytest.mark.parametrize("substeps", [1, 4])
+def test_c_laws_give_the_bits_of_the_python_scheme(rate, substeps):
+    """The increments in C (solver.model._laws, compiled without FMA
+    contraction) give exactly the bits of the Python scheme they replace,
+    for every variant, on random reversing diagonal paths from a sheared
+    start, with isotropic stretches of round-off shear; and a path that
+    extends too far fails at the same increment with the same message."""
+    rng = np.random.default_rng(11)
+    for trial in range(3):
+        m = 400
+        t = np.linspace(0.0, 1.0, m)
+        gamma = 0.03 * np.sin(2 * np.pi * (1.5 + trial) * t) + rng.normal(0.0, 2e-4, m)
+        gamma[150:200] = gamma[150] + rng.normal(0.0, 1e-17, 50)   # round-off shear on an isotropic stretch
+        eps_v = np.cumsum(rng.normal(2e-5, 1e-4, m))
+        for params in _all(anisotropy_rate_factor=rate, A0=rng.uniform(-50, 50)):
+            out = integrate(params, eps_v, gamma, P0, 3.0, substeps=substeps)
+            rows, failed = _oracle_path(params, eps_v, gamma, P0, 3.0, substeps)
+            assert failed is None
+            want = np.array(rows)
+            for col, key in enumerate(("sigma_v", "sigma_dev", "A")):
+                assert np.array_equal(out[key][1:], want[:, col]), (type(params).__name__, key)
+            assert np.array_equal(out["S"][1:], want[:, 3]), type(params).__name__
+    eps_v = -np.linspace(0.0, 0.05, 200)   # extension: 2B eps_v takes sigma_v below zero
+    gamma = np.linspace(0.0, 0.01, 200)
+    for params in _all(anisotropy_rate_factor=rate):
+        _, failed = _oracle_path(params, eps_v, gamma, P0, 0.0, substeps)
+        assert failed is not None
+        with pytest.raises(ModelError, match=f"in the increment to point {failed + 1}:"):
+            integrate(params, eps_v, gamma, P0, 0.0, substeps=substeps)

@@ -10,7 +10,8 @@ keeps its bits.  The module is compiled without FMA contraction
 (``-ffp-contract=off`` in setup.py): a fused multiply-add would round
 differently from Python's float arithmetic.  ``exp`` and ``expm1`` are the C
 library's, which Python's ``math.exp`` and ``math.expm1`` call.
-``tests/solver/test_model_laws.py`` holds the Python scheme as the oracle.
+``tests/solver/oracles.py`` keeps the Python scheme as the oracle of
+``test_c_laws_give_the_bits_of_the_python_scheme`` (tests/solver/test_model_variants.py).
 
 A fit integrates each candidate along the identification tests thousands
 of times (the ranking of the variants: about 2.7 million increments in the
@@ -169,7 +170,7 @@ cdef int _variant(const params_t* p, double* st, double de, double dg, int subst
     return 0
 
 
-cdef params_t _params_of(object params, bint variant, bint memory, bint dilatancy) except *:
+cdef params_t _params_of(object params, bint memory, bint dilatancy) except *:
     cdef params_t p
     p.B = params.B
     p.G = params.G
@@ -185,6 +186,11 @@ cdef params_t _params_of(object params, bint variant, bint memory, bint dilatanc
     return p
 
 
+cdef inline void _need_state(tuple state, Py_ssize_t size) except *:
+    if len(state) != size:
+        raise ValueError(f"the law's state has {size} entries, got {len(state)}")
+
+
 class IncrementFailure(Exception):
     """sigma_v <= 0 in an increment: ``args`` = (increment index k, the value)."""
 
@@ -192,9 +198,10 @@ class IncrementFailure(Exception):
 def paper_increment(params, tuple state, double de, double dg, int substeps, int k):
     """One increment of the paper's law: (new state, S at the end).  Raises
     IncrementFailure(k, sigma_v) where sigma_v <= 0."""
-    cdef params_t p = _params_of(params, False, False, False)
+    cdef params_t p = _params_of(params, False, False)
     cdef double st[3]
     cdef double S = 0.0, bad = 0.0
+    _need_state(state, 3)
     st[0], st[1], st[2] = state[0], state[1], state[2]
     if _paper(&p, st, de, dg, substeps, &S, &bad):
         raise IncrementFailure(k, bad)
@@ -205,10 +212,11 @@ def variant_increment(params, bint memory, bint dilatancy, tuple state, double d
                       int k):
     """One increment of the variant law: (new state, S at the end).  Raises
     IncrementFailure(k, sigma_v) where sigma_v <= 0."""
-    cdef params_t p = _params_of(params, True, memory, dilatancy)
+    cdef params_t p = _params_of(params, memory, dilatancy)
     cdef double st[7]
     cdef double S = 0.0, bad = 0.0
     cdef int a
+    _need_state(state, 7)
     for a in range(7):
         st[a] = state[a]
     if _variant(&p, st, de, dg, substeps, &S, &bad):
@@ -223,7 +231,7 @@ def strain_path(params, bint variant, bint memory, bint dilatancy, tuple state, 
     d_eps[k], d_gam[k], ``substeps`` of each) from ``state``, into
     sigma_v[k + 1], sigma_dev[k + 1], A[k + 1], S[k + 1] (index 0 is the
     caller's).  Raises IncrementFailure(k, sigma_v) where sigma_v <= 0."""
-    cdef params_t p = _params_of(params, variant, memory, dilatancy)
+    cdef params_t p = _params_of(params, memory, dilatancy)
     cdef double st[7]
     cdef double s_end = 0.0, bad = 0.0
     cdef Py_ssize_t k, m = d_eps.shape[0]
@@ -231,6 +239,7 @@ def strain_path(params, bint variant, bint memory, bint dilatancy, tuple state, 
     if d_gam.shape[0] != m or sigma_v.shape[0] < m + 1 or sigma_dev.shape[0] < m + 1 or A.shape[0] < m + 1 \
             or S.shape[0] < m + 1:
         raise ValueError("strain_path: d_eps, d_gam must be of one length m, the outputs of length m + 1")
+    _need_state(state, 7 if variant else 3)
     for a in range(len(state)):
         st[a] = state[a]
     with nogil:

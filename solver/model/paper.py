@@ -14,7 +14,6 @@ Stresses and moduli are in N/m (force per unit length).
 """
 from __future__ import annotations
 
-
 import numpy as np
 
 from ..config.model import ModelParameters

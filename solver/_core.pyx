@@ -882,7 +882,8 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
                                      const int* pair_i, const int* pair_j, const int* pair_start,
                                      const signed char* pair_shift, Py_ssize_t i0, Py_ssize_t i1,
                                      double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
-                                     double* sums, Py_ssize_t* worst, Py_ssize_t* halo_top) noexcept nogil:
+                                     double* sums, Py_ssize_t* worst, Py_ssize_t* halo_top,
+                                     int prepared, int defer) noexcept nogil:
     """The frictionless force walk over particles i0 .. i1-1 of the CSR half
     list: their own pairs add to them, -f goes to j > i: into ``force`` when
     j is in the range, else into ``halo`` at (j - i1) (stride 2), which the
@@ -891,7 +892,10 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
     Writes sum f_x l_x, sum f_y l_y to sums[0:2], each as four interleaved
     partial sums by pair index mod 4 within the range (``STRESS_SUMS``).
     With AVX2 the walk runs four pairs per vector (``bx_walk_avx2``), with
-    the same bits.
+    the same bits.  For the vector walk of one range inside a run of steps
+    (``advance``): ``prepared``, ``force`` and ``fi`` arrive zeroed (by the
+    previous sweep); ``defer``, ``fi`` is left for the next sweep to add
+    (``finish_and_start``) or for ``_merge_own_sums``.
     """
     cdef double k = law.k, gamma_p = law.gamma_p
     cdef int clip = law.clip
@@ -907,21 +911,24 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
     for q in range(4):
         sx4[q] = 0.0
         sy4[q] = 0.0
-    for i in range(2 * i0, 2 * i1):
-        force[i] = 0.0
+    if not prepared:
+        for i in range(2 * i0, 2 * i1):
+            force[i] = 0.0
     if halo != NULL:
         top = _halo_extent(pair_j, pair_start, i0, i1)
         halo_top[0] = top
         for i in range(2 * (top + 1 - i1)):
             halo[i] = 0.0
     if BX_HAVE_AVX2 and _vector_walk_on:
-        for i in range(2 * i0, 2 * i1):
-            fi[i] = 0.0
+        if not prepared:
+            for i in range(2 * i0, 2 * i1):
+                fi[i] = 0.0
         status = bx_walk_avx2(packed, pos, vel, radius, pair_rs, pair_i, pair_j, pair_shift, pair_start[i0],
                               pair_start[i1], i1, Lx, Ly, Dx, Dy, k, gamma_p, clip, overlap_limit, fi, force,
                               halo, sums, worst)
-        for i in range(2 * i0, 2 * i1):
-            force[i] += fi[i]
+        if not defer:
+            for i in range(2 * i0, 2 * i1):
+                force[i] += fi[i]
         return status
     for i in range(i0, i1):
         xi = pos[2 * i]
@@ -979,7 +986,7 @@ cdef void _pack_range(const double* pos, const double* vel, double* packed, Py_s
 
 cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly, double Dx, double Dy,
                         const contact_law_t* law, double* sxx, double* syy,
-                        Py_ssize_t* worst) noexcept nogil:
+                        Py_ssize_t* worst, int prepared, int defer) noexcept nogil:
     """Normal spring-dashpot forces (eq. 5) into ``W.force``; returns a status.
 
     The arrays are taken as raw pointers to their C-contiguous buffers, so
@@ -997,7 +1004,10 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     too.  The split depends on n only, never on the number of threads, so
     the results are the same for any thread count; with one range (every
     packing below ``PARALLEL_MIN_PARTICLES``) the walk is the serial loop,
-    bit for bit.
+    bit for bit.  One range and the vector walk only (``advance``):
+    ``prepared``, the records and the zeroed accumulators come from the
+    previous sweep; ``defer``, the walk's own sums stay in ``W.scratch``
+    for the next sweep (``finish_and_start``) or ``_merge_own_sums``.
     """
     cdef const double* pos = &P.pos[0, 0]
     cdef const double* vel = &P.vel[0, 0]
@@ -1018,10 +1028,10 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     cdef double* halo
     cdef int status = STATUS_OK
     if nchunks <= 1:
-        if BX_HAVE_AVX2:
+        if BX_HAVE_AVX2 and not prepared:
             _pack_range(pos, vel, packed, 0, n)
         status = _normal_forces_range(pos, vel, packed, force, fi, NULL, radius, pair_rs, pair_i, pair_j, pair_start,
-                                      pair_shift, 0, n, Lx, Ly, Dx, Dy, law, sums, worst, &top)
+                                      pair_shift, 0, n, Lx, Ly, Dx, Dy, law, sums, worst, &top, prepared, defer)
         sxx[0] = sums[0]
         syy[0] = sums[1]
         return status
@@ -1034,7 +1044,7 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
         status_c[c] = _normal_forces_range(pos, vel, packed, force, fi, halo + c * hs, radius, pair_rs, pair_i, pair_j,
                                            pair_start, pair_shift, _chunk_start(n, nchunks, c),
                                            _chunk_start(n, nchunks, c + 1), Lx, Ly, Dx, Dy, law,
-                                           &sums[2 * c], &worst_c[c], &top_c[c])
+                                           &sums[2 * c], &worst_c[c], &top_c[c], 0, 0)
     sxx[0] = 0.0
     syy[0] = 0.0
     for c in range(nchunks):
@@ -1328,7 +1338,7 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
                                        double* pair_xi, signed char* pair_slip, Py_ssize_t i0, Py_ssize_t i1,
                                        double Lx, double Ly, double Dx, double Dy, const contact_law_t* law,
                                        double dt, double* sums, Py_ssize_t* worst,
-                                       Py_ssize_t* halo_top) noexcept nogil:
+                                       Py_ssize_t* halo_top, int prepared, int defer) noexcept nogil:
     """The frictional force walk over particles i0 .. i1-1 (see
     ``contact_forces_friction``): +f and the torque of i stay with i, -f
     and the torque of j > i go into ``force`` and ``torque`` when j is in
@@ -1336,7 +1346,8 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
     which the caller adds in afterwards.  The springs of the range's pairs
     belong to the range alone.  Zeroes the range's own rows and the used
     part of its halo (up to ``halo_top``).  Writes sum f_x l_x, sum f_y l_y
-    to sums[0:2]."""
+    to sums[0:2].  ``prepared``, ``defer``: as in ``_normal_forces_range``,
+    with the torques (``tacc`` beside ``fi``)."""
     cdef double k = law.k, gamma_p = law.gamma_p, k_t = law.k_t, gamma_t = law.gamma_t, mu = law.mu
     cdef int clip = law.clip, affine_t = law.tangential_affine
     cdef Py_ssize_t p, i, j, pend, top
@@ -1354,28 +1365,31 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
     for q in range(4):
         sx4[q] = 0.0
         sy4[q] = 0.0
-    for i in range(2 * i0, 2 * i1):
-        force[i] = 0.0
-    for i in range(i0, i1):
-        torque[i] = 0.0
+    if not prepared:
+        for i in range(2 * i0, 2 * i1):
+            force[i] = 0.0
+        for i in range(i0, i1):
+            torque[i] = 0.0
     if halo != NULL:
         top = _halo_extent(pair_j, pair_start, i0, i1)
         halo_top[0] = top
         for i in range(3 * (top + 1 - i1)):
             halo[i] = 0.0
     if BX_HAVE_AVX2 and _vector_walk_on:
-        for i in range(2 * i0, 2 * i1):
-            fi[i] = 0.0
-        for i in range(i0, i1):
-            tacc[i] = 0.0
+        if not prepared:
+            for i in range(2 * i0, 2 * i1):
+                fi[i] = 0.0
+            for i in range(i0, i1):
+                tacc[i] = 0.0
         status = bx_friction_avx2(packed, pos, vel, omega, radius, pair_i, pair_j, pair_shift, pair_xi, pair_slip,
                                   pair_start[i0], pair_start[i1], i1, Lx, Ly, Dx, Dy, k, gamma_p, clip, k_t,
                                   inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit, fi, tacc, force, torque,
                                   halo, sums, worst)
-        for i in range(2 * i0, 2 * i1):
-            force[i] += fi[i]
-        for i in range(i0, i1):
-            torque[i] += tacc[i]
+        if not defer:
+            for i in range(2 * i0, 2 * i1):
+                force[i] += fi[i]
+            for i in range(i0, i1):
+                torque[i] += tacc[i]
         return status
     for i in range(i0, i1):
         xi_ = pos[2 * i]
@@ -1446,7 +1460,8 @@ cdef inline int _friction_forces_range(const double* pos, const double* vel, con
 
 cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, double Ly,
                                  double Dx, double Dy, const contact_law_t* law, double dt,
-                                 double* sxx, double* syy, Py_ssize_t* worst) noexcept nogil:
+                                 double* sxx, double* syy, Py_ssize_t* worst, int prepared,
+                                 int defer) noexcept nogil:
     """Normal (``normal_force``) plus tangential (``tangential_force``)
     contact forces and torques into ``W.force``, ``W.torque``; the
     frictional twin of ``contact_forces``, same walk and the same parallel
@@ -1492,11 +1507,11 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
     cdef double* halo
     cdef int status = STATUS_OK
     if nchunks <= 1:
-        if BX_HAVE_AVX2:
+        if BX_HAVE_AVX2 and not prepared:
             _pack_range(pos, vel, packed, 0, n)
         status = _friction_forces_range(pos, vel, omega, radius, packed, force, torque, fi, ti, NULL, pair_i,
                                         pair_j, pair_start, pair_shift, pair_xi, pair_slip, 0, n, Lx, Ly, Dx, Dy,
-                                        law, dt, sums, worst, &top)
+                                        law, dt, sums, worst, &top, prepared, defer)
         sxx[0] = sums[0]
         syy[0] = sums[1]
         return status
@@ -1510,7 +1525,7 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
                                              halo + c * hs, pair_i, pair_j, pair_start, pair_shift, pair_xi,
                                              pair_slip,
                                              _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1),
-                                             Lx, Ly, Dx, Dy, law, dt, &sums[2 * c], &worst_c[c], &top_c[c])
+                                             Lx, Ly, Dx, Dy, law, dt, &sums[2 * c], &worst_c[c], &top_c[c], 0, 0)
     sxx[0] = 0.0
     syy[0] = 0.0
     for c in range(nchunks):
@@ -1622,9 +1637,19 @@ cdef extern from *:
        one a running lane maximum (exact in any order).  Returns -1 where the
        build has no AVX2 (never called then). */
     #if defined(__AVX2__) && defined(__FMA__)
-    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
-                                const double* invm, double gamma_b, double half, double lam0, double lam1,
-                                double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+    /* the walk's (x, y, v_x, v_y) records of two particles, from x = (x, y, x', y')
+       and v = (v_x, v_y, v_x', v_y'): what _pack_range copies, written by the sweep */
+    static inline __attribute__((always_inline)) void bx_store_records2(double* rec, __m256d x, __m256d v)
+    {
+        _mm256_storeu_pd(rec, _mm256_permute2f128_pd(x, v, 0x20));
+        _mm256_storeu_pd(rec + 4, _mm256_permute2f128_pd(x, v, 0x31));
+    }
+
+    static inline __attribute__((always_inline)) double bx_sweep_avx2_impl(
+        const int fused, double* restrict pos, double* restrict vel, double* restrict acc, double* restrict ref,
+        double* restrict force, double* restrict fi, double* restrict packed, const double* restrict invm,
+        double gamma_b, double half, double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
+        ptrdiff_t* done)
     {
         const __m256d ngb = _mm256_set1_pd(-gamma_b), h = _mm256_set1_pd(half), vdt = _mm256_set1_pd(dt);
         const __m256d lam = _mm256_setr_pd(lam0, lam1, lam0, lam1);
@@ -1633,12 +1658,20 @@ cdef extern from *:
         for (; i + 2 <= i1; i += 2) {
             __m256d v = _mm256_loadu_pd(vel + 2 * i);
             __m256d m = _mm256_setr_pd(invm[i], invm[i], invm[i + 1], invm[i + 1]);
-            __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, _mm256_loadu_pd(force + 2 * i)), m);
+            __m256d f = _mm256_loadu_pd(force + 2 * i);
+            if (fused) {   /* the walk's own sums, added as its closing pass adds them; both zeroed */
+                f = _mm256_add_pd(f, _mm256_loadu_pd(fi + 2 * i));
+                _mm256_storeu_pd(force + 2 * i, _mm256_setzero_pd());
+                _mm256_storeu_pd(fi + 2 * i, _mm256_setzero_pd());
+            }
+            __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, f), m);
             _mm256_storeu_pd(acc + 2 * i, a);
             v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
             _mm256_storeu_pd(vel + 2 * i, v);
             __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
             _mm256_storeu_pd(pos + 2 * i, x);
+            if (fused)
+                bx_store_records2(packed + 4 * i, x, v);
             __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
             _mm256_storeu_pd(ref + 2 * i, r);
             __m256d d = _mm256_sub_pd(x, r);
@@ -1652,13 +1685,25 @@ cdef extern from *:
         return lanes[0] > lanes[2] ? lanes[0] : lanes[2];
     }
 
+    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
+                                double* packed, const double* invm, double gamma_b, double half, double lam0,
+                                double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+    {
+        if (fi == NULL)
+            return bx_sweep_avx2_impl(0, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
+                                      i0, i1, done);
+        return bx_sweep_avx2_impl(1, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
+                                  i0, i1, done);
+    }
+
     /* the same with the rotation (_finish_and_start_friction): omega, alpha,
        torque, radius and 1/m of the two particles as 128-bit vectors */
-    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
-                                         const double* invm, double* omega, double* alpha, const double* torque,
-                                         const double* radius, double gamma_b, double gamma_r, double half,
-                                         double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
-                                         ptrdiff_t* done)
+    static inline __attribute__((always_inline)) double bx_sweep_friction_avx2_impl(
+        const int fused, double* restrict pos, double* restrict vel, double* restrict acc, double* restrict ref,
+        double* restrict force, double* restrict fi, double* restrict packed, const double* restrict invm,
+        double* restrict omega, double* restrict alpha, double* restrict torque, double* restrict ti,
+        const double* restrict radius, double gamma_b, double gamma_r, double half, double lam0, double lam1,
+        double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
         const __m256d ngb = _mm256_set1_pd(-gamma_b), h = _mm256_set1_pd(half), vdt = _mm256_set1_pd(dt);
         const __m256d lam = _mm256_setr_pd(lam0, lam1, lam0, lam1);
@@ -1669,11 +1714,21 @@ cdef extern from *:
             __m256d v = _mm256_loadu_pd(vel + 2 * i);
             __m128d m2 = _mm_loadu_pd(invm + i);                       /* (1/m_i, 1/m_i+1) */
             __m256d m = _mm256_permute4x64_pd(_mm256_castpd128_pd256(m2), 0x50);   /* (a, a, b, b) */
-            __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, _mm256_loadu_pd(force + 2 * i)), m);
+            __m256d f = _mm256_loadu_pd(force + 2 * i);
+            __m128d tau = _mm_loadu_pd(torque + i);
+            if (fused) {   /* the walk's own sums, added as its closing pass adds them; all four zeroed */
+                f = _mm256_add_pd(f, _mm256_loadu_pd(fi + 2 * i));
+                tau = _mm_add_pd(tau, _mm_loadu_pd(ti + i));
+                _mm256_storeu_pd(force + 2 * i, _mm256_setzero_pd());
+                _mm256_storeu_pd(fi + 2 * i, _mm256_setzero_pd());
+                _mm_storeu_pd(torque + i, _mm_setzero_pd());
+                _mm_storeu_pd(ti + i, _mm_setzero_pd());
+            }
+            __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, f), m);
             __m128d r2 = _mm_loadu_pd(radius + i);
             __m128d inv_inertia = _mm_div_pd(_mm_mul_pd(two, m2), _mm_mul_pd(r2, r2));
             __m128d w = _mm_loadu_pd(omega + i);
-            __m128d al = _mm_fmsub_pd(_mm_loadu_pd(torque + i), inv_inertia, _mm_mul_pd(_mm_mul_pd(gr2, m2), w));
+            __m128d al = _mm_fmsub_pd(tau, inv_inertia, _mm_mul_pd(_mm_mul_pd(gr2, m2), w));
             _mm256_storeu_pd(acc + 2 * i, a);
             _mm_storeu_pd(alpha + i, al);
             v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
@@ -1681,6 +1736,8 @@ cdef extern from *:
             _mm256_storeu_pd(vel + 2 * i, v);
             __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
             _mm256_storeu_pd(pos + 2 * i, x);
+            if (fused)
+                bx_store_records2(packed + 4 * i, x, v);
             __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
             _mm256_storeu_pd(ref + 2 * i, r);
             __m256d d = _mm256_sub_pd(x, r);
@@ -1693,38 +1750,52 @@ cdef extern from *:
         _mm256_storeu_pd(lanes, md2);
         return lanes[0] > lanes[2] ? lanes[0] : lanes[2];
     }
+
+    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force,
+                                         double* fi, double* packed, const double* invm, double* omega,
+                                         double* alpha, double* torque, double* ti, const double* radius,
+                                         double gamma_b, double gamma_r, double half, double lam0, double lam1,
+                                         double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+    {
+        if (fi == NULL)
+            return bx_sweep_friction_avx2_impl(0, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque,
+                                               ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, done);
+        return bx_sweep_friction_avx2_impl(1, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque,
+                                           ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, done);
+    }
     #else
-    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
-                                const double* invm, double gamma_b, double half, double lam0, double lam1,
-                                double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
+                                double* packed, const double* invm, double gamma_b, double half, double lam0,
+                                double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
         *done = i0;
         return -1.0;
     }
-    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
-                                         const double* invm, double* omega, double* alpha, const double* torque,
-                                         const double* radius, double gamma_b, double gamma_r, double half,
-                                         double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
-                                         ptrdiff_t* done)
+    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force,
+                                         double* fi, double* packed, const double* invm, double* omega,
+                                         double* alpha, double* torque, double* ti, const double* radius,
+                                         double gamma_b, double gamma_r, double half, double lam0, double lam1,
+                                         double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
         *done = i0;
         return -1.0;
     }
     #endif
     """
-    double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
-                                  const double* invm, double* omega, double* alpha, const double* torque,
-                                  const double* radius, double gamma_b, double gamma_r, double half, double lam0,
-                                  double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1,
+    double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
+                                  double* packed, const double* invm, double* omega, double* alpha, double* torque,
+                                  double* ti, const double* radius, double gamma_b, double gamma_r, double half,
+                                  double lam0, double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1,
                                   Py_ssize_t* done) noexcept nogil
-    double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, const double* force,
-                         const double* invm, double gamma_b, double half, double lam0, double lam1, double dt,
-                         Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
+    double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
+                         double* packed, const double* invm, double gamma_b, double half, double lam0, double lam1,
+                         double dt, Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
 
 
-cdef double _finish_and_start_range(double* pos, double* vel, double* acc, double* ref, const double* force,
-                                    const double* invm, double gamma_b, double half, double lam0, double lam1,
-                                    double dt, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
+cdef double _finish_and_start_range(double* pos, double* vel, double* acc, double* ref, double* force,
+                                    double* fi, double* packed, const double* invm, double gamma_b, double half,
+                                    double lam0, double lam1, double dt, Py_ssize_t i0,
+                                    Py_ssize_t i1) noexcept nogil:
     """One pass over particles i0 .. i1-1 that ends a step and starts the
     next (frictionless): a = (f - gamma_b v)/m, the closing half kick
     v += a dt/2, the opening half kick of the next step v += a dt/2 and its
@@ -1732,14 +1803,29 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
     largest squared displacement since the last build.  The operations of
     ``_accelerate_range``, ``_kick_range`` and ``_drift_range`` one after
     the other, rounded as they round, in one sweep of the particle arrays
-    instead of three."""
+    instead of three.
+
+    ``fi`` not NULL (the fused step of the serial vector walk, see
+    ``advance``): the force is ``force + fi`` (the walk's reactions plus its
+    own sums, added as the walk's closing pass adds them), both are zeroed
+    for the next walk, and the walk's records go to ``packed``."""
     cdef Py_ssize_t i, start = i0
-    cdef double ax, ay, vx, vy, x, y, rx, ry, dx, dy, d2, md2 = 0.0
+    cdef double ax, ay, vx, vy, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy
     if BX_HAVE_AVX2 and _vector_walk_on:
-        md2 = bx_sweep_avx2(pos, vel, acc, ref, force, invm, gamma_b, half, lam0, lam1, dt, i0, i1, &start)
+        md2 = bx_sweep_avx2(pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt, i0, i1,
+                            &start)
     for i in range(start, i1):
-        ax = BX_FMA(-gamma_b, vel[2 * i], force[2 * i]) * invm[i]
-        ay = BX_FMA(-gamma_b, vel[2 * i + 1], force[2 * i + 1]) * invm[i]
+        fx = force[2 * i]
+        fy = force[2 * i + 1]
+        if fi != NULL:
+            fx = fx + fi[2 * i]
+            fy = fy + fi[2 * i + 1]
+            force[2 * i] = 0.0
+            force[2 * i + 1] = 0.0
+            fi[2 * i] = 0.0
+            fi[2 * i + 1] = 0.0
+        ax = BX_FMA(-gamma_b, vel[2 * i], fx) * invm[i]
+        ay = BX_FMA(-gamma_b, vel[2 * i + 1], fy) * invm[i]
         acc[2 * i] = ax
         acc[2 * i + 1] = ay
         vx = BX_FMA(half, ax, BX_FMA(half, ax, vel[2 * i]))
@@ -1754,6 +1840,11 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
         ry = ref[2 * i + 1] * lam1
         ref[2 * i] = rx
         ref[2 * i + 1] = ry
+        if fi != NULL:
+            packed[4 * i] = x
+            packed[4 * i + 1] = y
+            packed[4 * i + 2] = vx
+            packed[4 * i + 3] = vy
         dx = x - rx
         dy = y - ry
         d2 = BX_FMA(dx, dx, dy * dy)
@@ -1762,23 +1853,37 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
     return md2
 
 
-cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, double* ref, const double* force,
-                                       const double* invm, double* omega, double* alpha, const double* torque,
-                                       const double* radius, double gamma_b, double gamma_r, double half,
-                                       double lam0, double lam1, double dt, Py_ssize_t i0,
-                                       Py_ssize_t i1) noexcept nogil:
+cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, double* ref, double* force,
+                                       double* fi, double* packed, const double* invm, double* omega,
+                                       double* alpha, double* torque, double* ti, const double* radius,
+                                       double gamma_b, double gamma_r, double half, double lam0, double lam1,
+                                       double dt, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
     """``_finish_and_start_range`` with the rotation: alpha from the torque
-    (as in ``accelerate``) and both half kicks of omega."""
+    (as in ``accelerate``) and both half kicks of omega; fused (``fi`` not
+    NULL) the torque is ``torque + ti`` and both are zeroed too."""
     cdef Py_ssize_t i, start = i0
-    cdef double ax, ay, al, vx, vy, inv_inertia, x, y, rx, ry, dx, dy, d2, md2 = 0.0
+    cdef double ax, ay, al, vx, vy, inv_inertia, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy, tau
     if BX_HAVE_AVX2 and _vector_walk_on:
-        md2 = bx_sweep_friction_avx2(pos, vel, acc, ref, force, invm, omega, alpha, torque, radius, gamma_b,
-                                     gamma_r, half, lam0, lam1, dt, i0, i1, &start)
+        md2 = bx_sweep_friction_avx2(pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque, ti, radius,
+                                     gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, &start)
     for i in range(start, i1):
-        ax = BX_FMA(-gamma_b, vel[2 * i], force[2 * i]) * invm[i]
-        ay = BX_FMA(-gamma_b, vel[2 * i + 1], force[2 * i + 1]) * invm[i]
+        fx = force[2 * i]
+        fy = force[2 * i + 1]
+        tau = torque[i]
+        if fi != NULL:
+            fx = fx + fi[2 * i]
+            fy = fy + fi[2 * i + 1]
+            tau = tau + ti[i]
+            force[2 * i] = 0.0
+            force[2 * i + 1] = 0.0
+            fi[2 * i] = 0.0
+            fi[2 * i + 1] = 0.0
+            torque[i] = 0.0
+            ti[i] = 0.0
+        ax = BX_FMA(-gamma_b, vel[2 * i], fx) * invm[i]
+        ay = BX_FMA(-gamma_b, vel[2 * i + 1], fy) * invm[i]
         inv_inertia = (2.0 * invm[i]) / (radius[i] * radius[i])
-        al = BX_FMA(torque[i], inv_inertia, -(2.0 * gamma_r * invm[i] * omega[i]))
+        al = BX_FMA(tau, inv_inertia, -(2.0 * gamma_r * invm[i] * omega[i]))
         acc[2 * i] = ax
         acc[2 * i + 1] = ay
         alpha[i] = al
@@ -1795,6 +1900,11 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, do
         ry = ref[2 * i + 1] * lam1
         ref[2 * i] = rx
         ref[2 * i + 1] = ry
+        if fi != NULL:
+            packed[4 * i] = x
+            packed[4 * i + 1] = y
+            packed[4 * i + 2] = vx
+            packed[4 * i + 3] = vy
         dx = x - rx
         dy = y - ry
         d2 = BX_FMA(dx, dx, dy * dy)
@@ -1804,13 +1914,13 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, do
 
 
 cdef inline int contact_stress(Particles P, Pairs L, Box B, Workspace W, const contact_law_t* law,
-                               double dt_spring, Py_ssize_t* worst) noexcept nogil:
+                               double dt_spring, Py_ssize_t* worst, int prepared, int defer) noexcept nogil:
     """Step 5 of ``advance``: contact forces (eq. 5) into ``W.force`` (and
     ``W.torque`` with friction) at the current positions and box rate, and
     the contact stress into box[B_SXX], box[B_SYY].  With friction the
     springs advance by v_t ``dt_spring`` (0: a force evaluation that is not
     a time step, e.g. the first one of a run, leaves them).  Returns the
-    status of the force loop."""
+    status of the force loop.  ``prepared``, ``defer``: see ``contact_forces``."""
     cdef double[::1] box = B.box
     cdef double sxx = 0.0, syy = 0.0, V
     cdef double Dx = box[B_LXDOT] / box[B_LX]
@@ -1818,13 +1928,29 @@ cdef inline int contact_stress(Particles P, Pairs L, Box B, Workspace W, const c
     cdef int status
     if law.friction:
         status = contact_forces_friction(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law, dt_spring, &sxx, &syy,
-                                         worst)
+                                         worst, prepared, defer)
     else:
-        status = contact_forces(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law, &sxx, &syy, worst)
+        status = contact_forces(P, L, W, box[B_LX], box[B_LY], Dx, Dy, law, &sxx, &syy, worst, prepared, defer)
     V = box[B_LX] * box[B_LY]
     box[B_SXX] = sxx / V
     box[B_SYY] = syy / V
     return status
+
+
+cdef void _merge_own_sums(Workspace W, Py_ssize_t n, int friction) noexcept nogil:
+    """Add the own sums a deferred walk left in ``W.scratch`` (and
+    ``W.torque_i``) to ``W.force`` (``W.torque``): the walk's closing pass,
+    where no sweep follows (``advance``)."""
+    cdef double* force = &W.force[0, 0]
+    cdef const double* fi = &W.scratch[0, 0]
+    cdef double* torque = &W.torque[0]
+    cdef const double* ti = &W.torque_i[0]
+    cdef Py_ssize_t i
+    for i in range(2 * n):
+        force[i] += fi[i]
+    if friction:
+        for i in range(n):
+            torque[i] += ti[i]
 
 
 cdef inline void accelerate(Particles P, Workspace W, const contact_law_t* law, double half,
@@ -1884,13 +2010,17 @@ cdef inline void accelerate(Particles P, Workspace W, const contact_law_t* law, 
 
 
 cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law, double half, double dt,
-                             const double* lam) noexcept nogil:
+                             const double* lam, int fused) noexcept nogil:
     """Step 6 of a step and steps 1 and 3 of the next in one sweep of the
     particle arrays (``_finish_and_start_range``, ``_finish_and_start_friction``):
     accelerations, both half kicks and the drift with the affine remap
     ``lam``; returns the largest squared displacement since the last build.
     A large packing sweeps its ranges in parallel (elementwise, and the
-    largest displacement is exact in any order)."""
+    largest displacement is exact in any order).
+
+    ``fused`` (the serial vector walk only, see ``advance``): the walk left
+    its own sums in ``W.scratch`` (and ``W.torque_i``); the sweep adds them,
+    zeroes the accumulators for the next walk and writes its records."""
     cdef Py_ssize_t n = P.n, nchunks = W.halo.shape[0], c
     cdef double md2 = 0.0
     cdef double md2_c[MAX_CHUNKS]
@@ -1898,26 +2028,31 @@ cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law,
     cdef double* vel = &P.vel[0, 0]
     cdef double* acc = &P.acc[0, 0]
     cdef double* ref = &P.ref[0, 0]
-    cdef const double* force = &W.force[0, 0]
+    cdef double* force = &W.force[0, 0]
     cdef const double* invm = &P.invm[0]
     cdef double* omega = &P.omega[0]
     cdef double* alpha = &P.alpha[0]
-    cdef const double* torque = &W.torque[0]
+    cdef double* torque = &W.torque[0]
     cdef const double* radius = &P.radius[0]
+    cdef double* fi = &W.scratch[0, 0] if fused else NULL
+    cdef double* ti = &W.torque_i[0]
+    cdef double* packed = &W.packed[0, 0]
     cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r, lam0 = lam[0], lam1 = lam[1]
     if nchunks <= 1:
         if law.friction:
-            return _finish_and_start_friction(pos, vel, acc, ref, force, invm, omega, alpha, torque, radius,
-                                              gamma_b, gamma_r, half, lam0, lam1, dt, 0, n)
-        return _finish_and_start_range(pos, vel, acc, ref, force, invm, gamma_b, half, lam0, lam1, dt, 0, n)
+            return _finish_and_start_friction(pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque, ti,
+                                              radius, gamma_b, gamma_r, half, lam0, lam1, dt, 0, n)
+        return _finish_and_start_range(pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
+                                       0, n)
     for c in prange(nchunks, schedule="static"):
         if law.friction:
-            md2_c[c] = _finish_and_start_friction(pos, vel, acc, ref, force, invm, omega, alpha, torque, radius,
-                                                  gamma_b, gamma_r, half, lam0, lam1, dt,
+            md2_c[c] = _finish_and_start_friction(pos, vel, acc, ref, force, NULL, packed, invm, omega, alpha,
+                                                  torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt,
                                                   _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
         else:
-            md2_c[c] = _finish_and_start_range(pos, vel, acc, ref, force, invm, gamma_b, half, lam0, lam1, dt,
-                                               _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
+            md2_c[c] = _finish_and_start_range(pos, vel, acc, ref, force, NULL, packed, invm, gamma_b, half, lam0,
+                                               lam1, dt, _chunk_start(n, nchunks, c),
+                                               _chunk_start(n, nchunks, c + 1))
     for c in range(nchunks):
         if md2_c[c] > md2:
             md2 = md2_c[c]
@@ -2012,12 +2147,18 @@ def advance(Particles particles not None,  # INOUT
     cdef int friction = cl.friction
     cdef Py_ssize_t c, nchunks = work.halo.shape[0]
     cdef double md2_c[MAX_CHUNKS]
+    # the serial vector walk fuses its passes with the sweep that follows it
+    # (finish_and_start): the walk leaves its own sums for the sweep to add,
+    # the sweep zeroes the accumulators and writes the walk's records
+    # (``ready``: they are, no rebuild since); same operations, same bits
+    cdef int fusable = nchunks <= 1 and BX_HAVE_AVX2 and _vector_walk_on
+    cdef int ready = 0
     with nogil:
         if force_rebuild and count[I_PENDING] == 0:
             status = build_list(particles, pairs, box, work, st, count, friction)
         if status == STATUS_OK and count[I_FORCES_READY] == 0 and count[I_PENDING] == 0:
             # velocity Verlet needs the forces of the initial positions
-            status = contact_stress(particles, pairs, box, work, cl, 0.0, &worst)
+            status = contact_stress(particles, pairs, box, work, cl, 0.0, &worst, 0, 0)
             accelerate(particles, work, cl, half, 0)
             count[I_FORCES_READY] = 1
             if status != STATUS_OK:
@@ -2082,6 +2223,7 @@ def advance(Particles particles not None,  # INOUT
                 rebuild = 1
             count[I_PENDING] = 0
             if rebuild:
+                ready = 0  # the reorder makes the records stale and uses the scratch rows
                 status = build_list(particles, pairs, box, work, st, count, friction)
                 if status == STATUS_LIST_OVERFLOW:
                     count[I_PENDING] = 1
@@ -2090,7 +2232,8 @@ def advance(Particles particles not None,  # INOUT
                     count[I_FAIL_STEP] = count[I_STEP] + 1
                     break
             # 5. forces at t + dt; 6. half kick of Ldot (it needs the stress only), then of v
-            status = contact_stress(particles, pairs, box, work, cl, dt, &worst)
+            status = contact_stress(particles, pairs, box, work, cl, dt, &worst, ready, fusable)
+            ready = 0
             for a in range(2):
                 if ctrl[a, C_MODE] == MODE_STRESS:
                     bv[B_LXDOT + a] = box_half_kick(bv, ctrl, a, bv[B_LX + 1 - a], half)
@@ -2100,9 +2243,12 @@ def advance(Particles particles not None,  # INOUT
                     and isfinite(bv[B_LX]) and isfinite(bv[B_LY]):
                 # the half kick of v, and steps 1-3 of the next step, in one sweep
                 box_advance(bv, ctrl, (count[I_STEP] + 1) * dt, dt, half, lam)
-                md2 = finish_and_start(particles, work, cl, half, dt, lam)
+                md2 = finish_and_start(particles, work, cl, half, dt, lam, fusable)
+                ready = fusable
                 started = 1
                 continue
+            if fusable:
+                _merge_own_sums(work, n, friction)
             accelerate(particles, work, cl, half, 1)
             if status != STATUS_OK:
                 count[I_FAIL_STEP] = count[I_STEP]

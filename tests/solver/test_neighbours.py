@@ -208,6 +208,34 @@ def test_vector_walk_gives_the_scalar_walks_bits(small_packing, mu, chunks):
         assert np.count_nonzero(runs[0].pair_xi) > 100
 
 
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_one_call_gives_the_bits_of_single_steps(small_packing, mu):
+    """Inside one ``advance`` call the serial vector walk is fused with the
+    sweep after it (the sweep adds the walk's own sums, zeroes the
+    accumulators and writes the walk's records; a rebuild in between
+    re-packs them); a call of one step runs the passes one by one.  A shear
+    of 600 steps with list rebuilds in it gives the same bits either way,
+    forces and torques included."""
+    mat = Material(mu=mu)
+    runs = []
+    for calls in (1, 600):
+        state = small_packing.state.copy()
+        kernel = Kernel(state, mat, NUM)
+        T = 600 * kernel.dt
+        t0 = state.step * kernel.dt
+        control = BoxControl().strain(0, state.Lx, 0.0, 0.06, t0, T).strain(1, state.Ly, 0.0, -0.06, t0, T)
+        rebuilds = int(state.count[I_REBUILDS])
+        for _ in range(calls):
+            kernel.advance(600 // calls, control)
+        assert state.count[I_REBUILDS] - rebuilds >= 2  # the records went stale inside the call
+        runs.append((state, kernel.force.copy(), kernel.torque.copy()))
+    (a, fa, ta), (b, fb, tb) = runs
+    for name in ("pos", "vel", "acc", "omega", "alpha", "box", "count", "pair_xi", "pair_slip"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert np.array_equal(fa, fb) and np.array_equal(ta, tb)
+    assert np.abs(fa).max() > 0
+
+
 def test_vector_walk_reads_the_pair_radii_of_a_list_it_did_not_build(small_packing):
     """The vector walk reads r_i + r_j with the list (``Kernel.pair_rs``,
     written at each build).  A list built by another kernel on the same

@@ -892,10 +892,10 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
     Writes sum f_x l_x, sum f_y l_y to sums[0:2], each as four interleaved
     partial sums by pair index mod 4 within the range (``STRESS_SUMS``).
     With AVX2 the walk runs four pairs per vector (``bx_walk_avx2``), with
-    the same bits.  For the vector walk of one range inside a run of steps
-    (``advance``): ``prepared``, ``force`` and ``fi`` arrive zeroed (by the
-    previous sweep); ``defer``, ``fi`` is left for the next sweep to add
-    (``finish_and_start``) or for ``_merge_own_sums``.
+    the same bits.  For the vector walk inside a run of steps (``advance``):
+    ``prepared``, the range's rows of ``force`` and ``fi`` arrive zeroed (by
+    the previous sweep); ``defer`` (one range only), ``fi`` is left for the
+    next sweep to add (``finish_and_start``) or for ``_merge_own_sums``.
     """
     cdef double k = law.k, gamma_p = law.gamma_p
     cdef int clip = law.clip
@@ -1004,10 +1004,12 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     too.  The split depends on n only, never on the number of threads, so
     the results are the same for any thread count; with one range (every
     packing below ``PARALLEL_MIN_PARTICLES``) the walk is the serial loop,
-    bit for bit.  One range and the vector walk only (``advance``):
-    ``prepared``, the records and the zeroed accumulators come from the
-    previous sweep; ``defer``, the walk's own sums stay in ``W.scratch``
-    for the next sweep (``finish_and_start``) or ``_merge_own_sums``.
+    bit for bit.  The vector walk only (``advance``): ``prepared``, the
+    records and the zeroed accumulators come from the previous sweep;
+    ``defer`` (one range only: the halos are added after the walk, so a
+    range's own sums must be in before them), the walk's own sums stay in
+    ``W.scratch`` for the next sweep (``finish_and_start``) or
+    ``_merge_own_sums``.
     """
     cdef const double* pos = &P.pos[0, 0]
     cdef const double* vel = &P.vel[0, 0]
@@ -1036,7 +1038,7 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
         syy[0] = sums[1]
         return status
     halo = &W.halo[0, 0]
-    if BX_HAVE_AVX2:  # every record first: a range reads the records of its j beyond its end
+    if BX_HAVE_AVX2 and not prepared:  # every record first: a range reads the records of its j beyond its end
         for c in prange(nchunks, schedule="static"):
             _pack_range(pos, vel, packed, _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
     for c in prange(nchunks, schedule="static"):
@@ -1044,7 +1046,7 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
         status_c[c] = _normal_forces_range(pos, vel, packed, force, fi, halo + c * hs, radius, pair_rs, pair_i, pair_j,
                                            pair_start, pair_shift, _chunk_start(n, nchunks, c),
                                            _chunk_start(n, nchunks, c + 1), Lx, Ly, Dx, Dy, law,
-                                           &sums[2 * c], &worst_c[c], &top_c[c], 0, 0)
+                                           &sums[2 * c], &worst_c[c], &top_c[c], prepared, 0)
     sxx[0] = 0.0
     syy[0] = 0.0
     for c in range(nchunks):
@@ -1516,7 +1518,7 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
         syy[0] = sums[1]
         return status
     halo = &W.halo[0, 0]
-    if BX_HAVE_AVX2:  # every record first: a range reads the records of its j beyond its end
+    if BX_HAVE_AVX2 and not prepared:  # every record first: a range reads the records of its j beyond its end
         for c in prange(nchunks, schedule="static"):
             _pack_range(pos, vel, packed, _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
     for c in prange(nchunks, schedule="static"):
@@ -1525,7 +1527,8 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
                                              halo + c * hs, pair_i, pair_j, pair_start, pair_shift, pair_xi,
                                              pair_slip,
                                              _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1),
-                                             Lx, Ly, Dx, Dy, law, dt, &sums[2 * c], &worst_c[c], &top_c[c], 0, 0)
+                                             Lx, Ly, Dx, Dy, law, dt, &sums[2 * c], &worst_c[c], &top_c[c], prepared,
+                                             0)
     sxx[0] = 0.0
     syy[0] = 0.0
     for c in range(nchunks):
@@ -1646,9 +1649,9 @@ cdef extern from *:
     }
 
     static inline __attribute__((always_inline)) double bx_sweep_avx2_impl(
-        const int fused, double* restrict pos, double* restrict vel, double* restrict acc, double* restrict ref,
-        double* restrict force, double* restrict fi, double* restrict packed, const double* restrict invm,
-        double gamma_b, double half, double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
+        const int prep, const int add_own, double* restrict pos, double* restrict vel, double* restrict acc,
+        double* restrict ref, double* restrict force, double* restrict fi, double* restrict packed,
+        const double* restrict invm, double gamma_b, double half, double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
         ptrdiff_t* done)
     {
         const __m256d ngb = _mm256_set1_pd(-gamma_b), h = _mm256_set1_pd(half), vdt = _mm256_set1_pd(dt);
@@ -1659,8 +1662,9 @@ cdef extern from *:
             __m256d v = _mm256_loadu_pd(vel + 2 * i);
             __m256d m = _mm256_setr_pd(invm[i], invm[i], invm[i + 1], invm[i + 1]);
             __m256d f = _mm256_loadu_pd(force + 2 * i);
-            if (fused) {   /* the walk's own sums, added as its closing pass adds them; both zeroed */
+            if (add_own)   /* the walk's own sums, added as its closing pass adds them */
                 f = _mm256_add_pd(f, _mm256_loadu_pd(fi + 2 * i));
+            if (prep) {    /* both accumulators zeroed for the next walk */
                 _mm256_storeu_pd(force + 2 * i, _mm256_setzero_pd());
                 _mm256_storeu_pd(fi + 2 * i, _mm256_setzero_pd());
             }
@@ -1670,7 +1674,7 @@ cdef extern from *:
             _mm256_storeu_pd(vel + 2 * i, v);
             __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
             _mm256_storeu_pd(pos + 2 * i, x);
-            if (fused)
+            if (prep)
                 bx_store_records2(packed + 4 * i, x, v);
             __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
             _mm256_storeu_pd(ref + 2 * i, r);
@@ -1686,22 +1690,25 @@ cdef extern from *:
     }
 
     static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
-                                double* packed, const double* invm, double gamma_b, double half, double lam0,
-                                double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+                                double* packed, int add_own, const double* invm, double gamma_b, double half,
+                                double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
         if (fi == NULL)
-            return bx_sweep_avx2_impl(0, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
-                                      i0, i1, done);
-        return bx_sweep_avx2_impl(1, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
+            return bx_sweep_avx2_impl(0, 0, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1,
+                                      dt, i0, i1, done);
+        if (!add_own)
+            return bx_sweep_avx2_impl(1, 0, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1,
+                                      dt, i0, i1, done);
+        return bx_sweep_avx2_impl(1, 1, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
                                   i0, i1, done);
     }
 
     /* the same with the rotation (_finish_and_start_friction): omega, alpha,
        torque, radius and 1/m of the two particles as 128-bit vectors */
     static inline __attribute__((always_inline)) double bx_sweep_friction_avx2_impl(
-        const int fused, double* restrict pos, double* restrict vel, double* restrict acc, double* restrict ref,
-        double* restrict force, double* restrict fi, double* restrict packed, const double* restrict invm,
-        double* restrict omega, double* restrict alpha, double* restrict torque, double* restrict ti,
+        const int prep, const int add_own, double* restrict pos, double* restrict vel, double* restrict acc,
+        double* restrict ref, double* restrict force, double* restrict fi, double* restrict packed,
+        const double* restrict invm, double* restrict omega, double* restrict alpha, double* restrict torque, double* restrict ti,
         const double* restrict radius, double gamma_b, double gamma_r, double half, double lam0, double lam1,
         double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
@@ -1716,9 +1723,11 @@ cdef extern from *:
             __m256d m = _mm256_permute4x64_pd(_mm256_castpd128_pd256(m2), 0x50);   /* (a, a, b, b) */
             __m256d f = _mm256_loadu_pd(force + 2 * i);
             __m128d tau = _mm_loadu_pd(torque + i);
-            if (fused) {   /* the walk's own sums, added as its closing pass adds them; all four zeroed */
+            if (add_own) {   /* the walk's own sums, added as its closing pass adds them */
                 f = _mm256_add_pd(f, _mm256_loadu_pd(fi + 2 * i));
                 tau = _mm_add_pd(tau, _mm_loadu_pd(ti + i));
+            }
+            if (prep) {      /* the four accumulators zeroed for the next walk */
                 _mm256_storeu_pd(force + 2 * i, _mm256_setzero_pd());
                 _mm256_storeu_pd(fi + 2 * i, _mm256_setzero_pd());
                 _mm_storeu_pd(torque + i, _mm_setzero_pd());
@@ -1736,7 +1745,7 @@ cdef extern from *:
             _mm256_storeu_pd(vel + 2 * i, v);
             __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
             _mm256_storeu_pd(pos + 2 * i, x);
-            if (fused)
+            if (prep)
                 bx_store_records2(packed + 4 * i, x, v);
             __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
             _mm256_storeu_pd(ref + 2 * i, r);
@@ -1752,30 +1761,37 @@ cdef extern from *:
     }
 
     static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force,
-                                         double* fi, double* packed, const double* invm, double* omega,
-                                         double* alpha, double* torque, double* ti, const double* radius,
-                                         double gamma_b, double gamma_r, double half, double lam0, double lam1,
-                                         double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+                                         double* fi, double* packed, int add_own, const double* invm,
+                                         double* omega, double* alpha, double* torque, double* ti,
+                                         const double* radius, double gamma_b, double gamma_r, double half,
+                                         double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
+                                         ptrdiff_t* done)
     {
         if (fi == NULL)
-            return bx_sweep_friction_avx2_impl(0, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque,
-                                               ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, done);
-        return bx_sweep_friction_avx2_impl(1, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque,
+            return bx_sweep_friction_avx2_impl(0, 0, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha,
+                                               torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1,
+                                               done);
+        if (!add_own)
+            return bx_sweep_friction_avx2_impl(1, 0, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha,
+                                               torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1,
+                                               done);
+        return bx_sweep_friction_avx2_impl(1, 1, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque,
                                            ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, done);
     }
     #else
     static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
-                                double* packed, const double* invm, double gamma_b, double half, double lam0,
-                                double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+                                double* packed, int add_own, const double* invm, double gamma_b, double half,
+                                double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
         *done = i0;
         return -1.0;
     }
     static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force,
-                                         double* fi, double* packed, const double* invm, double* omega,
-                                         double* alpha, double* torque, double* ti, const double* radius,
-                                         double gamma_b, double gamma_r, double half, double lam0, double lam1,
-                                         double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
+                                         double* fi, double* packed, int add_own, const double* invm,
+                                         double* omega, double* alpha, double* torque, double* ti,
+                                         const double* radius, double gamma_b, double gamma_r, double half,
+                                         double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
+                                         ptrdiff_t* done)
     {
         *done = i0;
         return -1.0;
@@ -1783,18 +1799,18 @@ cdef extern from *:
     #endif
     """
     double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
-                                  double* packed, const double* invm, double* omega, double* alpha, double* torque,
-                                  double* ti, const double* radius, double gamma_b, double gamma_r, double half,
-                                  double lam0, double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1,
+                                  double* packed, int add_own, const double* invm, double* omega, double* alpha,
+                                  double* torque, double* ti, const double* radius, double gamma_b, double gamma_r,
+                                  double half, double lam0, double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1,
                                   Py_ssize_t* done) noexcept nogil
     double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
-                         double* packed, const double* invm, double gamma_b, double half, double lam0, double lam1,
-                         double dt, Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
+                         double* packed, int add_own, const double* invm, double gamma_b, double half, double lam0,
+                         double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
 
 
 cdef double _finish_and_start_range(double* pos, double* vel, double* acc, double* ref, double* force,
-                                    double* fi, double* packed, const double* invm, double gamma_b, double half,
-                                    double lam0, double lam1, double dt, Py_ssize_t i0,
+                                    double* fi, double* packed, int add_own, const double* invm, double gamma_b,
+                                    double half, double lam0, double lam1, double dt, Py_ssize_t i0,
                                     Py_ssize_t i1) noexcept nogil:
     """One pass over particles i0 .. i1-1 that ends a step and starts the
     next (frictionless): a = (f - gamma_b v)/m, the closing half kick
@@ -1805,21 +1821,22 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
     the other, rounded as they round, in one sweep of the particle arrays
     instead of three.
 
-    ``fi`` not NULL (the fused step of the serial vector walk, see
-    ``advance``): the force is ``force + fi`` (the walk's reactions plus its
-    own sums, added as the walk's closing pass adds them), both are zeroed
-    for the next walk, and the walk's records go to ``packed``."""
+    ``fi`` not NULL (the vector walk, see ``advance``): ``force`` and ``fi``
+    are zeroed for the next walk and its records go to ``packed``; with
+    ``add_own`` (one range) the force is ``force + fi``, the walk's
+    reactions plus its own sums, added as the walk's closing pass adds them."""
     cdef Py_ssize_t i, start = i0
     cdef double ax, ay, vx, vy, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy
     if BX_HAVE_AVX2 and _vector_walk_on:
-        md2 = bx_sweep_avx2(pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt, i0, i1,
-                            &start)
+        md2 = bx_sweep_avx2(pos, vel, acc, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0, lam1, dt, i0,
+                            i1, &start)
     for i in range(start, i1):
         fx = force[2 * i]
         fy = force[2 * i + 1]
-        if fi != NULL:
+        if add_own:
             fx = fx + fi[2 * i]
             fy = fy + fi[2 * i + 1]
+        if fi != NULL:
             force[2 * i] = 0.0
             force[2 * i + 1] = 0.0
             fi[2 * i] = 0.0
@@ -1854,26 +1871,27 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
 
 
 cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, double* ref, double* force,
-                                       double* fi, double* packed, const double* invm, double* omega,
+                                       double* fi, double* packed, int add_own, const double* invm, double* omega,
                                        double* alpha, double* torque, double* ti, const double* radius,
                                        double gamma_b, double gamma_r, double half, double lam0, double lam1,
                                        double dt, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
     """``_finish_and_start_range`` with the rotation: alpha from the torque
-    (as in ``accelerate``) and both half kicks of omega; fused (``fi`` not
-    NULL) the torque is ``torque + ti`` and both are zeroed too."""
+    (as in ``accelerate``) and both half kicks of omega; with ``fi`` (and
+    ``add_own``) the torques as the forces."""
     cdef Py_ssize_t i, start = i0
     cdef double ax, ay, al, vx, vy, inv_inertia, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy, tau
     if BX_HAVE_AVX2 and _vector_walk_on:
-        md2 = bx_sweep_friction_avx2(pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque, ti, radius,
-                                     gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, &start)
+        md2 = bx_sweep_friction_avx2(pos, vel, acc, ref, force, fi, packed, add_own, invm, omega, alpha, torque, ti,
+                                     radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, &start)
     for i in range(start, i1):
         fx = force[2 * i]
         fy = force[2 * i + 1]
         tau = torque[i]
-        if fi != NULL:
+        if add_own:
             fx = fx + fi[2 * i]
             fy = fy + fi[2 * i + 1]
             tau = tau + ti[i]
+        if fi != NULL:
             force[2 * i] = 0.0
             force[2 * i + 1] = 0.0
             fi[2 * i] = 0.0
@@ -2010,7 +2028,7 @@ cdef inline void accelerate(Particles P, Workspace W, const contact_law_t* law, 
 
 
 cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law, double half, double dt,
-                             const double* lam, int fused) noexcept nogil:
+                             const double* lam, int prep, int add_own) noexcept nogil:
     """Step 6 of a step and steps 1 and 3 of the next in one sweep of the
     particle arrays (``_finish_and_start_range``, ``_finish_and_start_friction``):
     accelerations, both half kicks and the drift with the affine remap
@@ -2018,9 +2036,10 @@ cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law,
     A large packing sweeps its ranges in parallel (elementwise, and the
     largest displacement is exact in any order).
 
-    ``fused`` (the serial vector walk only, see ``advance``): the walk left
-    its own sums in ``W.scratch`` (and ``W.torque_i``); the sweep adds them,
-    zeroes the accumulators for the next walk and writes its records."""
+    ``prep`` (the vector walk, see ``advance``): the sweep zeroes the
+    walk's accumulators for the next walk and writes its records;
+    ``add_own`` (one range only): the walk left its own sums in
+    ``W.scratch`` (and ``W.torque_i``) and the sweep adds them."""
     cdef Py_ssize_t n = P.n, nchunks = W.halo.shape[0], c
     cdef double md2 = 0.0
     cdef double md2_c[MAX_CHUNKS]
@@ -2034,23 +2053,23 @@ cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law,
     cdef double* alpha = &P.alpha[0]
     cdef double* torque = &W.torque[0]
     cdef const double* radius = &P.radius[0]
-    cdef double* fi = &W.scratch[0, 0] if fused else NULL
+    cdef double* fi = &W.scratch[0, 0] if prep else NULL
     cdef double* ti = &W.torque_i[0]
     cdef double* packed = &W.packed[0, 0]
     cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r, lam0 = lam[0], lam1 = lam[1]
     if nchunks <= 1:
         if law.friction:
-            return _finish_and_start_friction(pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque, ti,
-                                              radius, gamma_b, gamma_r, half, lam0, lam1, dt, 0, n)
-        return _finish_and_start_range(pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
-                                       0, n)
+            return _finish_and_start_friction(pos, vel, acc, ref, force, fi, packed, add_own, invm, omega, alpha,
+                                              torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, 0, n)
+        return _finish_and_start_range(pos, vel, acc, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0,
+                                       lam1, dt, 0, n)
     for c in prange(nchunks, schedule="static"):
         if law.friction:
-            md2_c[c] = _finish_and_start_friction(pos, vel, acc, ref, force, NULL, packed, invm, omega, alpha,
+            md2_c[c] = _finish_and_start_friction(pos, vel, acc, ref, force, fi, packed, 0, invm, omega, alpha,
                                                   torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt,
                                                   _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
         else:
-            md2_c[c] = _finish_and_start_range(pos, vel, acc, ref, force, NULL, packed, invm, gamma_b, half, lam0,
+            md2_c[c] = _finish_and_start_range(pos, vel, acc, ref, force, fi, packed, 0, invm, gamma_b, half, lam0,
                                                lam1, dt, _chunk_start(n, nchunks, c),
                                                _chunk_start(n, nchunks, c + 1))
     for c in range(nchunks):
@@ -2147,11 +2166,13 @@ def advance(Particles particles not None,  # INOUT
     cdef int friction = cl.friction
     cdef Py_ssize_t c, nchunks = work.halo.shape[0]
     cdef double md2_c[MAX_CHUNKS]
-    # the serial vector walk fuses its passes with the sweep that follows it
-    # (finish_and_start): the walk leaves its own sums for the sweep to add,
-    # the sweep zeroes the accumulators and writes the walk's records
-    # (``ready``: they are, no rebuild since); same operations, same bits
-    cdef int fusable = nchunks <= 1 and BX_HAVE_AVX2 and _vector_walk_on
+    # the vector walk shares its bookkeeping with the sweep that follows it
+    # (finish_and_start): the sweep zeroes the walk's accumulators and writes
+    # its records (``ready``: they are, no rebuild since); with one range the
+    # walk also leaves its own sums for the sweep to add (``defer``); same
+    # operations in the same order, same bits
+    cdef int prep = BX_HAVE_AVX2 and _vector_walk_on
+    cdef int defer = prep and nchunks <= 1
     cdef int ready = 0
     with nogil:
         if force_rebuild and count[I_PENDING] == 0:
@@ -2232,7 +2253,7 @@ def advance(Particles particles not None,  # INOUT
                     count[I_FAIL_STEP] = count[I_STEP] + 1
                     break
             # 5. forces at t + dt; 6. half kick of Ldot (it needs the stress only), then of v
-            status = contact_stress(particles, pairs, box, work, cl, dt, &worst, ready, fusable)
+            status = contact_stress(particles, pairs, box, work, cl, dt, &worst, ready, defer)
             ready = 0
             for a in range(2):
                 if ctrl[a, C_MODE] == MODE_STRESS:
@@ -2243,11 +2264,11 @@ def advance(Particles particles not None,  # INOUT
                     and isfinite(bv[B_LX]) and isfinite(bv[B_LY]):
                 # the half kick of v, and steps 1-3 of the next step, in one sweep
                 box_advance(bv, ctrl, (count[I_STEP] + 1) * dt, dt, half, lam)
-                md2 = finish_and_start(particles, work, cl, half, dt, lam, fusable)
-                ready = fusable
+                md2 = finish_and_start(particles, work, cl, half, dt, lam, prep, defer)
+                ready = prep
                 started = 1
                 continue
-            if fusable:
+            if defer:
                 _merge_own_sums(work, n, friction)
             accelerate(particles, work, cl, half, 1)
             if status != STATUS_OK:

@@ -208,19 +208,21 @@ def test_vector_walk_gives_the_scalar_walks_bits(small_packing, mu, chunks):
         assert np.count_nonzero(runs[0].pair_xi) > 100
 
 
+@pytest.mark.parametrize("chunks", [1, 5])
 @pytest.mark.parametrize("mu", [0.0, 0.5])
-def test_one_call_gives_the_bits_of_single_steps(small_packing, mu):
-    """Inside one ``advance`` call the serial vector walk is fused with the
-    sweep after it (the sweep adds the walk's own sums, zeroes the
-    accumulators and writes the walk's records; a rebuild in between
-    re-packs them); a call of one step runs the passes one by one.  A shear
-    of 600 steps with list rebuilds in it gives the same bits either way,
-    forces and torques included."""
+def test_one_call_gives_the_bits_of_single_steps(small_packing, mu, chunks):
+    """Inside one ``advance`` call the vector walk shares its bookkeeping
+    with the sweep after it (the sweep zeroes the accumulators and writes
+    the walk's records; with one range it also adds the walk's own sums; a
+    rebuild in between makes the walk re-pack and re-zero); a call of one
+    step runs the passes one by one.  A shear of 600 steps with list
+    rebuilds in it gives the same bits either way, serial and in parallel
+    ranges, forces and torques included."""
     mat = Material(mu=mu)
     runs = []
     for calls in (1, 600):
         state = small_packing.state.copy()
-        kernel = Kernel(state, mat, NUM)
+        kernel = _chunked(Kernel(state, mat, NUM), chunks)
         T = 600 * kernel.dt
         t0 = state.step * kernel.dt
         control = BoxControl().strain(0, state.Lx, 0.0, 0.06, t0, T).strain(1, state.Ly, 0.0, -0.06, t0, T)

@@ -97,7 +97,7 @@ class PairedShear:
     ``CPU``).
 
     On a machine whose speed drifts (a shared host: this project's machine
-    went between 2.9e7 and 6.6e7 particle-steps/s for the same kernel from
+    went between 2.8e7 and 6.9e7 particle-steps/s for the same kernel from
     one second to the next), a ratio of whole runs taken one after the
     other measures the drift as much as the code.  Here every round times
     one chunk of each run back to back (the order reversed every other

@@ -672,9 +672,10 @@ cdef extern from *:
     /* The frictionless walk, four pairs per AVX2 vector (built only where the
        compiler targets AVX2: -march=native on such a CPU; elsewhere
        BX_HAVE_AVX2 is 0 and the scalar walk runs).  The pairs of a range
-       are taken in list order, four at a time: the i and j records
+       are taken in list order, four at a time, two groups per turn of the
+       loop (no copy of the look-ahead between turns): the i and j records
        (x, y, v_x, v_y) are one 32-byte load each from ``packed`` and are
-       transposed into lanes; every lane evaluates the scalar force law with
+       transposed into lanes (bx_geom4_of); every lane evaluates the scalar force law with
        the same expressions and contractions, so it rounds as the scalar walk
        does; then, lane by lane in list order, +f goes to ``fi`` at i and -f
        to ``fj`` at j (or the halo past the range); f . l goes to four
@@ -689,36 +690,33 @@ cdef extern from *:
     #define BX_HAVE_AVX2 1
     typedef double bx_v4d __attribute__((vector_size(32)));
 
-    /* The geometry of four listed pairs p .. p+3 (the first stage of the
-       walks): branch vectors (x_i - x_j + shift L, y ...), their squared
-       lengths, lengths and inverse lengths, with the scalar law's
-       expressions.  The walks compute it one group ahead, so that the
-       latency of the square root and the division (about 30 cycles in a
-       chain) is hidden behind the previous group's force law. */
-    typedef struct { bx_v4d dx, dy, d2, d, inv; } bx_geom4;
+    /* The first stage of the walks, for four listed pairs p .. p+3: their
+       i and j records, four 32-byte loads each, transposed into lanes; the
+       branch vectors (x_i - x_j + shift L, y ...), their squared lengths,
+       lengths and inverse lengths, and the velocity differences v_i - v_j,
+       with the scalar law's expressions.  The walks compute it one group
+       ahead, so that the latency of the loads, the square root and the
+       division is hidden behind the previous group's force law; indices are
+       widened to 64 bits once, where they are loaded (an int index took two
+       more instructions at each of its three uses: the walks are bound by
+       their instruction count, measured). */
+    typedef struct { bx_v4d dx, dy, d2, d, inv, rvx, rvy; } bx_geom4;
 
-    static inline __attribute__((always_inline)) __m256d bx_pair_halves(const double* packed, int a, int b,
-                                                                         int half)
+    /* the four (x, y, v_x, v_y) records idx[0..3] as lanes */
+    static inline __attribute__((always_inline)) void bx_records4(const double* restrict packed,
+                                                                 const int* restrict idx, bx_v4d* x, bx_v4d* y,
+                                                                 bx_v4d* vx, bx_v4d* vy)
     {
-        /* (rec_a[half], rec_a[half + 1], rec_b[half], rec_b[half + 1]) */
-        return _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(packed + 4 * a + half)),
-                                    _mm_loadu_pd(packed + 4 * b + half), 1);
-    }
-
-    static inline __attribute__((always_inline)) void bx_lanes4(const double* packed, const int* idx, int half,
-                                                                bx_v4d* u, bx_v4d* v)
-    {
-        /* fields half and half + 1 of the four records idx[0..3], as lanes */
-        __m256d r02 = bx_pair_halves(packed, idx[0], idx[2], half);   /* (u0, v0, u2, v2) */
-        __m256d r13 = bx_pair_halves(packed, idx[1], idx[3], half);   /* (u1, v1, u3, v3) */
-        *u = (bx_v4d)_mm256_unpacklo_pd(r02, r13);
-        *v = (bx_v4d)_mm256_unpackhi_pd(r02, r13);
-    }
-
-    static inline __attribute__((always_inline)) void bx_velocities4(const double* packed, const int* idx,
-                                                                     bx_v4d* vx, bx_v4d* vy)
-    {
-        bx_lanes4(packed, idx, 2, vx, vy);
+        const ptrdiff_t a = idx[0], b = idx[1], c = idx[2], e = idx[3];
+        __m256d r0 = _mm256_loadu_pd(packed + 4 * a), r1 = _mm256_loadu_pd(packed + 4 * b);
+        __m256d r2 = _mm256_loadu_pd(packed + 4 * c), r3 = _mm256_loadu_pd(packed + 4 * e);
+        /* (x0, x1, u0, u1), (y0, y1, v0, v1), then the same of records 2 and 3 */
+        __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);
+        __m256d t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
+        *x = (bx_v4d)_mm256_permute2f128_pd(t0, t2, 0x20);
+        *vx = (bx_v4d)_mm256_permute2f128_pd(t0, t2, 0x31);
+        *y = (bx_v4d)_mm256_permute2f128_pd(t1, t3, 0x20);
+        *vy = (bx_v4d)_mm256_permute2f128_pd(t1, t3, 0x31);
     }
 
     static inline __attribute__((always_inline)) bx_geom4 bx_geom4_of(
@@ -727,9 +725,9 @@ cdef extern from *:
     {
         static const unsigned char lanes_[16] = {0, 2, 4, 6, 1, 3, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15};
         bx_geom4 g;
-        bx_v4d xi, yi, xj, yj;
-        bx_lanes4(packed, pair_i + p, 0, &xi, &yi);
-        bx_lanes4(packed, pair_j + p, 0, &xj, &yj);
+        bx_v4d xi, yi, xj, yj, vxi, vyi, vxj, vyj;
+        bx_records4(packed, pair_i + p, &xi, &yi, &vxi, &vyi);
+        bx_records4(packed, pair_j + p, &xj, &yj, &vxj, &vyj);
         long long sh;
         __builtin_memcpy(&sh, shift + 2 * p, 8);
         __m128i s8 = _mm_shuffle_epi8(_mm_cvtsi64_si128(sh), _mm_loadu_si128((const __m128i*)lanes_));
@@ -740,15 +738,58 @@ cdef extern from *:
         g.d2 = g.dx * g.dx + g.dy * g.dy;
         g.d = (bx_v4d)_mm256_sqrt_pd((__m256d)g.d2);
         g.inv = 1.0 / g.d;
+        g.rvx = vxi - vxj;
+        g.rvy = vyi - vyj;
         return g;
     }
 
-    static inline void bx_lane_forces(double* restrict fi, double* restrict fj, double* restrict halo,
-                                      int with_halo, ptrdiff_t i1, int i, int j, __m128d f)
+    /* +f to the accumulator at i, -f to j (or the halo past the range) */
+    static inline __attribute__((always_inline)) void bx_lane_forces(double* restrict fi, double* restrict fj,
+                                                                     double* restrict halo, int with_halo,
+                                                                     ptrdiff_t i1, ptrdiff_t i, ptrdiff_t j, __m128d f)
     {
         double* t = (!with_halo || j < i1) ? fj + 2 * j : halo + 2 * (j - i1);
         _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), f));
         _mm_storeu_pd(t, _mm_sub_pd(_mm_loadu_pd(t), f));
+    }
+
+    /* the second stage: the force law of one group of four pairs from its
+       geometry, the forces added lane by lane in list order, the stress sums;
+       returns the mask of the lanes in contact beyond the overlap limit */
+    static inline __attribute__((always_inline)) int bx_group_forces(
+        const int with_halo, const bx_geom4* g, const double* restrict pair_rs, const int* restrict pair_i,
+        const int* restrict pair_j, ptrdiff_t p, ptrdiff_t i1, double Dx, double Dy, double k, double gamma_p,
+        int clip, double overlap_limit, double* restrict fi, double* restrict fj, double* restrict halo,
+        __m256d* vsx, __m256d* vsy)
+    {
+        /* the scalar force law, lane-wise (normal_force); r_i + r_j from the list */
+        const bx_v4d dx = g->dx, dy = g->dy, d2 = g->d2, d = g->d, inv = g->inv;
+        const bx_v4d rs = (bx_v4d)_mm256_loadu_pd(pair_rs + p);
+        bx_v4d dvx = g->rvx + Dx * dx;
+        bx_v4d dvy = g->rvy + Dy * dy;
+        bx_v4d nx = dx * inv;
+        bx_v4d ny = dy * inv;
+        bx_v4d delta = rs - d;
+        bx_v4d fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
+        __m256d fnv = (__m256d)fn;
+        if (clip)
+            fnv = _mm256_blendv_pd(fnv, _mm256_setzero_pd(), _mm256_cmp_pd(fnv, _mm256_setzero_pd(), _CMP_LT_OQ));
+        __m256d touching = _mm256_cmp_pd((__m256d)d2, (__m256d)(rs * rs), _CMP_NGE_UQ);  /* !(d2 >= rs^2) */
+        fn = (bx_v4d)_mm256_and_pd(fnv, touching);   /* a listed pair out of contact adds +0 */
+        bx_v4d fx = fn * nx;
+        bx_v4d fy = fn * ny;
+        __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
+        __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
+        const ptrdiff_t a0 = pair_i[p], a1 = pair_i[p + 1], a2 = pair_i[p + 2], a3 = pair_i[p + 3];
+        const ptrdiff_t b0 = pair_j[p], b1 = pair_j[p + 1], b2 = pair_j[p + 2], b3 = pair_j[p + 3];
+        bx_lane_forces(fi, fj, halo, with_halo, i1, a0, b0, _mm256_castpd256_pd128(l0));
+        bx_lane_forces(fi, fj, halo, with_halo, i1, a1, b1, _mm256_castpd256_pd128(l1));
+        bx_lane_forces(fi, fj, halo, with_halo, i1, a2, b2, _mm256_extractf128_pd(l0, 1));
+        bx_lane_forces(fi, fj, halo, with_halo, i1, a3, b3, _mm256_extractf128_pd(l1, 1));
+        *vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, *vsx);   /* the stress sums in four lanes */
+        *vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, *vsy);
+        return _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
+                                                (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
     }
 
     static inline __attribute__((always_inline)) int bx_walk_avx2_impl(
@@ -764,50 +805,32 @@ cdef extern from *:
         double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
-        bx_geom4 g, g_next;
+        bx_geom4 ga, gb;
         if (p + 4 <= p1)
-            g = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
-        for (; p + 4 <= p1; p += 4) {
-            /* the next group's geometry first: its square root and division
-               then run while this group's force law and scatter execute */
-            if (p + 8 <= p1)
-                g_next = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
-            const int i0_ = pair_i[p], i1_ = pair_i[p + 1], i2_ = pair_i[p + 2], i3_ = pair_i[p + 3];
-            const int j0 = pair_j[p], j1 = pair_j[p + 1], j2 = pair_j[p + 2], j3 = pair_j[p + 3];
-            bx_v4d vxi, vyi, vxj, vyj;
-            bx_velocities4(packed, pair_i + p, &vxi, &vyi);
-            bx_velocities4(packed, pair_j + p, &vxj, &vyj);
-            /* the scalar force law, lane-wise (normal_force); r_i + r_j from the list */
-            const bx_v4d dx = g.dx, dy = g.dy, d2 = g.d2, d = g.d, inv = g.inv;
-            const bx_v4d rs = (bx_v4d)_mm256_loadu_pd(pair_rs + p);
-            bx_v4d dvx = vxi - vxj + Dx * dx;
-            bx_v4d dvy = vyi - vyj + Dy * dy;
-            bx_v4d nx = dx * inv;
-            bx_v4d ny = dy * inv;
-            bx_v4d delta = rs - d;
-            bx_v4d fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
-            __m256d fnv = (__m256d)fn;
-            if (clip)
-                fnv = _mm256_blendv_pd(fnv, _mm256_setzero_pd(), _mm256_cmp_pd(fnv, _mm256_setzero_pd(), _CMP_LT_OQ));
-            __m256d touching = _mm256_cmp_pd((__m256d)d2, (__m256d)(rs * rs), _CMP_NGE_UQ);  /* !(d2 >= rs^2) */
-            fn = (bx_v4d)_mm256_and_pd(fnv, touching);   /* a listed pair out of contact adds +0 */
-            bx_v4d fx = fn * nx;
-            bx_v4d fy = fn * ny;
-            __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
-            __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
-            bx_lane_forces(fi, fj, halo, with_halo, i1, i0_, j0, _mm256_castpd256_pd128(l0));
-            bx_lane_forces(fi, fj, halo, with_halo, i1, i1_, j1, _mm256_castpd256_pd128(l1));
-            bx_lane_forces(fi, fj, halo, with_halo, i1, i2_, j2, _mm256_extractf128_pd(l0, 1));
-            bx_lane_forces(fi, fj, halo, with_halo, i1, i3_, j3, _mm256_extractf128_pd(l1, 1));
-            vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, vsx);   /* the stress sums in four lanes */
-            vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, vsy);
-            int over = _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
-                                                        (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
-            if (__builtin_expect(over != 0, 0)) {
-                status = 2;  /* STATUS_OVERLAP, at the last such pair of the group */
-                *worst = p + 31 - __builtin_clz((unsigned)over);
+            ga = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
+        /* two groups per turn, each one's geometry a group ahead of its forces */
+        for (; p + 12 <= p1; p += 8) {
+            gb = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
+            int oa = bx_group_forces(with_halo, &ga, pair_rs, pair_i, pair_j, p, i1, Dx, Dy, k, gamma_p, clip,
+                                     overlap_limit, fi, fj, halo, &vsx, &vsy);
+            ga = bx_geom4_of(packed, pair_i, pair_j, shift, p + 8, Lx, Ly);
+            int ob = bx_group_forces(with_halo, &gb, pair_rs, pair_i, pair_j, p + 4, i1, Dx, Dy, k, gamma_p, clip,
+                                     overlap_limit, fi, fj, halo, &vsx, &vsy);
+            if (__builtin_expect((oa | ob) != 0, 0)) {
+                status = 2;
+                *worst = ob ? p + 4 + 31 - __builtin_clz((unsigned)ob) : p + 31 - __builtin_clz((unsigned)oa);
             }
-            g = g_next;
+        }
+        for (; p + 4 <= p1; p += 4) {   /* the last one or two groups */
+            if (p + 8 <= p1)
+                gb = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
+            int oa = bx_group_forces(with_halo, &ga, pair_rs, pair_i, pair_j, p, i1, Dx, Dy, k, gamma_p, clip,
+                                     overlap_limit, fi, fj, halo, &vsx, &vsy);
+            if (__builtin_expect(oa != 0, 0)) {
+                status = 2;
+                *worst = p + 31 - __builtin_clz((unsigned)oa);
+            }
+            ga = gb;
         }
         _mm256_storeu_pd(sx4, vsx);
         _mm256_storeu_pd(sy4, vsy);
@@ -1111,6 +1134,98 @@ cdef extern from *:
         0x00000000u, 0x00000001u, 0x00000100u, 0x00000101u, 0x00010000u, 0x00010001u, 0x00010100u, 0x00010101u,
         0x01000000u, 0x01000001u, 0x01000100u, 0x01000101u, 0x01010000u, 0x01010001u, 0x01010100u, 0x01010101u};
 
+    static inline __attribute__((always_inline)) int bx_friction_group(
+        const int with_halo, const bx_geom4* g, const double* restrict omega, const double* restrict radius,
+        const int* restrict pair_i, const int* restrict pair_j, double* restrict pair_xi,
+        signed char* restrict pair_slip, ptrdiff_t p, ptrdiff_t i1, double Dx, double Dy, double k, double gamma_p, int clip, double k_t,
+        double inv_k_t, double gamma_t, double mu, double dt, int affine_t, double overlap_limit,
+        double* restrict fi, double* restrict ti, double* restrict force, double* restrict torque,
+        double* restrict halo, __m256d* vsx, __m256d* vsy)
+    {
+        /* one group of four pairs from its geometry (bx_geom4_of); returns the lanes in contact
+           beyond the overlap limit */
+        const __m256d zero = _mm256_setzero_pd();
+        const ptrdiff_t ii[4] = {pair_i[p], pair_i[p + 1], pair_i[p + 2], pair_i[p + 3]};
+        const ptrdiff_t jj[4] = {pair_j[p], pair_j[p + 1], pair_j[p + 2], pair_j[p + 3]};
+        bx_v4d ri = (bx_v4d)_mm256_setr_pd(radius[ii[0]], radius[ii[1]], radius[ii[2]], radius[ii[3]]);
+        bx_v4d rj = (bx_v4d)_mm256_setr_pd(radius[jj[0]], radius[jj[1]], radius[jj[2]], radius[jj[3]]);
+        bx_v4d wi = (bx_v4d)_mm256_setr_pd(omega[ii[0]], omega[ii[1]], omega[ii[2]], omega[ii[3]]);
+        bx_v4d wj = (bx_v4d)_mm256_setr_pd(omega[jj[0]], omega[jj[1]], omega[jj[2]], omega[jj[3]]);
+        bx_v4d xi_old = (bx_v4d)_mm256_loadu_pd(pair_xi + p);
+        const bx_v4d dx = g->dx, dy = g->dy, d2 = g->d2, d = g->d, inv = g->inv;
+        bx_v4d rs = ri + rj;
+        __m256d touching = _mm256_cmp_pd((__m256d)d2, (__m256d)(rs * rs), _CMP_NGE_UQ);
+        const bx_v4d rvx = g->rvx, rvy = g->rvy;
+        bx_v4d dvx = rvx + Dx * dx;
+        bx_v4d dvy = rvy + Dy * dy;
+        bx_v4d nx = dx * inv;
+        bx_v4d ny = dy * inv;
+        bx_v4d delta = rs - d;
+        bx_v4d fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
+        if (clip)
+            fn = (bx_v4d)_mm256_blendv_pd((__m256d)fn, zero, _mm256_cmp_pd((__m256d)fn, zero, _CMP_LT_OQ));
+        bx_v4d ai = ri - 0.5 * delta;
+        bx_v4d aj = rj - 0.5 * delta;
+        bx_v4d vt;
+        if (affine_t)
+            vt = -ny * dvx + nx * dvy - (ai * wi + aj * wj);
+        else
+            vt = -ny * rvx + nx * rvy - (ai * wi + aj * wj);
+        /* tangential_force, lane-wise */
+        bx_v4d s = xi_old + vt * dt;
+        bx_v4d ft = -k_t * s - gamma_t * vt;
+        bx_v4d lim = (bx_v4d)_mm256_and_pd((__m256d)(mu * fn), _mm256_cmp_pd((__m256d)fn, zero, _CMP_GT_OQ));
+        __m256d absft = _mm256_andnot_pd(_mm256_set1_pd(-0.0), (__m256d)ft);
+        __m256d slide = _mm256_cmp_pd(absft, (__m256d)lim, _CMP_GT_OQ);
+        bx_v4d ft_lim = (bx_v4d)_mm256_blendv_pd((__m256d)(-lim), (__m256d)lim,
+                                                 _mm256_cmp_pd((__m256d)ft, zero, _CMP_GT_OQ));
+        bx_v4d s_lim = -(ft_lim + gamma_t * vt) * inv_k_t;
+        ft = (bx_v4d)_mm256_blendv_pd((__m256d)ft, (__m256d)ft_lim, slide);
+        s = (bx_v4d)_mm256_blendv_pd((__m256d)s, (__m256d)s_lim, slide);
+        /* out of contact: no force; the spring goes (a zero spring stays as it is) */
+        fn = (bx_v4d)_mm256_and_pd((__m256d)fn, touching);
+        ft = (bx_v4d)_mm256_and_pd((__m256d)ft, touching);
+        __m256d xi_zero = _mm256_cmp_pd((__m256d)xi_old, zero, _CMP_EQ_OQ);
+        __m256d opened = _mm256_and_pd((__m256d)xi_old, xi_zero);   /* xi if xi == 0, else +0 */
+        _mm256_storeu_pd(pair_xi + p, _mm256_blendv_pd(opened, (__m256d)s, touching));
+        /* the sliding flags, without a branch per lane (contact is unpredictable):
+           in contact -> the Coulomb test; opened -> 0; a zero spring keeps its flag */
+        const unsigned tmask = (unsigned)_mm256_movemask_pd(touching);
+        const unsigned smask = (unsigned)_mm256_movemask_pd(slide);
+        const unsigned keep = (unsigned)_mm256_movemask_pd(xi_zero) & ~tmask;
+        unsigned flags;
+        __builtin_memcpy(&flags, pair_slip + p, 4);
+        flags = (flags & bx_byte_ones[keep] * 0xffu) | bx_byte_ones[smask & tmask];
+        __builtin_memcpy(pair_slip + p, &flags, 4);
+        bx_v4d fx = fn * nx - ft * ny;
+        bx_v4d fy = fn * ny + ft * nx;
+        __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
+        __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
+        const __m128d fl[4] = {_mm256_castpd256_pd128(l0), _mm256_castpd256_pd128(l1),
+                               _mm256_extractf128_pd(l0, 1), _mm256_extractf128_pd(l1, 1)};
+        const bx_v4d nai = -ai, naj = -aj;
+        for (int l = 0; l < 4; l++) {
+            const ptrdiff_t i = ii[l], j = jj[l];
+            double* fjp;
+            double* tjp;
+            if (!with_halo || j < i1) {
+                fjp = force + 2 * j;
+                tjp = torque + j;
+            } else {
+                fjp = halo + 3 * (j - i1);
+                tjp = fjp + 2;
+            }
+            _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), fl[l]));
+            _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), fl[l]));
+            ti[i] = __builtin_fma(nai[l], ft[l], ti[i]);
+            tjp[0] = __builtin_fma(naj[l], ft[l], tjp[0]);
+        }
+        *vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, *vsx);   /* the stress sums in four lanes */
+        *vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, *vsy);
+        return _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
+                                                (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
+    }
+
     static inline __attribute__((always_inline)) int bx_friction_avx2_impl(
         const int with_halo, const double* restrict packed, const double* restrict pos,
         const double* restrict vel, const double* restrict omega, const double* restrict radius,
@@ -1125,101 +1240,35 @@ cdef extern from *:
         double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
-        const __m256d zero = _mm256_setzero_pd();
-        bx_geom4 g, g_next;
+        bx_geom4 ga, gb;
         if (p + 4 <= p1)
-            g = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
-        for (; p + 4 <= p1; p += 4) {
-            if (p + 8 <= p1)   /* the next group's geometry first, as in bx_walk_avx2 */
-                g_next = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
-            const int ii[4] = {pair_i[p], pair_i[p + 1], pair_i[p + 2], pair_i[p + 3]};
-            const int jj[4] = {pair_j[p], pair_j[p + 1], pair_j[p + 2], pair_j[p + 3]};
-            bx_v4d vxi, vyi, vxj, vyj;
-            bx_velocities4(packed, pair_i + p, &vxi, &vyi);
-            bx_velocities4(packed, pair_j + p, &vxj, &vyj);
-            bx_v4d ri = (bx_v4d)_mm256_setr_pd(radius[ii[0]], radius[ii[1]], radius[ii[2]], radius[ii[3]]);
-            bx_v4d rj = (bx_v4d)_mm256_setr_pd(radius[jj[0]], radius[jj[1]], radius[jj[2]], radius[jj[3]]);
-            bx_v4d wi = (bx_v4d)_mm256_setr_pd(omega[ii[0]], omega[ii[1]], omega[ii[2]], omega[ii[3]]);
-            bx_v4d wj = (bx_v4d)_mm256_setr_pd(omega[jj[0]], omega[jj[1]], omega[jj[2]], omega[jj[3]]);
-            bx_v4d xi_old = (bx_v4d)_mm256_loadu_pd(pair_xi + p);
-            const bx_v4d dx = g.dx, dy = g.dy, d2 = g.d2, d = g.d, inv = g.inv;
-            bx_v4d rs = ri + rj;
-            __m256d touching = _mm256_cmp_pd((__m256d)d2, (__m256d)(rs * rs), _CMP_NGE_UQ);
-            bx_v4d rvx = vxi - vxj;
-            bx_v4d rvy = vyi - vyj;
-            bx_v4d dvx = rvx + Dx * dx;
-            bx_v4d dvy = rvy + Dy * dy;
-            bx_v4d nx = dx * inv;
-            bx_v4d ny = dy * inv;
-            bx_v4d delta = rs - d;
-            bx_v4d fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
-            if (clip)
-                fn = (bx_v4d)_mm256_blendv_pd((__m256d)fn, zero, _mm256_cmp_pd((__m256d)fn, zero, _CMP_LT_OQ));
-            bx_v4d ai = ri - 0.5 * delta;
-            bx_v4d aj = rj - 0.5 * delta;
-            bx_v4d vt;
-            if (affine_t)
-                vt = -ny * dvx + nx * dvy - (ai * wi + aj * wj);
-            else
-                vt = -ny * rvx + nx * rvy - (ai * wi + aj * wj);
-            /* tangential_force, lane-wise */
-            bx_v4d s = xi_old + vt * dt;
-            bx_v4d ft = -k_t * s - gamma_t * vt;
-            bx_v4d lim = (bx_v4d)_mm256_and_pd((__m256d)(mu * fn), _mm256_cmp_pd((__m256d)fn, zero, _CMP_GT_OQ));
-            __m256d absft = _mm256_andnot_pd(_mm256_set1_pd(-0.0), (__m256d)ft);
-            __m256d slide = _mm256_cmp_pd(absft, (__m256d)lim, _CMP_GT_OQ);
-            bx_v4d ft_lim = (bx_v4d)_mm256_blendv_pd((__m256d)(-lim), (__m256d)lim,
-                                                     _mm256_cmp_pd((__m256d)ft, zero, _CMP_GT_OQ));
-            bx_v4d s_lim = -(ft_lim + gamma_t * vt) * inv_k_t;
-            ft = (bx_v4d)_mm256_blendv_pd((__m256d)ft, (__m256d)ft_lim, slide);
-            s = (bx_v4d)_mm256_blendv_pd((__m256d)s, (__m256d)s_lim, slide);
-            /* out of contact: no force; the spring goes (a zero spring stays as it is) */
-            fn = (bx_v4d)_mm256_and_pd((__m256d)fn, touching);
-            ft = (bx_v4d)_mm256_and_pd((__m256d)ft, touching);
-            __m256d xi_zero = _mm256_cmp_pd((__m256d)xi_old, zero, _CMP_EQ_OQ);
-            __m256d opened = _mm256_and_pd((__m256d)xi_old, xi_zero);   /* xi if xi == 0, else +0 */
-            _mm256_storeu_pd(pair_xi + p, _mm256_blendv_pd(opened, (__m256d)s, touching));
-            /* the sliding flags, without a branch per lane (contact is unpredictable):
-               in contact -> the Coulomb test; opened -> 0; a zero spring keeps its flag */
-            const unsigned tmask = (unsigned)_mm256_movemask_pd(touching);
-            const unsigned smask = (unsigned)_mm256_movemask_pd(slide);
-            const unsigned keep = (unsigned)_mm256_movemask_pd(xi_zero) & ~tmask;
-            unsigned flags;
-            __builtin_memcpy(&flags, pair_slip + p, 4);
-            flags = (flags & bx_byte_ones[keep] * 0xffu) | bx_byte_ones[smask & tmask];
-            __builtin_memcpy(pair_slip + p, &flags, 4);
-            bx_v4d fx = fn * nx - ft * ny;
-            bx_v4d fy = fn * ny + ft * nx;
-            __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
-            __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
-            const __m128d fl[4] = {_mm256_castpd256_pd128(l0), _mm256_castpd256_pd128(l1),
-                                   _mm256_extractf128_pd(l0, 1), _mm256_extractf128_pd(l1, 1)};
-            const bx_v4d nai = -ai, naj = -aj;
-            for (int l = 0; l < 4; l++) {
-                const int i = ii[l], j = jj[l];
-                double* fjp;
-                double* tjp;
-                if (!with_halo || j < i1) {
-                    fjp = force + 2 * j;
-                    tjp = torque + j;
-                } else {
-                    fjp = halo + 3 * (j - i1);
-                    tjp = fjp + 2;
-                }
-                _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), fl[l]));
-                _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), fl[l]));
-                ti[i] = __builtin_fma(nai[l], ft[l], ti[i]);
-                tjp[0] = __builtin_fma(naj[l], ft[l], tjp[0]);
-            }
-            vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, vsx);   /* the stress sums in four lanes */
-            vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, vsy);
-            int over = _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
-                                                        (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
-            if (__builtin_expect(over != 0, 0)) {
+            ga = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
+        /* two groups per turn, each one's geometry a group ahead of its forces (as bx_walk_avx2) */
+        for (; p + 12 <= p1; p += 8) {
+            gb = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
+            int oa = bx_friction_group(with_halo, &ga, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p, i1, Dx,
+                                       Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
+                                       fi, ti, force, torque, halo, &vsx, &vsy);
+            ga = bx_geom4_of(packed, pair_i, pair_j, shift, p + 8, Lx, Ly);
+            int ob = bx_friction_group(with_halo, &gb, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p + 4, i1,
+                                       Dx, Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t,
+                                       overlap_limit, fi, ti, force, torque, halo, &vsx, &vsy);
+            if (__builtin_expect((oa | ob) != 0, 0)) {
                 status = 2;
-                *worst = p + 31 - __builtin_clz((unsigned)over);
+                *worst = ob ? p + 4 + 31 - __builtin_clz((unsigned)ob) : p + 31 - __builtin_clz((unsigned)oa);
             }
-            g = g_next;
+        }
+        for (; p + 4 <= p1; p += 4) {   /* the last one or two groups */
+            if (p + 8 <= p1)
+                gb = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
+            int oa = bx_friction_group(with_halo, &ga, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p, i1, Dx,
+                                       Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
+                                       fi, ti, force, torque, halo, &vsx, &vsy);
+            if (__builtin_expect(oa != 0, 0)) {
+                status = 2;
+                *worst = p + 31 - __builtin_clz((unsigned)oa);
+            }
+            ga = gb;
         }
         _mm256_storeu_pd(sx4, vsx);
         _mm256_storeu_pd(sy4, vsy);

@@ -1135,12 +1135,11 @@ cdef extern from *:
         0x01000000u, 0x01000001u, 0x01000100u, 0x01000101u, 0x01010000u, 0x01010001u, 0x01010100u, 0x01010101u};
 
     static inline __attribute__((always_inline)) int bx_friction_group(
-        const int with_halo, const bx_geom4* g, const double* restrict omega, const double* restrict radius,
+        const bx_geom4* g, const double* restrict omega, const double* restrict radius,
         const int* restrict pair_i, const int* restrict pair_j, double* restrict pair_xi,
-        signed char* restrict pair_slip, ptrdiff_t p, ptrdiff_t i1, double Dx, double Dy, double k, double gamma_p, int clip, double k_t,
-        double inv_k_t, double gamma_t, double mu, double dt, int affine_t, double overlap_limit,
-        double* restrict fi, double* restrict ti, double* restrict force, double* restrict torque,
-        double* restrict halo, __m256d* vsx, __m256d* vsy)
+        signed char* restrict pair_slip, ptrdiff_t p, double Dx, double Dy, double k, double gamma_p, int clip,
+        double k_t, double inv_k_t, double gamma_t, double mu, double dt, int affine_t, double overlap_limit,
+        __m256d* vsx, __m256d* vsy, double* restrict buf, ptrdiff_t pb)
     {
         /* one group of four pairs from its geometry (bx_geom4_of); returns the lanes in contact
            beyond the overlap limit */
@@ -1201,11 +1200,31 @@ cdef extern from *:
         bx_v4d fy = fn * ny + ft * nx;
         __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
         __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
-        const __m128d fl[4] = {_mm256_castpd256_pd128(l0), _mm256_castpd256_pd128(l1),
-                               _mm256_extractf128_pd(l0, 1), _mm256_extractf128_pd(l1, 1)};
-        const bx_v4d nai = -ai, naj = -aj;
-        for (int l = 0; l < 4; l++) {
-            const ptrdiff_t i = ii[l], j = jj[l];
+        {
+            double* bq = buf + 20 * ((p - pb) >> 2);   /* per group: 4 x (fx, fy), ft x 4, -ai x 4, -aj x 4 */
+            _mm256_storeu_pd(bq, _mm256_permute2f128_pd(l0, l1, 0x20));
+            _mm256_storeu_pd(bq + 4, _mm256_permute2f128_pd(l0, l1, 0x31));
+            _mm256_storeu_pd(bq + 8, (__m256d)ft);
+            _mm256_storeu_pd(bq + 12, (__m256d)(-ai));
+            _mm256_storeu_pd(bq + 16, (__m256d)(-aj));
+        }
+        *vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, *vsx);   /* the stress sums in four lanes */
+        *vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, *vsy);
+        return _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
+                                                (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
+    }
+
+    static inline __attribute__((always_inline)) void bx_friction_scatter(
+        const int with_halo, const double* restrict buf, const int* restrict pair_i, const int* restrict pair_j,
+        ptrdiff_t q0, ptrdiff_t q1, ptrdiff_t i1, double* restrict fi, double* restrict ti, double* restrict force,
+        double* restrict torque, double* restrict halo)
+    {
+        for (ptrdiff_t q = q0; q < q1; q++) {
+            const ptrdiff_t i = pair_i[q], j = pair_j[q];
+            const double* bq = buf + 20 * ((q - q0) >> 2);
+            const int l = (int)((q - q0) & 3);
+            const __m128d f = _mm_loadu_pd(bq + 2 * l);
+            const double ft = bq[8 + l];
             double* fjp;
             double* tjp;
             if (!with_halo || j < i1) {
@@ -1215,15 +1234,11 @@ cdef extern from *:
                 fjp = halo + 3 * (j - i1);
                 tjp = fjp + 2;
             }
-            _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), fl[l]));
-            _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), fl[l]));
-            ti[i] = __builtin_fma(nai[l], ft[l], ti[i]);
-            tjp[0] = __builtin_fma(naj[l], ft[l], tjp[0]);
+            _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), f));
+            _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), f));
+            ti[i] = __builtin_fma(bq[12 + l], ft, ti[i]);
+            tjp[0] = __builtin_fma(bq[16 + l], ft, tjp[0]);
         }
-        *vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, *vsx);   /* the stress sums in four lanes */
-        *vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, *vsy);
-        return _mm256_movemask_pd(_mm256_and_pd(touching, _mm256_cmp_pd((__m256d)delta,
-                                                (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
     }
 
     static inline __attribute__((always_inline)) int bx_friction_avx2_impl(
@@ -1240,35 +1255,46 @@ cdef extern from *:
         double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
+        double buf[20 * 16];
         bx_geom4 ga, gb;
         if (p + 4 <= p1)
             ga = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
-        /* two groups per turn, each one's geometry a group ahead of its forces (as bx_walk_avx2) */
-        for (; p + 12 <= p1; p += 8) {
-            gb = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
-            int oa = bx_friction_group(with_halo, &ga, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p, i1, Dx,
-                                       Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
-                                       fi, ti, force, torque, halo, &vsx, &vsy);
-            ga = bx_geom4_of(packed, pair_i, pair_j, shift, p + 8, Lx, Ly);
-            int ob = bx_friction_group(with_halo, &gb, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p + 4, i1,
-                                       Dx, Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t,
-                                       overlap_limit, fi, ti, force, torque, halo, &vsx, &vsy);
-            if (__builtin_expect((oa | ob) != 0, 0)) {
-                status = 2;
-                *worst = ob ? p + 4 + 31 - __builtin_clz((unsigned)ob) : p + 31 - __builtin_clz((unsigned)oa);
-            }
-        }
-        for (; p + 4 <= p1; p += 4) {   /* the last one or two groups */
-            if (p + 8 <= p1)
+        /* in blocks of up to 64 pairs: the force law of the block's groups writes each pair's force,
+           tangential force and lever arms to buf, then bx_friction_scatter adds them in list order
+           (the same order of additions as the scalar walk's; fewer registers live in each loop) */
+        while (p + 4 <= p1) {
+            const ptrdiff_t pb = p;
+            ptrdiff_t pe = p + 64;
+            if (pe > p1) pe = p1;
+            for (; p + 12 <= pe || (p + 12 <= p1 && p + 8 <= pe); p += 8) {
                 gb = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
-            int oa = bx_friction_group(with_halo, &ga, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p, i1, Dx,
-                                       Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
-                                       fi, ti, force, torque, halo, &vsx, &vsy);
-            if (__builtin_expect(oa != 0, 0)) {
-                status = 2;
-                *worst = p + 31 - __builtin_clz((unsigned)oa);
+                int oa = bx_friction_group(&ga, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p, Dx,
+                                           Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
+                                           &vsx, &vsy, buf, pb);
+                ga = bx_geom4_of(packed, pair_i, pair_j, shift, p + 8, Lx, Ly);
+                int ob = bx_friction_group(&gb, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p + 4, Dx,
+                                           Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
+                                           &vsx, &vsy, buf, pb);
+                if (__builtin_expect((oa | ob) != 0, 0)) {
+                    status = 2;
+                    *worst = ob ? p + 4 + 31 - __builtin_clz((unsigned)ob) : p + 31 - __builtin_clz((unsigned)oa);
+                }
             }
-            ga = gb;
+            if (p == pb) {   /* the last one or two groups */
+                for (; p + 4 <= p1; p += 4) {
+                    if (p + 8 <= p1)
+                        gb = bx_geom4_of(packed, pair_i, pair_j, shift, p + 4, Lx, Ly);
+                    int oa = bx_friction_group(&ga, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p, Dx,
+                                               Dy, k, gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
+                                               &vsx, &vsy, buf, pb);
+                    if (__builtin_expect(oa != 0, 0)) {
+                        status = 2;
+                        *worst = p + 31 - __builtin_clz((unsigned)oa);
+                    }
+                    ga = gb;
+                }
+            }
+            bx_friction_scatter(with_halo, buf, pair_i, pair_j, pb, p, i1, fi, ti, force, torque, halo);
         }
         _mm256_storeu_pd(sx4, vsx);
         _mm256_storeu_pd(sy4, vsy);
@@ -1698,7 +1724,7 @@ cdef extern from *:
     }
 
     static inline __attribute__((always_inline)) double bx_sweep_avx2_impl(
-        const int prep, const int add_own, double* restrict pos, double* restrict vel, double* restrict acc,
+        const int prep, const int add_own, double* restrict pos, double* restrict vel,
         double* restrict ref, double* restrict force, double* restrict fi, double* restrict packed,
         const double* restrict invm, double gamma_b, double half, double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
         ptrdiff_t* done)
@@ -1718,7 +1744,6 @@ cdef extern from *:
                 _mm256_storeu_pd(fi + 2 * i, _mm256_setzero_pd());
             }
             __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, f), m);
-            _mm256_storeu_pd(acc + 2 * i, a);
             v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
             _mm256_storeu_pd(vel + 2 * i, v);
             __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
@@ -1738,26 +1763,26 @@ cdef extern from *:
         return lanes[0] > lanes[2] ? lanes[0] : lanes[2];
     }
 
-    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
+    static double bx_sweep_avx2(double* pos, double* vel, double* ref, double* force, double* fi,
                                 double* packed, int add_own, const double* invm, double gamma_b, double half,
                                 double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
         if (fi == NULL)
-            return bx_sweep_avx2_impl(0, 0, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1,
+            return bx_sweep_avx2_impl(0, 0, pos, vel, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1,
                                       dt, i0, i1, done);
         if (!add_own)
-            return bx_sweep_avx2_impl(1, 0, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1,
+            return bx_sweep_avx2_impl(1, 0, pos, vel, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1,
                                       dt, i0, i1, done);
-        return bx_sweep_avx2_impl(1, 1, pos, vel, acc, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
+        return bx_sweep_avx2_impl(1, 1, pos, vel, ref, force, fi, packed, invm, gamma_b, half, lam0, lam1, dt,
                                   i0, i1, done);
     }
 
     /* the same with the rotation (_finish_and_start_friction): omega, alpha,
        torque, radius and 1/m of the two particles as 128-bit vectors */
     static inline __attribute__((always_inline)) double bx_sweep_friction_avx2_impl(
-        const int prep, const int add_own, double* restrict pos, double* restrict vel, double* restrict acc,
+        const int prep, const int add_own, double* restrict pos, double* restrict vel,
         double* restrict ref, double* restrict force, double* restrict fi, double* restrict packed,
-        const double* restrict invm, double* restrict omega, double* restrict alpha, double* restrict torque, double* restrict ti,
+        const double* restrict invm, double* restrict omega, double* restrict torque, double* restrict ti,
         const double* restrict radius, double gamma_b, double gamma_r, double half, double lam0, double lam1,
         double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
@@ -1787,8 +1812,6 @@ cdef extern from *:
             __m128d inv_inertia = _mm_div_pd(_mm_mul_pd(two, m2), _mm_mul_pd(r2, r2));
             __m128d w = _mm_loadu_pd(omega + i);
             __m128d al = _mm_fmsub_pd(tau, inv_inertia, _mm_mul_pd(_mm_mul_pd(gr2, m2), w));
-            _mm256_storeu_pd(acc + 2 * i, a);
-            _mm_storeu_pd(alpha + i, al);
             v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
             _mm_storeu_pd(omega + i, _mm_fmadd_pd(h2, al, _mm_fmadd_pd(h2, al, w)));
             _mm256_storeu_pd(vel + 2 * i, v);
@@ -1809,35 +1832,35 @@ cdef extern from *:
         return lanes[0] > lanes[2] ? lanes[0] : lanes[2];
     }
 
-    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force,
+    static double bx_sweep_friction_avx2(double* pos, double* vel, double* ref, double* force,
                                          double* fi, double* packed, int add_own, const double* invm,
-                                         double* omega, double* alpha, double* torque, double* ti,
+                                         double* omega, double* torque, double* ti,
                                          const double* radius, double gamma_b, double gamma_r, double half,
                                          double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
                                          ptrdiff_t* done)
     {
         if (fi == NULL)
-            return bx_sweep_friction_avx2_impl(0, 0, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha,
+            return bx_sweep_friction_avx2_impl(0, 0, pos, vel, ref, force, fi, packed, invm, omega,
                                                torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1,
                                                done);
         if (!add_own)
-            return bx_sweep_friction_avx2_impl(1, 0, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha,
+            return bx_sweep_friction_avx2_impl(1, 0, pos, vel, ref, force, fi, packed, invm, omega,
                                                torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1,
                                                done);
-        return bx_sweep_friction_avx2_impl(1, 1, pos, vel, acc, ref, force, fi, packed, invm, omega, alpha, torque,
+        return bx_sweep_friction_avx2_impl(1, 1, pos, vel, ref, force, fi, packed, invm, omega, torque,
                                            ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, done);
     }
     #else
-    static double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
+    static double bx_sweep_avx2(double* pos, double* vel, double* ref, double* force, double* fi,
                                 double* packed, int add_own, const double* invm, double gamma_b, double half,
                                 double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1, ptrdiff_t* done)
     {
         *done = i0;
         return -1.0;
     }
-    static double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force,
+    static double bx_sweep_friction_avx2(double* pos, double* vel, double* ref, double* force,
                                          double* fi, double* packed, int add_own, const double* invm,
-                                         double* omega, double* alpha, double* torque, double* ti,
+                                         double* omega, double* torque, double* ti,
                                          const double* radius, double gamma_b, double gamma_r, double half,
                                          double lam0, double lam1, double dt, ptrdiff_t i0, ptrdiff_t i1,
                                          ptrdiff_t* done)
@@ -1847,17 +1870,17 @@ cdef extern from *:
     }
     #endif
     """
-    double bx_sweep_friction_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
-                                  double* packed, int add_own, const double* invm, double* omega, double* alpha,
+    double bx_sweep_friction_avx2(double* pos, double* vel, double* ref, double* force, double* fi,
+                                  double* packed, int add_own, const double* invm, double* omega,
                                   double* torque, double* ti, const double* radius, double gamma_b, double gamma_r,
                                   double half, double lam0, double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1,
                                   Py_ssize_t* done) noexcept nogil
-    double bx_sweep_avx2(double* pos, double* vel, double* acc, double* ref, double* force, double* fi,
+    double bx_sweep_avx2(double* pos, double* vel, double* ref, double* force, double* fi,
                          double* packed, int add_own, const double* invm, double gamma_b, double half, double lam0,
                          double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
 
 
-cdef double _finish_and_start_range(double* pos, double* vel, double* acc, double* ref, double* force,
+cdef double _finish_and_start_range(double* pos, double* vel, double* ref, double* force,
                                     double* fi, double* packed, int add_own, const double* invm, double gamma_b,
                                     double half, double lam0, double lam1, double dt, Py_ssize_t i0,
                                     Py_ssize_t i1) noexcept nogil:
@@ -1868,7 +1891,8 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
     largest squared displacement since the last build.  The operations of
     ``_accelerate_range``, ``_kick_range`` and ``_drift_range`` one after
     the other, rounded as they round, in one sweep of the particle arrays
-    instead of three.
+    instead of three.  The acceleration itself is not stored (see
+    ``finish_and_start``).
 
     ``fi`` not NULL (the vector walk, see ``advance``): ``force`` and ``fi``
     are zeroed for the next walk and its records go to ``packed``; with
@@ -1877,7 +1901,7 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
     cdef Py_ssize_t i, start = i0
     cdef double ax, ay, vx, vy, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy
     if BX_HAVE_AVX2 and _vector_walk_on:
-        md2 = bx_sweep_avx2(pos, vel, acc, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0, lam1, dt, i0,
+        md2 = bx_sweep_avx2(pos, vel, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0, lam1, dt, i0,
                             i1, &start)
     for i in range(start, i1):
         fx = force[2 * i]
@@ -1892,8 +1916,6 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
             fi[2 * i + 1] = 0.0
         ax = BX_FMA(-gamma_b, vel[2 * i], fx) * invm[i]
         ay = BX_FMA(-gamma_b, vel[2 * i + 1], fy) * invm[i]
-        acc[2 * i] = ax
-        acc[2 * i + 1] = ay
         vx = BX_FMA(half, ax, BX_FMA(half, ax, vel[2 * i]))
         vy = BX_FMA(half, ay, BX_FMA(half, ay, vel[2 * i + 1]))
         vel[2 * i] = vx
@@ -1919,9 +1941,9 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* acc, doubl
     return md2
 
 
-cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, double* ref, double* force,
+cdef double _finish_and_start_friction(double* pos, double* vel, double* ref, double* force,
                                        double* fi, double* packed, int add_own, const double* invm, double* omega,
-                                       double* alpha, double* torque, double* ti, const double* radius,
+                                       double* torque, double* ti, const double* radius,
                                        double gamma_b, double gamma_r, double half, double lam0, double lam1,
                                        double dt, Py_ssize_t i0, Py_ssize_t i1) noexcept nogil:
     """``_finish_and_start_range`` with the rotation: alpha from the torque
@@ -1930,7 +1952,7 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, do
     cdef Py_ssize_t i, start = i0
     cdef double ax, ay, al, vx, vy, inv_inertia, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy, tau
     if BX_HAVE_AVX2 and _vector_walk_on:
-        md2 = bx_sweep_friction_avx2(pos, vel, acc, ref, force, fi, packed, add_own, invm, omega, alpha, torque, ti,
+        md2 = bx_sweep_friction_avx2(pos, vel, ref, force, fi, packed, add_own, invm, omega, torque, ti,
                                      radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, &start)
     for i in range(start, i1):
         fx = force[2 * i]
@@ -1951,9 +1973,6 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* acc, do
         ay = BX_FMA(-gamma_b, vel[2 * i + 1], fy) * invm[i]
         inv_inertia = (2.0 * invm[i]) / (radius[i] * radius[i])
         al = BX_FMA(tau, inv_inertia, -(2.0 * gamma_r * invm[i] * omega[i]))
-        acc[2 * i] = ax
-        acc[2 * i + 1] = ay
-        alpha[i] = al
         vx = BX_FMA(half, ax, BX_FMA(half, ax, vel[2 * i]))
         vy = BX_FMA(half, ay, BX_FMA(half, ay, vel[2 * i + 1]))
         omega[i] = BX_FMA(half, al, BX_FMA(half, al, omega[i]))
@@ -2088,18 +2107,23 @@ cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law,
     ``prep`` (the vector walk, see ``advance``): the sweep zeroes the
     walk's accumulators for the next walk and writes its records;
     ``add_own`` (one range only): the walk left its own sums in
-    ``W.scratch`` (and ``W.torque_i``) and the sweep adds them."""
+    ``W.scratch`` (and ``W.torque_i``) and the sweep adds them.
+
+    ``P.acc`` and ``P.alpha`` are not written: within a call nothing reads
+    them (only the opening half kick of a step that no sweep started does,
+    the first of a call), and every call that ends at a step boundary ends
+    with ``accelerate``, which writes them from the last forces; storing
+    them here cost 16 bytes per particle and step (24 with friction) that
+    were overwritten unread."""
     cdef Py_ssize_t n = P.n, nchunks = W.halo.shape[0], c
     cdef double md2 = 0.0
     cdef double md2_c[MAX_CHUNKS]
     cdef double* pos = &P.pos[0, 0]
     cdef double* vel = &P.vel[0, 0]
-    cdef double* acc = &P.acc[0, 0]
     cdef double* ref = &P.ref[0, 0]
     cdef double* force = &W.force[0, 0]
     cdef const double* invm = &P.invm[0]
     cdef double* omega = &P.omega[0]
-    cdef double* alpha = &P.alpha[0]
     cdef double* torque = &W.torque[0]
     cdef const double* radius = &P.radius[0]
     cdef double* fi = &W.scratch[0, 0] if prep else NULL
@@ -2108,17 +2132,17 @@ cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law,
     cdef double gamma_b = law.gamma_b, gamma_r = law.gamma_r, lam0 = lam[0], lam1 = lam[1]
     if nchunks <= 1:
         if law.friction:
-            return _finish_and_start_friction(pos, vel, acc, ref, force, fi, packed, add_own, invm, omega, alpha,
+            return _finish_and_start_friction(pos, vel, ref, force, fi, packed, add_own, invm, omega,
                                               torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt, 0, n)
-        return _finish_and_start_range(pos, vel, acc, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0,
+        return _finish_and_start_range(pos, vel, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0,
                                        lam1, dt, 0, n)
     for c in prange(nchunks, schedule="static"):
         if law.friction:
-            md2_c[c] = _finish_and_start_friction(pos, vel, acc, ref, force, fi, packed, 0, invm, omega, alpha,
+            md2_c[c] = _finish_and_start_friction(pos, vel, ref, force, fi, packed, 0, invm, omega,
                                                   torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt,
                                                   _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
         else:
-            md2_c[c] = _finish_and_start_range(pos, vel, acc, ref, force, fi, packed, 0, invm, gamma_b, half, lam0,
+            md2_c[c] = _finish_and_start_range(pos, vel, ref, force, fi, packed, 0, invm, gamma_b, half, lam0,
                                                lam1, dt, _chunk_start(n, nchunks, c),
                                                _chunk_start(n, nchunks, c + 1))
     for c in range(nchunks):
@@ -2182,7 +2206,10 @@ def advance(Particles particles not None,  # INOUT
     changed by hand).  Returns the status bits; on any status the state is
     at a step boundary, except for STATUS_LIST_OVERFLOW, where
     count[I_PENDING] marks the step as half done so that a call with a
-    larger list resumes it exactly.
+    larger list resumes it exactly.  At a step boundary ``particles.acc``
+    (and ``alpha``) are the accelerations of the last forces; the sweeps
+    within a call do not store them (``finish_and_start``), so a half-done
+    step's are not.
 
     Friction (``law.mu > 0``): steps 1 and 6 kick omega as well, step 4
     carries the spring history over, step 5 runs

@@ -232,10 +232,22 @@ def test_one_call_gives_the_bits_of_single_steps(small_packing, mu, chunks):
         assert state.count[I_REBUILDS] - rebuilds >= 2  # the records went stale inside the call
         runs.append((state, kernel.force.copy(), kernel.torque.copy()))
     (a, fa, ta), (b, fb, tb) = runs
+    law = kernel._law().as_dict()
     for name in ("pos", "vel", "acc", "omega", "alpha", "box", "count", "pair_xi", "pair_slip"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert np.array_equal(fa, fb) and np.array_equal(ta, tb)
     assert np.abs(fa).max() > 0
+    # the sweeps inside a call do not store the accelerations: a call that returns at a
+    # step boundary has written those of its last forces (eq. 2, damping on the velocity
+    # of the half step, v = v_half + a dt/2, so a = (f - gamma_b v) / m / (1 - gamma_b dt / 2m);
+    # with friction the rotation's, I = m r^2 / 2)
+    half = 0.5 * kernel.dt
+    acc = (fa - law["gamma_b"] * a.vel) * a.invm[:, None] / (1 - law["gamma_b"] * half * a.invm[:, None])
+    assert np.allclose(a.acc, acc, rtol=1e-12, atol=1e-12 * np.abs(acc).max())
+    if mu > 0:
+        alpha = ((ta * 2 * a.invm / a.radius**2 - 2 * law["gamma_r"] * a.invm * a.omega)
+                 / (1 - 2 * law["gamma_r"] * a.invm * half))
+        assert np.allclose(a.alpha, alpha, rtol=1e-12, atol=1e-12 * np.abs(alpha).max())
 
 
 def test_vector_walk_reads_the_pair_radii_of_a_list_it_did_not_build(small_packing):

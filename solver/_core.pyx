@@ -122,12 +122,15 @@ def build_info():
     features the compiler targeted (FMA changes rounding: two builds agree
     bit for bit only with the same compiler and features), and whether the
     frictionless walk runs four pairs per AVX2 vector (``vector_walk``; it
-    rounds as the scalar walk does) and the order of the stress sums
+    rounds as the scalar walk does), how many pairs the frictional law takes
+    per vector (``friction_lanes``: 8 with AVX-512, 4 with AVX2, 1 scalar;
+    the same bits in every case) and the order of the stress sums
     (``stress_sums``)."""
     return {"march": BIAXDEM_MARCH.decode(), "compile_args": BIAXDEM_COMPILE_ARGS.decode(),
             "compiler": BIAXDEM_COMPILER.decode(), "fma": bool(BIAXDEM_FMA), "avx2": bool(BIAXDEM_AVX2),
             "avx512f": bool(BIAXDEM_AVX512F), "openmp": bool(BIAXDEM_OPENMP),
-            "vector_walk": bool(BX_HAVE_AVX2), "stress_sums": STRESS_SUMS}
+            "vector_walk": bool(BX_HAVE_AVX2), "friction_lanes": (8 if BX_HAVE_AVX512 else 4) if BX_HAVE_AVX2 else 1,
+            "stress_sums": STRESS_SUMS}
 
 
 #: the order in which the force walks add the contact stress: four interleaved partial
@@ -1120,7 +1123,8 @@ cdef inline double tangential_force(double xi, double vt, double fn, double k_t,
 
 cdef extern from *:
     """
-    /* The frictional walk, four pairs per AVX2 vector: the frictionless walk's
+    /* The frictional walk, four pairs per AVX2 vector (eight per AVX-512 vector where the
+       compiler targets AVX-512F: bx_friction_group8): the frictionless walk's
        layout (bx_walk_avx2) plus the spring of each pair (four contiguous
        pair_xi), both rotations and the Cundall-Strack law with the Coulomb
        limit as lane blends; each lane evaluates the scalar law of
@@ -1201,12 +1205,14 @@ cdef extern from *:
         __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
         __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
         {
-            double* bq = buf + 20 * ((p - pb) >> 2);   /* per group: 4 x (fx, fy), ft x 4, -ai x 4, -aj x 4 */
-            _mm256_storeu_pd(bq, _mm256_permute2f128_pd(l0, l1, 0x20));
-            _mm256_storeu_pd(bq + 4, _mm256_permute2f128_pd(l0, l1, 0x31));
-            _mm256_storeu_pd(bq + 8, (__m256d)ft);
-            _mm256_storeu_pd(bq + 12, (__m256d)(-ai));
-            _mm256_storeu_pd(bq + 16, (__m256d)(-aj));
+            /* per eight pairs: 8 x (fx, fy), ft x 8, -ai x 8, -aj x 8 (bx_friction_scatter) */
+            const ptrdiff_t o = (p - pb) & 4;
+            double* bq = buf + 40 * ((p - pb) >> 3);
+            _mm256_storeu_pd(bq + 2 * o, _mm256_permute2f128_pd(l0, l1, 0x20));
+            _mm256_storeu_pd(bq + 2 * o + 4, _mm256_permute2f128_pd(l0, l1, 0x31));
+            _mm256_storeu_pd(bq + 16 + o, (__m256d)ft);
+            _mm256_storeu_pd(bq + 24 + o, (__m256d)(-ai));
+            _mm256_storeu_pd(bq + 32 + o, (__m256d)(-aj));
         }
         *vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, *vsx);   /* the stress sums in four lanes */
         *vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, *vsy);
@@ -1214,30 +1220,181 @@ cdef extern from *:
                                                 (__m256d)(overlap_limit * rs), _CMP_GT_OQ)));
     }
 
+    #if defined(__AVX512F__)
+    /* With AVX-512 (-march=native on such a CPU, e.g. Zen 4/5) the frictional law runs eight pairs per
+       512-bit vector: the same expressions as the four-lane group, lane for lane (the masks of
+       AVX-512 in place of the blends and ands, which select the same values), so the same bits;
+       the stress sums stay in four lanes (pair index mod 4), the low half of a group first. */
+    #define BX_HAVE_AVX512 1
+    typedef double bx_v8d __attribute__((vector_size(64)));
+    typedef struct { bx_v8d dx, dy, d2, d, inv, rvx, rvy; } bx_geom8;
+
+    /* the eight (x, y, v_x, v_y) records idx[0..7] as lanes: records l and l + 4 share a
+       512-bit register, then the transposes of bx_records4 in each half */
+    static inline __attribute__((always_inline)) void bx_records8(const double* restrict packed,
+                                                                 const int* restrict idx, bx_v8d* x, bx_v8d* y,
+                                                                 bx_v8d* vx, bx_v8d* vy)
+    {
+        const ptrdiff_t a0 = idx[0], a1 = idx[1], a2 = idx[2], a3 = idx[3];
+        const ptrdiff_t a4 = idx[4], a5 = idx[5], a6 = idx[6], a7 = idx[7];
+        __m512d rA = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(packed + 4 * a0)),
+                                        _mm256_loadu_pd(packed + 4 * a4), 1);
+        __m512d rB = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(packed + 4 * a1)),
+                                        _mm256_loadu_pd(packed + 4 * a5), 1);
+        __m512d rC = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(packed + 4 * a2)),
+                                        _mm256_loadu_pd(packed + 4 * a6), 1);
+        __m512d rD = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(packed + 4 * a3)),
+                                        _mm256_loadu_pd(packed + 4 * a7), 1);
+        /* (x0, x1, u0, u1, x4, x5, u4, u5), (y0, y1, v0, v1, y4, ...), then records 2, 3, 6, 7 */
+        __m512d t0 = _mm512_unpacklo_pd(rA, rB), t1 = _mm512_unpackhi_pd(rA, rB);
+        __m512d t2 = _mm512_unpacklo_pd(rC, rD), t3 = _mm512_unpackhi_pd(rC, rD);
+        const __m512i lo = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+        const __m512i hi = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+        *x = (bx_v8d)_mm512_permutex2var_pd(t0, lo, t2);
+        *vx = (bx_v8d)_mm512_permutex2var_pd(t0, hi, t2);
+        *y = (bx_v8d)_mm512_permutex2var_pd(t1, lo, t3);
+        *vy = (bx_v8d)_mm512_permutex2var_pd(t1, hi, t3);
+    }
+
+    /* bx_geom4_of for eight pairs p .. p+7 */
+    static inline __attribute__((always_inline)) bx_geom8 bx_geom8_of(
+        const double* restrict packed, const int* restrict pair_i, const int* restrict pair_j,
+        const signed char* restrict shift, ptrdiff_t p, double Lx, double Ly)
+    {
+        static const unsigned char lanes_[16] = {0, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5, 7, 9, 11, 13, 15};
+        bx_geom8 g;
+        bx_v8d xi, yi, xj, yj, vxi, vyi, vxj, vyj;
+        bx_records8(packed, pair_i + p, &xi, &yi, &vxi, &vyi);
+        bx_records8(packed, pair_j + p, &xj, &yj, &vxj, &vyj);
+        __m128i s8 = _mm_shuffle_epi8(_mm_loadu_si128((const __m128i*)(shift + 2 * p)),
+                                      _mm_loadu_si128((const __m128i*)lanes_));
+        bx_v8d sx = (bx_v8d)_mm512_cvtepi32_pd(_mm256_cvtepi8_epi32(s8));   /* x shifts, then y shifts */
+        bx_v8d sy = (bx_v8d)_mm512_cvtepi32_pd(_mm256_cvtepi8_epi32(_mm_srli_si128(s8, 8)));
+        g.dx = xi - xj + sx * Lx;
+        g.dy = yi - yj + sy * Ly;
+        g.d2 = g.dx * g.dx + g.dy * g.dy;
+        g.d = (bx_v8d)_mm512_sqrt_pd((__m512d)g.d2);
+        g.inv = 1.0 / g.d;
+        g.rvx = vxi - vxj;
+        g.rvy = vyi - vyj;
+        return g;
+    }
+
+    /* bx_friction_group for eight pairs p .. p+7 (p - pb a multiple of 8) */
+    static inline __attribute__((always_inline)) int bx_friction_group8(
+        const bx_geom8* g, const double* restrict omega, const double* restrict radius,
+        const int* restrict pair_i, const int* restrict pair_j, double* restrict pair_xi,
+        signed char* restrict pair_slip, ptrdiff_t p, double Dx, double Dy, double k, double gamma_p, int clip,
+        double k_t, double inv_k_t, double gamma_t, double mu, double dt, int affine_t, double overlap_limit,
+        __m256d* vsx, __m256d* vsy, double* restrict buf, ptrdiff_t pb)
+    {
+        const __m512d zero = _mm512_setzero_pd();
+        const __m256i ii = _mm256_loadu_si256((const __m256i*)(pair_i + p));
+        const __m256i jj = _mm256_loadu_si256((const __m256i*)(pair_j + p));
+        bx_v8d ri = (bx_v8d)_mm512_i32gather_pd(ii, radius, 8);
+        bx_v8d rj = (bx_v8d)_mm512_i32gather_pd(jj, radius, 8);
+        bx_v8d wi = (bx_v8d)_mm512_i32gather_pd(ii, omega, 8);
+        bx_v8d wj = (bx_v8d)_mm512_i32gather_pd(jj, omega, 8);
+        bx_v8d xi_old = (bx_v8d)_mm512_loadu_pd(pair_xi + p);
+        const bx_v8d dx = g->dx, dy = g->dy, d2 = g->d2, d = g->d, inv = g->inv;
+        bx_v8d rs = ri + rj;
+        const __mmask8 touching = _mm512_cmp_pd_mask((__m512d)d2, (__m512d)(rs * rs), _CMP_NGE_UQ);
+        const bx_v8d rvx = g->rvx, rvy = g->rvy;
+        bx_v8d dvx = rvx + Dx * dx;
+        bx_v8d dvy = rvy + Dy * dy;
+        bx_v8d nx = dx * inv;
+        bx_v8d ny = dy * inv;
+        bx_v8d delta = rs - d;
+        bx_v8d fn = k * delta - gamma_p * (dvx * nx + dvy * ny);
+        if (clip)
+            fn = (bx_v8d)_mm512_mask_mov_pd((__m512d)fn, _mm512_cmp_pd_mask((__m512d)fn, zero, _CMP_LT_OQ), zero);
+        bx_v8d ai = ri - 0.5 * delta;
+        bx_v8d aj = rj - 0.5 * delta;
+        bx_v8d vt;
+        if (affine_t)
+            vt = -ny * dvx + nx * dvy - (ai * wi + aj * wj);
+        else
+            vt = -ny * rvx + nx * rvy - (ai * wi + aj * wj);
+        bx_v8d s = xi_old + vt * dt;
+        bx_v8d ft = -k_t * s - gamma_t * vt;
+        bx_v8d lim = (bx_v8d)_mm512_maskz_mov_pd(_mm512_cmp_pd_mask((__m512d)fn, zero, _CMP_GT_OQ),
+                                                 (__m512d)(mu * fn));
+        const __mmask8 slide = _mm512_cmp_pd_mask(_mm512_abs_pd((__m512d)ft), (__m512d)lim, _CMP_GT_OQ);
+        bx_v8d ft_lim = (bx_v8d)_mm512_mask_blend_pd(_mm512_cmp_pd_mask((__m512d)ft, zero, _CMP_GT_OQ),
+                                                     (__m512d)(-lim), (__m512d)lim);
+        bx_v8d s_lim = -(ft_lim + gamma_t * vt) * inv_k_t;
+        ft = (bx_v8d)_mm512_mask_blend_pd(slide, (__m512d)ft, (__m512d)ft_lim);
+        s = (bx_v8d)_mm512_mask_blend_pd(slide, (__m512d)s, (__m512d)s_lim);
+        fn = (bx_v8d)_mm512_maskz_mov_pd(touching, (__m512d)fn);
+        ft = (bx_v8d)_mm512_maskz_mov_pd(touching, (__m512d)ft);
+        const __mmask8 xi_zero = _mm512_cmp_pd_mask((__m512d)xi_old, zero, _CMP_EQ_OQ);
+        const __m512d opened = _mm512_maskz_mov_pd(xi_zero, (__m512d)xi_old);   /* xi if xi == 0, else +0 */
+        _mm512_storeu_pd(pair_xi + p, _mm512_mask_blend_pd(touching, opened, (__m512d)s));
+        const unsigned tmask = (unsigned)touching, smask = (unsigned)slide;
+        const unsigned keep = (unsigned)xi_zero & ~tmask, set = smask & tmask;
+        unsigned long long flags;
+        __builtin_memcpy(&flags, pair_slip + p, 8);
+        const unsigned long long keep_bytes = (bx_byte_ones[keep & 15] | (unsigned long long)bx_byte_ones[keep >> 4] << 32) * 0xffu;
+        flags = (flags & keep_bytes) | bx_byte_ones[set & 15] | (unsigned long long)bx_byte_ones[set >> 4] << 32;
+        __builtin_memcpy(pair_slip + p, &flags, 8);
+        bx_v8d fx = fn * nx - ft * ny;
+        bx_v8d fy = fn * ny + ft * nx;
+        {
+            double* bq = buf + 40 * ((p - pb) >> 3);
+            _mm512_storeu_pd(bq, _mm512_permutex2var_pd((__m512d)fx, _mm512_setr_epi64(0, 8, 1, 9, 2, 10, 3, 11),
+                                                        (__m512d)fy));
+            _mm512_storeu_pd(bq + 8, _mm512_permutex2var_pd((__m512d)fx, _mm512_setr_epi64(4, 12, 5, 13, 6, 14, 7, 15),
+                                                            (__m512d)fy));
+            _mm512_storeu_pd(bq + 16, (__m512d)ft);
+            _mm512_storeu_pd(bq + 24, (__m512d)(-ai));
+            _mm512_storeu_pd(bq + 32, (__m512d)(-aj));
+        }
+        *vsx = _mm256_fmadd_pd(_mm512_castpd512_pd256((__m512d)fx), _mm512_castpd512_pd256((__m512d)dx), *vsx);
+        *vsy = _mm256_fmadd_pd(_mm512_castpd512_pd256((__m512d)fy), _mm512_castpd512_pd256((__m512d)dy), *vsy);
+        *vsx = _mm256_fmadd_pd(_mm512_extractf64x4_pd((__m512d)fx, 1), _mm512_extractf64x4_pd((__m512d)dx, 1), *vsx);
+        *vsy = _mm256_fmadd_pd(_mm512_extractf64x4_pd((__m512d)fy, 1), _mm512_extractf64x4_pd((__m512d)dy, 1), *vsy);
+        return (int)_mm512_mask_cmp_pd_mask(touching, (__m512d)delta, (__m512d)(overlap_limit * rs), _CMP_GT_OQ);
+    }
+    #else
+    #define BX_HAVE_AVX512 0
+    #endif
+
     static inline __attribute__((always_inline)) void bx_friction_scatter(
         const int with_halo, const double* restrict buf, const int* restrict pair_i, const int* restrict pair_j,
         ptrdiff_t q0, ptrdiff_t q1, ptrdiff_t i1, double* restrict fi, double* restrict ti, double* restrict force,
         double* restrict torque, double* restrict halo)
     {
-        for (ptrdiff_t q = q0; q < q1; q++) {
-            const ptrdiff_t i = pair_i[q], j = pair_j[q];
-            const double* bq = buf + 20 * ((q - q0) >> 2);
-            const int l = (int)((q - q0) & 3);
-            const __m128d f = _mm_loadu_pd(bq + 2 * l);
-            const double ft = bq[8 + l];
-            double* fjp;
-            double* tjp;
-            if (!with_halo || j < i1) {
-                fjp = force + 2 * j;
-                tjp = torque + j;
-            } else {
-                fjp = halo + 3 * (j - i1);
-                tjp = fjp + 2;
-            }
-            _mm_storeu_pd(fi + 2 * i, _mm_add_pd(_mm_loadu_pd(fi + 2 * i), f));
-            _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), f));
-            ti[i] = __builtin_fma(bq[12 + l], ft, ti[i]);
-            tjp[0] = __builtin_fma(bq[16 + l], ft, tjp[0]);
+        /* row by row (the list is ordered by i): the sums at i stay in registers over a run of
+           equal i, added in list order as the read-modify-writes they replace (no store-to-load
+           forwarding chain through the accumulator at i) */
+        ptrdiff_t q = q0;
+        while (q < q1) {
+            const ptrdiff_t i = pair_i[q];
+            __m128d fa = _mm_loadu_pd(fi + 2 * i);
+            double ta = ti[i];
+            do {
+                const ptrdiff_t j = pair_j[q];
+                const double* bq = buf + 40 * ((q - q0) >> 3);
+                const int l = (int)((q - q0) & 7);
+                const __m128d f = _mm_loadu_pd(bq + 2 * l);
+                const double ft = bq[16 + l];
+                double* fjp;
+                double* tjp;
+                if (!with_halo || j < i1) {
+                    fjp = force + 2 * j;
+                    tjp = torque + j;
+                } else {
+                    fjp = halo + 3 * (j - i1);
+                    tjp = fjp + 2;
+                }
+                fa = _mm_add_pd(fa, f);
+                _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), f));
+                ta = __builtin_fma(bq[24 + l], ft, ta);
+                tjp[0] = __builtin_fma(bq[32 + l], ft, tjp[0]);
+                q++;
+            } while (q < q1 && pair_i[q] == i);
+            _mm_storeu_pd(fi + 2 * i, fa);
+            ti[i] = ta;
         }
     }
 
@@ -1255,8 +1412,32 @@ cdef extern from *:
         double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
-        double buf[20 * 16];
+        double buf[40 * 8];
         bx_geom4 ga, gb;
+    #if BX_HAVE_AVX512
+        /* eight pairs per group, the next group's geometry one group ahead; blocks of 64 pairs */
+        bx_geom8 g8a, g8b;
+        if (p + 8 <= p1)
+            g8a = bx_geom8_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
+        while (p + 8 <= p1) {
+            const ptrdiff_t pb = p;
+            ptrdiff_t pe = p + 64;
+            if (pe > p1) pe = p1;
+            for (; p + 8 <= pe; p += 8) {
+                if (p + 16 <= p1)
+                    g8b = bx_geom8_of(packed, pair_i, pair_j, shift, p + 8, Lx, Ly);
+                int oa = bx_friction_group8(&g8a, omega, radius, pair_i, pair_j, pair_xi, pair_slip, p, Dx, Dy, k,
+                                            gamma_p, clip, k_t, inv_k_t, gamma_t, mu, dt, affine_t, overlap_limit,
+                                            &vsx, &vsy, buf, pb);
+                if (__builtin_expect(oa != 0, 0)) {
+                    status = 2;
+                    *worst = p + 31 - __builtin_clz((unsigned)oa);
+                }
+                g8a = g8b;
+            }
+            bx_friction_scatter(with_halo, buf, pair_i, pair_j, pb, p, i1, fi, ti, force, torque, halo);
+        }
+    #endif
         if (p + 4 <= p1)
             ga = bx_geom4_of(packed, pair_i, pair_j, shift, p, Lx, Ly);
         /* in blocks of up to 64 pairs: the force law of the block's groups writes each pair's force,
@@ -1387,6 +1568,7 @@ cdef extern from *:
                                      sums, worst);
     }
     #else
+    #define BX_HAVE_AVX512 0
     static int bx_friction_avx2(const double* packed, const double* pos, const double* vel, const double* omega,
                                 const double* radius, const int* pair_i, const int* pair_j,
                                 const signed char* shift, double* pair_xi, signed char* pair_slip, ptrdiff_t p0,
@@ -1406,6 +1588,7 @@ cdef extern from *:
                          double k_t, double inv_k_t, double gamma_t, double mu, double dt, int affine_t,
                          double overlap_limit, double* fi, double* ti, double* force, double* torque,
                          double* halo, double* sums, Py_ssize_t* worst) noexcept nogil
+    int BX_HAVE_AVX512
 
 
 cdef inline int _friction_forces_range(const double* pos, const double* vel, const double* omega,

@@ -68,7 +68,9 @@ def test_an_interrupted_study_resumes_per_realization(make_client):
     # the realizations finished before are read back, not recomputed
     from test_studies import BASE
 
-    slow = {**BASE, "pure_shear": {**BASE["pure_shear"], "duration": 1.5}}
+    # long enough that the study cannot finish between the progress seen (a tick
+    # late) and the shutdown: at 1.5 s the faster kernel finished it within the window
+    slow = {**BASE, "pure_shear": {**BASE["pure_shear"], "duration": 6.0}}
     first = make_client()
     study = first.post("/api/studies", json=study_body([50.0, 100.0], base=slow)).json()
     wait_study(first, study["id"], ("running",), timeout=60, predicate=lambda s: s["progress"] >= 0.3)

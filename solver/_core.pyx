@@ -1134,6 +1134,13 @@ cdef extern from *:
        rounds as the scalar one does. */
     #if defined(__AVX2__) && defined(__FMA__)
     /* bit l of a 4-bit lane mask -> byte l = 1 of a little-endian word (x86) */
+    /* the block buffer of the frictional walk (blocks of up to 64 pairs), one array per quantity so
+       that pair l of the block is at a scaled index: (fx, fy) interleaved, then ft, -ai, -aj */
+    #define BX_FB_F 0
+    #define BX_FB_T 128
+    #define BX_FB_AI 192
+    #define BX_FB_AJ 256
+    #define BX_FB_SIZE 320
     static const unsigned bx_byte_ones[16] = {
         0x00000000u, 0x00000001u, 0x00000100u, 0x00000101u, 0x00010000u, 0x00010001u, 0x00010100u, 0x00010101u,
         0x01000000u, 0x01000001u, 0x01000100u, 0x01000101u, 0x01010000u, 0x01010001u, 0x01010100u, 0x01010101u};
@@ -1205,14 +1212,13 @@ cdef extern from *:
         __m256d l0 = _mm256_unpacklo_pd((__m256d)fx, (__m256d)fy);   /* (fx0, fy0, fx2, fy2) */
         __m256d l1 = _mm256_unpackhi_pd((__m256d)fx, (__m256d)fy);   /* (fx1, fy1, fx3, fy3) */
         {
-            /* per eight pairs: 8 x (fx, fy), ft x 8, -ai x 8, -aj x 8 (bx_friction_scatter) */
-            const ptrdiff_t o = (p - pb) & 4;
-            double* bq = buf + 40 * ((p - pb) >> 3);
-            _mm256_storeu_pd(bq + 2 * o, _mm256_permute2f128_pd(l0, l1, 0x20));
-            _mm256_storeu_pd(bq + 2 * o + 4, _mm256_permute2f128_pd(l0, l1, 0x31));
-            _mm256_storeu_pd(bq + 16 + o, (__m256d)ft);
-            _mm256_storeu_pd(bq + 24 + o, (__m256d)(-ai));
-            _mm256_storeu_pd(bq + 32 + o, (__m256d)(-aj));
+            /* pair o of the block: (fx, fy) at BX_FB_F + 2 o, ft, -ai, -aj at BX_FB_T, _AI, _AJ + o */
+            const ptrdiff_t o = p - pb;
+            _mm256_storeu_pd(buf + BX_FB_F + 2 * o, _mm256_permute2f128_pd(l0, l1, 0x20));
+            _mm256_storeu_pd(buf + BX_FB_F + 2 * o + 4, _mm256_permute2f128_pd(l0, l1, 0x31));
+            _mm256_storeu_pd(buf + BX_FB_T + o, (__m256d)ft);
+            _mm256_storeu_pd(buf + BX_FB_AI + o, (__m256d)(-ai));
+            _mm256_storeu_pd(buf + BX_FB_AJ + o, (__m256d)(-aj));
         }
         *vsx = _mm256_fmadd_pd((__m256d)fx, (__m256d)dx, *vsx);   /* the stress sums in four lanes */
         *vsy = _mm256_fmadd_pd((__m256d)fy, (__m256d)dy, *vsy);
@@ -1340,14 +1346,16 @@ cdef extern from *:
         bx_v8d fx = fn * nx - ft * ny;
         bx_v8d fy = fn * ny + ft * nx;
         {
-            double* bq = buf + 40 * ((p - pb) >> 3);
-            _mm512_storeu_pd(bq, _mm512_permutex2var_pd((__m512d)fx, _mm512_setr_epi64(0, 8, 1, 9, 2, 10, 3, 11),
-                                                        (__m512d)fy));
-            _mm512_storeu_pd(bq + 8, _mm512_permutex2var_pd((__m512d)fx, _mm512_setr_epi64(4, 12, 5, 13, 6, 14, 7, 15),
-                                                            (__m512d)fy));
-            _mm512_storeu_pd(bq + 16, (__m512d)ft);
-            _mm512_storeu_pd(bq + 24, (__m512d)(-ai));
-            _mm512_storeu_pd(bq + 32, (__m512d)(-aj));
+            const ptrdiff_t o = p - pb;   /* the layout of bx_friction_group's block buffer */
+            _mm512_storeu_pd(buf + BX_FB_F + 2 * o,
+                             _mm512_permutex2var_pd((__m512d)fx, _mm512_setr_epi64(0, 8, 1, 9, 2, 10, 3, 11),
+                                                    (__m512d)fy));
+            _mm512_storeu_pd(buf + BX_FB_F + 2 * o + 8,
+                             _mm512_permutex2var_pd((__m512d)fx, _mm512_setr_epi64(4, 12, 5, 13, 6, 14, 7, 15),
+                                                    (__m512d)fy));
+            _mm512_storeu_pd(buf + BX_FB_T + o, (__m512d)ft);
+            _mm512_storeu_pd(buf + BX_FB_AI + o, (__m512d)(-ai));
+            _mm512_storeu_pd(buf + BX_FB_AJ + o, (__m512d)(-aj));
         }
         *vsx = _mm256_fmadd_pd(_mm512_castpd512_pd256((__m512d)fx), _mm512_castpd512_pd256((__m512d)dx), *vsx);
         *vsy = _mm256_fmadd_pd(_mm512_castpd512_pd256((__m512d)fy), _mm512_castpd512_pd256((__m512d)dy), *vsy);
@@ -1374,10 +1382,9 @@ cdef extern from *:
             double ta = ti[i];
             do {
                 const ptrdiff_t j = pair_j[q];
-                const double* bq = buf + 40 * ((q - q0) >> 3);
-                const int l = (int)((q - q0) & 7);
-                const __m128d f = _mm_loadu_pd(bq + 2 * l);
-                const double ft = bq[16 + l];
+                const ptrdiff_t l = q - q0;
+                const __m128d f = _mm_loadu_pd(buf + BX_FB_F + 2 * l);
+                const double ft = buf[BX_FB_T + l];
                 double* fjp;
                 double* tjp;
                 if (!with_halo || j < i1) {
@@ -1389,8 +1396,8 @@ cdef extern from *:
                 }
                 fa = _mm_add_pd(fa, f);
                 _mm_storeu_pd(fjp, _mm_sub_pd(_mm_loadu_pd(fjp), f));
-                ta = __builtin_fma(bq[24 + l], ft, ta);
-                tjp[0] = __builtin_fma(bq[32 + l], ft, tjp[0]);
+                ta = __builtin_fma(buf[BX_FB_AI + l], ft, ta);
+                tjp[0] = __builtin_fma(buf[BX_FB_AJ + l], ft, tjp[0]);
                 q++;
             } while (q < q1 && pair_i[q] == i);
             _mm_storeu_pd(fi + 2 * i, fa);
@@ -1412,7 +1419,7 @@ cdef extern from *:
         double sx4[4], sy4[4];
         int status = 0;
         ptrdiff_t p = p0;
-        double buf[40 * 8];
+        double buf[BX_FB_SIZE];
         bx_geom4 ga, gb;
     #if BX_HAVE_AVX512
         /* eight pairs per group, the next group's geometry one group ahead; blocks of 64 pairs */

@@ -149,3 +149,21 @@ def test_solver_never_imports_the_service():
 def test_module_length(module):
     lines = len(_modules()[module].read_text().splitlines())
     assert lines <= MAX_LINES, f"{module} has {lines} lines: split it by responsibility"
+
+
+def test_every_package_is_installed():
+    """``pip install .`` installs what pyproject lists: a package directory left out
+    installs as a namespace package without its Python files (solver.model once
+    was, and every run of an installed service failed on its import), and a
+    Cython source left out of package-data is missing from the sdist's build."""
+    import tomllib
+
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(setuptools["packages"])
+    on_disk = {_module_name(init) for package in PACKAGES for init in (ROOT / package).rglob("__init__.py")}
+    assert on_disk - listed == set(), "packages missing from pyproject's [tool.setuptools] packages"
+    data = setuptools["package-data"]
+    for pyx in sorted(p for package in PACKAGES for p in (ROOT / package).rglob("*.pyx")):
+        owner = _module_name(pyx.parent / "__init__.py")
+        assert any(pyx.match(pattern) for pattern in data.get(owner, ())), \
+            f"{pyx.relative_to(ROOT)} is not in package-data of {owner}"

@@ -154,7 +154,8 @@ def test_module_length(module):
 def test_every_package_is_installed():
     """``pip install .`` installs what pyproject lists: a package directory left out
     installs as a namespace package without its Python files (solver.model once
-    was, and every run of an installed service failed on its import), and a
+    was: an installed copy could not import solver.experiment, so its service
+    could not run an experiment), and a
     Cython source left out of package-data is missing from the sdist's build."""
     import tomllib
 

@@ -1133,7 +1133,6 @@ cdef extern from *:
        fi and ti accumulators at i; -f, tau_j to j or the halo), so the walk
        rounds as the scalar one does. */
     #if defined(__AVX2__) && defined(__FMA__)
-    /* bit l of a 4-bit lane mask -> byte l = 1 of a little-endian word (x86) */
     /* the block buffer of the frictional walk (blocks of up to 64 pairs), one array per quantity so
        that pair l of the block is at a scaled index: (fx, fy) interleaved, then ft, -ai, -aj */
     #define BX_FB_F 0
@@ -1141,6 +1140,7 @@ cdef extern from *:
     #define BX_FB_AI 192
     #define BX_FB_AJ 256
     #define BX_FB_SIZE 320
+    /* bit l of a 4-bit lane mask -> byte l = 1 of a little-endian word (x86) */
     static const unsigned bx_byte_ones[16] = {
         0x00000000u, 0x00000001u, 0x00000100u, 0x00000101u, 0x00010000u, 0x00010001u, 0x00010100u, 0x00010101u,
         0x01000000u, 0x01000001u, 0x01000100u, 0x01000101u, 0x01010000u, 0x01010001u, 0x01010100u, 0x01010101u};

@@ -19,6 +19,13 @@ process, in alternating timed chunks (``ROUNDS`` of 50 and 20,000 steps), and
 prints the min and median cost of each and their ratio: machine noise (another
 job's memory traffic) then hits both sizes alike, which separate runs minutes
 apart do not.
+
+For a change aimed at the large packing, this tree against another built
+tree on the LARGE tiling of the benchmark packing, in paired chunks
+(``harness.PairedShear``: PAIRED_ROUNDS rounds of LARGE_CHUNK steps):
+
+    BIAXDEM_REF=DIR python -m pytest -m benchmark -s \
+        tests/benchmarks/bench_scaling.py::test_large_against_reference_paired
 """
 import json
 import os
@@ -28,7 +35,8 @@ import sys
 
 import pytest
 
-from harness import REPEATS, ROOT, cpu_name, machine_load
+from harness import (CPU as PAIRED_CPU, REPEATS, ROOT, PairedShear, cpu_name, machine_load, packed_dump,
+                     paired_ratio, rate, reference_tree)
 
 pytestmark = pytest.mark.benchmark
 
@@ -37,6 +45,8 @@ ROUNDS = int(os.environ.get("ROUNDS", "10"))
 SIZES = [int(n) for n in os.environ.get("SIZES", "250,1000,4000,16000,64000,256000,1024000").split(",")]
 PREPARE_SIZES = [int(n) for n in os.environ.get("PREPARE_SIZES", "1000,4000,16000").split(",")]
 CPU = os.environ.get("CPU", "0")
+PAIRED_ROUNDS = int(os.environ.get("PAIRED_ROUNDS", "30"))
+LARGE_CHUNK = int(os.environ.get("LARGE_CHUNK", "100"))
 
 SHEAR = """
 import json, sys
@@ -136,3 +146,24 @@ def test_large_against_small_alternating():
     print(f"N = {LARGE}: {large_min:.2f} ns (min), {large_med:.2f} ns (median) per particle-step")
     print(f"N = 1000: {small_min:.2f} ns (min), {small_med:.2f} ns (median) per particle-step")
     print(f"ratio: {large_min / small_min:.2f} (min), {large_med / small_med:.2f} (median)")
+
+
+def test_large_against_reference_paired(tmp_path):
+    ref = reference_tree()
+    if ref is None:
+        pytest.skip("set BIAXDEM_REF to a built tree to compare against")
+    tiles = round((LARGE / 1000) ** 0.5)
+    runs = {"this tree": (ROOT, 0.0), "reference": (ref, 0.0)}
+    loads = [machine_load()]
+    with PairedShear(runs, packed_dump(tmp_path), steps=10**6, tiles=tiles) as ps:
+        ps.rounds(2, LARGE_CHUNK)  # warm-up
+        walls = ps.rounds(PAIRED_ROUNDS, LARGE_CHUNK)
+        n = ps.n
+    loads.append(machine_load())
+    print(f"\n{cpu_name()}; core {PAIRED_CPU}, one thread; N = {n} ({tiles} x {tiles} tiles of the benchmark "
+          f"packing); {PAIRED_ROUNDS} paired rounds of {LARGE_CHUNK} steps; {'; '.join(loads)}")
+    for name in runs:
+        print(f"{name:10s}: {1e9 / rate(walls[name], n, LARGE_CHUNK):.2f} ns per particle-step over all its chunks")
+    med, lo, hi = paired_ratio(walls, "this tree", "reference")
+    print(f"this tree / reference (rate): {med:.3f} [{lo:.3f}, {hi:.3f}] (median of the rounds [10th, 90th "
+          f"percentile]); reference tree: {ref}")

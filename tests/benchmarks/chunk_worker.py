@@ -2,9 +2,10 @@
 benchmarks (``harness.PairedShear``).  Run with the tree to time on
 PYTHONPATH and in its directory:
 
-    python chunk_worker.py DUMP MU STEPS
+    python chunk_worker.py DUMP MU STEPS [TILES]
 
-shears the packed state of DUMP (``biaxdem bench``'s workload: pure shear at
+shears the packed state of DUMP (or its TILES x TILES periodic tiling, as
+``biaxdem bench --particles`` builds it) (``biaxdem bench``'s workload: pure shear at
 true strain rate 0.2/s over STEPS steps, one thread, material
 ``Material(mu=MU)``); then reads a step count K per line of stdin, advances
 K steps and prints the wall seconds of those steps.  At STEPS steps the shear
@@ -18,12 +19,15 @@ from solver import _core
 from solver.bench import packing_from_lammps_dump
 from solver.config import Material
 from solver.kernels import BoxControl, Kernel
+from solver.protocols import tile
 
 
-def main(dump: str, mu: float, steps: int) -> None:
+def main(dump: str, mu: float, steps: int, tiles: int = 1) -> None:
     _core.set_num_threads(1)
     start = packing_from_lammps_dump(dump)
     start.material = Material(mu=mu)
+    if tiles > 1:
+        start = tile(start, tiles, tiles)
 
     def fresh():
         packing = start.copy()
@@ -53,4 +57,4 @@ def main(dump: str, mu: float, steps: int) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]))
+    main(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]) if len(sys.argv) > 4 else 1)

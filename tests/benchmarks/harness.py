@@ -107,13 +107,13 @@ class PairedShear:
     and 1.003 in 150 rounds, measured).
     """
 
-    def __init__(self, runs: dict[str, tuple[Path, float]], dump: Path, steps: int = STEPS):
+    def __init__(self, runs: dict[str, tuple[Path, float]], dump: Path, steps: int = STEPS, tiles: int = 1):
         self.names = list(runs)
         self.procs = {}
         for name, (tree, mu) in runs.items():
             env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
             cmd = pinned([sys.executable, str(Path(__file__).with_name("chunk_worker.py")), str(dump), str(mu),
-                          str(steps)])
+                          str(steps), str(tiles)])
             proc = subprocess.Popen(cmd, cwd=tree, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                     text=True)
             self.procs[name] = proc

@@ -149,6 +149,8 @@ def test_large_against_small_alternating():
 
 
 def test_large_against_reference_paired(tmp_path):
+    """This tree / BIAXDEM_REF on the LARGE tiling, frictionless, one thread,
+    paired chunks: the A/B of a change aimed at the large packing."""
     ref = reference_tree()
     if ref is None:
         pytest.skip("set BIAXDEM_REF to a built tree to compare against")

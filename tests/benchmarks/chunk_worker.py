@@ -4,10 +4,10 @@ PYTHONPATH and in its directory:
 
     python chunk_worker.py DUMP MU STEPS [TILES]
 
-shears the packed state of DUMP (or its TILES x TILES periodic tiling, as
-``biaxdem bench --particles`` builds it) (``biaxdem bench``'s workload: pure shear at
+shears the packed state of DUMP (``biaxdem bench``'s workload: pure shear at
 true strain rate 0.2/s over STEPS steps, one thread, material
-``Material(mu=MU)``); then reads a step count K per line of stdin, advances
+``Material(mu=MU)``), or its TILES x TILES periodic tiling (``protocols.tile``,
+as ``biaxdem bench --particles`` builds the large packings); then reads a step count K per line of stdin, advances
 K steps and prints the wall seconds of those steps.  At STEPS steps the shear
 starts again from the packed state (outside the timing), so every chunk is a
 part of the same STEPS-step workload.  An empty line or 0 ends it.

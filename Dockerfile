@@ -32,7 +32,8 @@ RUN apt-get update \
     && rm -rf /var/lib/apt/lists/*
 
 # The kernel is compiled for the build machine's CPU (-march=native, as in
-# .ci/run).  For an image that must run on other CPUs:
+# .ci/run), profile-guided (setup.py: a short training run between two
+# compilations; BIAXDEM_PGO=0 skips it).  For an image that must run on other CPUs:
 #   docker build --build-arg BIAXDEM_MARCH=x86-64-v2 -t biaxdem .
 ARG BIAXDEM_MARCH=native
 

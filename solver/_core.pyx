@@ -61,6 +61,9 @@ cdef extern from *:
     #ifndef BIAXDEM_OPENMP
     #define BIAXDEM_OPENMP 0
     #endif
+    #ifndef BIAXDEM_PGO
+    #define BIAXDEM_PGO 0
+    #endif
     #ifdef __VERSION__
     #define BIAXDEM_COMPILER __VERSION__
     #else
@@ -74,6 +77,7 @@ cdef extern from *:
     int BIAXDEM_AVX2
     int BIAXDEM_AVX512F
     int BIAXDEM_OPENMP
+    int BIAXDEM_PGO
 
 cdef extern from *:
     """
@@ -124,13 +128,14 @@ def build_info():
     frictionless walk runs four pairs per AVX2 vector (``vector_walk``; it
     rounds as the scalar walk does), how many pairs the frictional law takes
     per vector (``friction_lanes``: 8 with AVX-512, 4 with AVX2, 1 scalar;
-    the same bits in every case) and the order of the stress sums
-    (``stress_sums``)."""
+    the same bits in every case), the order of the stress sums
+    (``stress_sums``) and whether the build was profile-guided (``pgo``:
+    the same arithmetic, another layout of the machine code; see setup.py)."""
     return {"march": BIAXDEM_MARCH.decode(), "compile_args": BIAXDEM_COMPILE_ARGS.decode(),
             "compiler": BIAXDEM_COMPILER.decode(), "fma": bool(BIAXDEM_FMA), "avx2": bool(BIAXDEM_AVX2),
             "avx512f": bool(BIAXDEM_AVX512F), "openmp": bool(BIAXDEM_OPENMP),
             "vector_walk": bool(BX_HAVE_AVX2), "friction_lanes": (8 if BX_HAVE_AVX512 else 4) if BX_HAVE_AVX2 else 1,
-            "stress_sums": STRESS_SUMS}
+            "stress_sums": STRESS_SUMS, "pgo": bool(BIAXDEM_PGO)}
 
 
 #: the order in which the force walks add the contact stress: four interleaved partial

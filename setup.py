@@ -80,18 +80,13 @@ def openmp_flags() -> list[str]:
 # the parallel ranges of a large packing on 2 threads); run with the instrumented kernel
 TRAINING = """
 from solver import _core
+from solver.bench import pure_shear
 from solver.config import Material, PrepareConfig
-from solver.kernels import BoxControl, Kernel
 from solver.protocols import prepare, tile
 
 def shear(packing, steps, threads):
     _core.set_num_threads(threads)
-    state = packing.state
-    kernel = Kernel(state, packing.material, packing.numerics)
-    T = steps * kernel.dt
-    t0 = state.step * kernel.dt
-    control = BoxControl().strain(0, state.Lx, 0.0, 0.2 * T, t0, T, "linear")
-    control.strain(1, state.Ly, 0.0, -0.2 * T, t0, T, "linear")
+    kernel, control = pure_shear(packing, steps)
     kernel.advance(steps, control)
 
 for mu in (0.0, 0.5):

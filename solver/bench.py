@@ -18,7 +18,7 @@ from .kernels import BoxControl, Kernel
 from .protocols import prepare, tile
 from .state import I_REBUILDS, Packing, State, load_packing
 
-__all__ = ["run_bench", "dense_packing", "packing_from_lammps_dump"]
+__all__ = ["run_bench", "dense_packing", "packing_from_lammps_dump", "pure_shear"]
 
 
 def dense_packing(particles: int, seed: int = 0):
@@ -81,6 +81,22 @@ def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed
         _core.set_num_threads(before)
 
 
+def pure_shear(packing, steps: int, rate: float = 0.2):
+    """The benchmark workload on ``packing``: a kernel (its list invalidated) and
+    the box control of a pure shear at true strain rate ``rate`` [1/s] on each
+    axis (x extends, y contracts, the area kept) over ``steps`` steps from the
+    packing's current step.  Returns (kernel, control)."""
+    state = packing.state
+    kernel = Kernel(state, packing.material, packing.numerics)
+    kernel.invalidate()
+    T = steps * kernel.dt
+    t0 = state.step * kernel.dt
+    control = BoxControl()
+    control.strain(0, state.Lx, 0.0, rate * T, t0, T, "linear")
+    control.strain(1, state.Ly, 0.0, -rate * T, t0, T, "linear")
+    return kernel, control
+
+
 def _timed_shear(particles, steps, rate, seed, packing_path, material) -> dict:
     if packing_path and str(packing_path).endswith(".dump"):
         packing = packing_from_lammps_dump(packing_path)
@@ -91,14 +107,9 @@ def _timed_shear(particles, steps, rate, seed, packing_path, material) -> dict:
     if material is not None:
         packing.material = material
     state = packing.state
-    kernel = Kernel(state, packing.material, packing.numerics)
-    kernel.invalidate()
+    kernel, control = pure_shear(packing, steps, rate)
     dt = kernel.dt
     T = steps * dt
-    control = BoxControl()
-    t0 = state.step * dt
-    control.strain(0, state.Lx, 0.0, rate * T, t0, T, "linear")
-    control.strain(1, state.Ly, 0.0, -rate * T, t0, T, "linear")
     kernel.advance(1, control)  # list build and first forces outside the timing
     rebuilds0 = int(state.count[I_REBUILDS])
     t = time.perf_counter()

@@ -16,9 +16,8 @@ import sys
 import time
 
 from solver import _core
-from solver.bench import packing_from_lammps_dump
+from solver.bench import packing_from_lammps_dump, pure_shear
 from solver.config import Material
-from solver.kernels import BoxControl, Kernel
 from solver.protocols import tile
 
 
@@ -30,14 +29,7 @@ def main(dump: str, mu: float, steps: int, tiles: int = 1) -> None:
         start = tile(start, tiles, tiles)
 
     def fresh():
-        packing = start.copy()
-        state = packing.state
-        kernel = Kernel(state, packing.material, packing.numerics)
-        kernel.invalidate()
-        T = steps * kernel.dt
-        t0 = state.step * kernel.dt
-        control = BoxControl().strain(0, state.Lx, 0.0, 0.2 * T, t0, T, "linear")
-        control.strain(1, state.Ly, 0.0, -0.2 * T, t0, T, "linear")
+        kernel, control = pure_shear(start.copy(), steps)
         kernel.advance(1, control)  # list build and first forces, as biaxdem bench leaves them out
         return kernel, control, 1
 

@@ -31,9 +31,8 @@ import sys
 import numpy as np
 
 from solver import _core
-from solver.bench import packing_from_lammps_dump
+from solver.bench import packing_from_lammps_dump, pure_shear
 from solver.config import Material, PrepareConfig
-from solver.kernels import BoxControl, Kernel
 from solver.protocols import prepare, tile
 
 
@@ -47,12 +46,7 @@ def digest(*arrays: np.ndarray) -> str:
 def shear(packing, steps: int, calls: int, threads: int) -> tuple[str, str]:
     _core.set_num_threads(threads)
     state = packing.state
-    kernel = Kernel(state, packing.material, packing.numerics)
-    kernel.invalidate()
-    T = steps * kernel.dt
-    t0 = state.step * kernel.dt
-    control = BoxControl().strain(0, state.Lx, 0.0, 0.2 * T, t0, T, "linear")
-    control.strain(1, state.Ly, 0.0, -0.2 * T, t0, T, "linear")
+    kernel, control = pure_shear(packing, steps)
     for _ in range(calls):
         kernel.advance(steps // calls, control)
     return (digest(state.pos, state.vel, state.omega, state.box, state.ids),

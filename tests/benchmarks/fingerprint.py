@@ -15,7 +15,8 @@ sha256 over the raw bytes of the arrays named below, after
 * ``tile mu0.0`` / ``tile mu0.5``: 600 steps of the same shear of its 5 x 5
   tiling (25,000 disks: the walk in parallel particle ranges), 2 threads;
 * ``prep300`` / ``prep501``: a stress-controlled preparation from the gas
-  (``PrepareConfig(n_particles=300, mu=0.5)`` and ``(501, mu=0)``, seed 0),
+  (300 disks with ``Material(mu=0.5)`` and 501 with ``mu=0``, the other
+  fields of ``PrepareConfig`` at their defaults, seed 0),
   hashing (pos, vel, omega, box), then its step count.
 
 ``--scalar`` runs the scalar walks of the same build

@@ -84,8 +84,9 @@ def run_bench(particles: int = 1000, steps: int = 50000, rate: float = 0.2, seed
 def pure_shear(packing, steps: int, rate: float = 0.2):
     """The benchmark workload on ``packing``: a kernel (its list invalidated) and
     the box control of a pure shear at true strain rate ``rate`` [1/s] on each
-    axis (x extends, y contracts, the area kept) over ``steps`` steps from the
-    packing's current step.  Returns (kernel, control)."""
+    axis (x contracts, y extends, the area kept: LAMMPS' ``x trate -rate y trate
+    rate``) over ``steps`` steps from the packing's current step.  Returns
+    (kernel, control)."""
     state = packing.state
     kernel = Kernel(state, packing.material, packing.numerics)
     kernel.invalidate()

@@ -23,7 +23,8 @@ from harness import ROOT, cpu_name, packed_dump, reference_tree
 
 pytestmark = pytest.mark.benchmark
 
-INFO = "import json, solver._core as c; i = c.build_info(); print(json.dumps({k: i[k] for k in " \
+# .get: an older tree's build_info lacks some keys (f88763e: friction_lanes)
+INFO = "import json, solver._core as c; i = c.build_info(); print(json.dumps({k: i.get(k) for k in " \
        "('march', 'avx2', 'avx512f', 'friction_lanes')}))"
 
 

@@ -16,9 +16,10 @@ import sys
 import time
 
 from solver import _core
-from solver.bench import packing_from_lammps_dump, pure_shear
+from solver.bench import packing_from_lammps_dump
 from solver.config import Material
 from solver.protocols import tile
+from workload import pure_shear  # the tree's own, or the same built for an older tree
 
 
 def main(dump: str, mu: float, steps: int, tiles: int = 1) -> None:

@@ -32,9 +32,10 @@ import sys
 import numpy as np
 
 from solver import _core
-from solver.bench import packing_from_lammps_dump, pure_shear
+from solver.bench import packing_from_lammps_dump
 from solver.config import Material, PrepareConfig
 from solver.protocols import prepare, tile
+from workload import pure_shear  # the tree's own, or the same built for an older tree
 
 
 def digest(*arrays: np.ndarray) -> str:

@@ -843,15 +843,15 @@ cdef extern from *:
         _mm256_storeu_pd(sx4, vsx);
         _mm256_storeu_pd(sy4, vsy);
         for (; p < p1; p++) {   /* the last pairs, one at a time, with the same expressions */
-            const int i = pair_i[p], j = pair_j[p];
-            double dx = pos[2 * i] - pos[2 * j] + shift[2 * p] * Lx;
-            double dy = pos[2 * i + 1] - pos[2 * j + 1] + shift[2 * p + 1] * Ly;
+            const int i = pair_i[p], j = pair_j[p];   /* from the records, the state in a run of walks */
+            double dx = packed[4 * i] - packed[4 * j] + shift[2 * p] * Lx;
+            double dy = packed[4 * i + 1] - packed[4 * j + 1] + shift[2 * p + 1] * Ly;
             double rs = radius[i] + radius[j];
             double d2 = dx * dx + dy * dy;
             if (d2 >= rs * rs)
                 continue;
-            double dvx = vel[2 * i] - vel[2 * j] + Dx * dx;
-            double dvy = vel[2 * i + 1] - vel[2 * j + 1] + Dy * dy;
+            double dvx = packed[4 * i + 2] - packed[4 * j + 2] + Dx * dx;
+            double dvy = packed[4 * i + 3] - packed[4 * j + 3] + Dy * dy;
             double d = __builtin_sqrt(d2);
             double inv = 1.0 / d;
             double nx = dx * inv;
@@ -925,8 +925,9 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
     With AVX2 the walk runs four pairs per vector (``bx_walk_avx2``), with
     the same bits.  For the vector walk inside a run of steps (``advance``):
     ``prepared``, the range's rows of ``force`` and ``fi`` arrive zeroed (by
-    the previous sweep); ``defer`` (one range only), ``fi`` is left for the
-    next sweep to add (``finish_and_start``) or for ``_merge_own_sums``.
+    the previous sweep); ``defer``, ``fi`` is left for the next sweep to add
+    (``finish_and_start``) or for ``_merge_own_sums`` (in a split walk the
+    caller adds it first where a halo reaches, see ``contact_forces``).
     """
     cdef double k = law.k, gamma_p = law.gamma_p
     cdef int clip = law.clip
@@ -1015,6 +1016,18 @@ cdef void _pack_range(const double* pos, const double* vel, double* packed, Py_s
         packed[4 * i + 3] = vel[2 * i + 1]
 
 
+cdef void _unpack_records(const double* packed, double* pos, double* vel, Py_ssize_t n) noexcept nogil:
+    """Positions and velocities back from the records: within a run of vector
+    walks (``advance``) the sweep writes only the records, the state's truth
+    until a list build, the end of the call or a failure reads the arrays."""
+    cdef Py_ssize_t i
+    for i in range(n):
+        pos[2 * i] = packed[4 * i]
+        pos[2 * i + 1] = packed[4 * i + 1]
+        vel[2 * i] = packed[4 * i + 2]
+        vel[2 * i + 1] = packed[4 * i + 3]
+
+
 cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly, double Dx, double Dy,
                         const contact_law_t* law, double* sxx, double* syy,
                         Py_ssize_t* worst, int prepared, int defer) noexcept nogil:
@@ -1037,10 +1050,14 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
     packing below ``PARALLEL_MIN_PARTICLES``) the walk is the serial loop,
     bit for bit.  The vector walk only (``advance``): ``prepared``, the
     records and the zeroed accumulators come from the previous sweep;
-    ``defer`` (one range only: the halos are added after the walk, so a
-    range's own sums must be in before them), the walk's own sums stay in
-    ``W.scratch`` for the next sweep (``finish_and_start``) or
-    ``_merge_own_sums``.
+    ``defer``, the walk's own sums stay in ``W.scratch`` for the next sweep
+    (``finish_and_start``) or ``_merge_own_sums``; in a split walk the halos
+    are added after the walks, so where a halo reaches (the first particles
+    of the next range) the own sums are added just before it, in the order
+    of the closing pass they replace ((f + f_own) + halo), and zeroed: the
+    sweep's f + 0 is f then (no accumulator is ever -0, since each starts
+    at +0 and a sum of terms from +0 never rounds to -0), so the bits are
+    those of a closing pass over every range, without its pass over memory.
     """
     cdef const double* pos = &P.pos[0, 0]
     cdef const double* vel = &P.vel[0, 0]
@@ -1077,13 +1094,18 @@ cdef int contact_forces(Particles P, Pairs L, Workspace W, double Lx, double Ly,
         status_c[c] = _normal_forces_range(pos, vel, packed, force, fi, halo + c * hs, radius, pair_rs, pair_i, pair_j,
                                            pair_start, pair_shift, _chunk_start(n, nchunks, c),
                                            _chunk_start(n, nchunks, c + 1), Lx, Ly, Dx, Dy, law,
-                                           &sums[2 * c], &worst_c[c], &top_c[c], prepared, 0)
+                                           &sums[2 * c], &worst_c[c], &top_c[c], prepared, defer)
     sxx[0] = 0.0
     syy[0] = 0.0
     for c in range(nchunks):
         i1 = _chunk_start(n, nchunks, c + 1)
         if c + 1 < nchunks:
             for j in range(i1, top_c[c] + 1):
+                if defer:  # the own sums first where a halo adds in: (f + f_own) + halo, as the closing pass
+                    force[2 * j] += fi[2 * j]
+                    force[2 * j + 1] += fi[2 * j + 1]
+                    fi[2 * j] = 0.0
+                    fi[2 * j + 1] = 0.0
                 force[2 * j] += halo[c * hs + 2 * (j - i1)]
                 force[2 * j + 1] += halo[c * hs + 2 * (j - i1) + 1]
         sxx[0] += sums[2 * c]
@@ -1492,9 +1514,9 @@ cdef extern from *:
         _mm256_storeu_pd(sx4, vsx);
         _mm256_storeu_pd(sy4, vsy);
         for (; p < p1; p++) {   /* the last pairs, one at a time, with the same expressions */
-            const int i = pair_i[p], j = pair_j[p];
-            double dx = pos[2 * i] - pos[2 * j] + shift[2 * p] * Lx;
-            double dy = pos[2 * i + 1] - pos[2 * j + 1] + shift[2 * p + 1] * Ly;
+            const int i = pair_i[p], j = pair_j[p];   /* from the records, the state in a run of walks */
+            double dx = packed[4 * i] - packed[4 * j] + shift[2 * p] * Lx;
+            double dy = packed[4 * i + 1] - packed[4 * j + 1] + shift[2 * p + 1] * Ly;
             double rj = radius[j], ri = radius[i];
             double rs = ri + rj;
             double d2 = dx * dx + dy * dy;
@@ -1505,8 +1527,8 @@ cdef extern from *:
                 }
                 continue;
             }
-            double rvx = vel[2 * i] - vel[2 * j];
-            double rvy = vel[2 * i + 1] - vel[2 * j + 1];
+            double rvx = packed[4 * i + 2] - packed[4 * j + 2];
+            double rvy = packed[4 * i + 3] - packed[4 * j + 3];
             double dvx = rvx + Dx * dx;
             double dvy = rvy + Dy * dy;
             double d = __builtin_sqrt(d2);
@@ -1798,13 +1820,20 @@ cdef int contact_forces_friction(Particles P, Pairs L, Workspace W, double Lx, d
                                              pair_slip,
                                              _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1),
                                              Lx, Ly, Dx, Dy, law, dt, &sums[2 * c], &worst_c[c], &top_c[c], prepared,
-                                             0)
+                                             defer)
     sxx[0] = 0.0
     syy[0] = 0.0
     for c in range(nchunks):
         i1 = _chunk_start(n, nchunks, c + 1)
         if c + 1 < nchunks:
             for j in range(i1, top_c[c] + 1):
+                if defer:  # the own sums first where a halo adds in, as the closing pass adds them
+                    force[2 * j] += fi[2 * j]
+                    force[2 * j + 1] += fi[2 * j + 1]
+                    torque[j] += ti[j]
+                    fi[2 * j] = 0.0
+                    fi[2 * j + 1] = 0.0
+                    ti[j] = 0.0
                 force[2 * j] += halo[c * hs + 3 * (j - i1)]
                 force[2 * j + 1] += halo[c * hs + 3 * (j - i1) + 1]
                 torque[j] += halo[c * hs + 3 * (j - i1) + 2]
@@ -1918,6 +1947,34 @@ cdef extern from *:
         _mm256_storeu_pd(rec + 4, _mm256_permute2f128_pd(x, v, 0x31));
     }
 
+    /* the state of two particles, x = (x, y, x', y') and v = (v_x, v_y, v_x', v_y'): within a run of
+       vector walks (prep) the records are its truth (advance writes pos and vel back from them before
+       anything else reads those), else the state arrays */
+    static inline __attribute__((always_inline)) void bx_load_state2(const int prep, const double* rec,
+                                                                    const double* pos, const double* vel,
+                                                                    __m256d* x, __m256d* v)
+    {
+        if (prep) {
+            const __m256d r0 = _mm256_loadu_pd(rec), r1 = _mm256_loadu_pd(rec + 4);
+            *x = _mm256_permute2f128_pd(r0, r1, 0x20);
+            *v = _mm256_permute2f128_pd(r0, r1, 0x31);
+        } else {
+            *x = _mm256_loadu_pd(pos);
+            *v = _mm256_loadu_pd(vel);
+        }
+    }
+
+    static inline __attribute__((always_inline)) void bx_store_state2(const int prep, double* rec, double* pos,
+                                                                     double* vel, __m256d x, __m256d v)
+    {
+        if (prep) {
+            bx_store_records2(rec, x, v);
+        } else {
+            _mm256_storeu_pd(pos, x);
+            _mm256_storeu_pd(vel, v);
+        }
+    }
+
     static inline __attribute__((always_inline)) double bx_sweep_avx2_impl(
         const int prep, const int add_own, double* restrict pos, double* restrict vel,
         double* restrict ref, double* restrict force, double* restrict fi, double* restrict packed,
@@ -1929,7 +1986,8 @@ cdef extern from *:
         __m256d md2 = _mm256_setzero_pd();
         ptrdiff_t i = i0;
         for (; i + 2 <= i1; i += 2) {
-            __m256d v = _mm256_loadu_pd(vel + 2 * i);
+            __m256d v, x0;
+            bx_load_state2(prep, packed + 4 * i, pos + 2 * i, vel + 2 * i, &x0, &v);
             __m256d m = _mm256_setr_pd(invm[i], invm[i], invm[i + 1], invm[i + 1]);
             __m256d f = _mm256_loadu_pd(force + 2 * i);
             if (add_own)   /* the walk's own sums, added as its closing pass adds them */
@@ -1940,11 +1998,8 @@ cdef extern from *:
             }
             __m256d a = _mm256_mul_pd(_mm256_fmadd_pd(ngb, v, f), m);
             v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
-            _mm256_storeu_pd(vel + 2 * i, v);
-            __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
-            _mm256_storeu_pd(pos + 2 * i, x);
-            if (prep)
-                bx_store_records2(packed + 4 * i, x, v);
+            __m256d x = _mm256_fmadd_pd(lam, x0, _mm256_mul_pd(vdt, v));
+            bx_store_state2(prep, packed + 4 * i, pos + 2 * i, vel + 2 * i, x, v);
             __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
             _mm256_storeu_pd(ref + 2 * i, r);
             __m256d d = _mm256_sub_pd(x, r);
@@ -1987,7 +2042,8 @@ cdef extern from *:
         __m256d md2 = _mm256_setzero_pd();
         ptrdiff_t i = i0;
         for (; i + 2 <= i1; i += 2) {
-            __m256d v = _mm256_loadu_pd(vel + 2 * i);
+            __m256d v, x0;
+            bx_load_state2(prep, packed + 4 * i, pos + 2 * i, vel + 2 * i, &x0, &v);
             __m128d m2 = _mm_loadu_pd(invm + i);                       /* (1/m_i, 1/m_i+1) */
             __m256d m = _mm256_permute4x64_pd(_mm256_castpd128_pd256(m2), 0x50);   /* (a, a, b, b) */
             __m256d f = _mm256_loadu_pd(force + 2 * i);
@@ -2009,11 +2065,8 @@ cdef extern from *:
             __m128d al = _mm_fmsub_pd(tau, inv_inertia, _mm_mul_pd(_mm_mul_pd(gr2, m2), w));
             v = _mm256_fmadd_pd(h, a, _mm256_fmadd_pd(h, a, v));
             _mm_storeu_pd(omega + i, _mm_fmadd_pd(h2, al, _mm_fmadd_pd(h2, al, w)));
-            _mm256_storeu_pd(vel + 2 * i, v);
-            __m256d x = _mm256_fmadd_pd(lam, _mm256_loadu_pd(pos + 2 * i), _mm256_mul_pd(vdt, v));
-            _mm256_storeu_pd(pos + 2 * i, x);
-            if (prep)
-                bx_store_records2(packed + 4 * i, x, v);
+            __m256d x = _mm256_fmadd_pd(lam, x0, _mm256_mul_pd(vdt, v));
+            bx_store_state2(prep, packed + 4 * i, pos + 2 * i, vel + 2 * i, x, v);
             __m256d r = _mm256_mul_pd(_mm256_loadu_pd(ref + 2 * i), lam);
             _mm256_storeu_pd(ref + 2 * i, r);
             __m256d d = _mm256_sub_pd(x, r);
@@ -2094,7 +2147,7 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* ref, doubl
     ``add_own`` (one range) the force is ``force + fi``, the walk's
     reactions plus its own sums, added as the walk's closing pass adds them."""
     cdef Py_ssize_t i, start = i0
-    cdef double ax, ay, vx, vy, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy
+    cdef double ax, ay, vx, vy, x, y, x0, y0, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy
     if BX_HAVE_AVX2 and _vector_walk_on:
         md2 = bx_sweep_avx2(pos, vel, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0, lam1, dt, i0,
                             i1, &start)
@@ -2109,25 +2162,36 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* ref, doubl
             force[2 * i + 1] = 0.0
             fi[2 * i] = 0.0
             fi[2 * i + 1] = 0.0
-        ax = BX_FMA(-gamma_b, vel[2 * i], fx) * invm[i]
-        ay = BX_FMA(-gamma_b, vel[2 * i + 1], fy) * invm[i]
-        vx = BX_FMA(half, ax, BX_FMA(half, ax, vel[2 * i]))
-        vy = BX_FMA(half, ay, BX_FMA(half, ay, vel[2 * i + 1]))
-        vel[2 * i] = vx
-        vel[2 * i + 1] = vy
-        x = BX_FMA(lam0, pos[2 * i], dt * vx)
-        y = BX_FMA(lam1, pos[2 * i + 1], dt * vy)
-        pos[2 * i] = x
-        pos[2 * i + 1] = y
-        rx = ref[2 * i] * lam0
-        ry = ref[2 * i + 1] * lam1
-        ref[2 * i] = rx
-        ref[2 * i + 1] = ry
+        if fi != NULL:  # the records are the state within a run of vector walks (``advance``)
+            x0 = packed[4 * i]
+            y0 = packed[4 * i + 1]
+            vx = packed[4 * i + 2]
+            vy = packed[4 * i + 3]
+        else:
+            x0 = pos[2 * i]
+            y0 = pos[2 * i + 1]
+            vx = vel[2 * i]
+            vy = vel[2 * i + 1]
+        ax = BX_FMA(-gamma_b, vx, fx) * invm[i]
+        ay = BX_FMA(-gamma_b, vy, fy) * invm[i]
+        vx = BX_FMA(half, ax, BX_FMA(half, ax, vx))
+        vy = BX_FMA(half, ay, BX_FMA(half, ay, vy))
+        x = BX_FMA(lam0, x0, dt * vx)
+        y = BX_FMA(lam1, y0, dt * vy)
         if fi != NULL:
             packed[4 * i] = x
             packed[4 * i + 1] = y
             packed[4 * i + 2] = vx
             packed[4 * i + 3] = vy
+        else:
+            vel[2 * i] = vx
+            vel[2 * i + 1] = vy
+            pos[2 * i] = x
+            pos[2 * i + 1] = y
+        rx = ref[2 * i] * lam0
+        ry = ref[2 * i + 1] * lam1
+        ref[2 * i] = rx
+        ref[2 * i + 1] = ry
         dx = x - rx
         dy = y - ry
         d2 = BX_FMA(dx, dx, dy * dy)
@@ -2145,7 +2209,7 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* ref, do
     (as in ``accelerate``) and both half kicks of omega; with ``fi`` (and
     ``add_own``) the torques as the forces."""
     cdef Py_ssize_t i, start = i0
-    cdef double ax, ay, al, vx, vy, inv_inertia, x, y, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy, tau
+    cdef double ax, ay, al, vx, vy, inv_inertia, x, y, x0, y0, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy, tau
     if BX_HAVE_AVX2 and _vector_walk_on:
         md2 = bx_sweep_friction_avx2(pos, vel, ref, force, fi, packed, add_own, invm, omega, torque, ti,
                                      radius, gamma_b, gamma_r, half, lam0, lam1, dt, i0, i1, &start)
@@ -2164,28 +2228,39 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* ref, do
             fi[2 * i + 1] = 0.0
             torque[i] = 0.0
             ti[i] = 0.0
-        ax = BX_FMA(-gamma_b, vel[2 * i], fx) * invm[i]
-        ay = BX_FMA(-gamma_b, vel[2 * i + 1], fy) * invm[i]
+        if fi != NULL:  # the records are the state within a run of vector walks (``advance``)
+            x0 = packed[4 * i]
+            y0 = packed[4 * i + 1]
+            vx = packed[4 * i + 2]
+            vy = packed[4 * i + 3]
+        else:
+            x0 = pos[2 * i]
+            y0 = pos[2 * i + 1]
+            vx = vel[2 * i]
+            vy = vel[2 * i + 1]
+        ax = BX_FMA(-gamma_b, vx, fx) * invm[i]
+        ay = BX_FMA(-gamma_b, vy, fy) * invm[i]
         inv_inertia = (2.0 * invm[i]) / (radius[i] * radius[i])
         al = BX_FMA(tau, inv_inertia, -(2.0 * gamma_r * invm[i] * omega[i]))
-        vx = BX_FMA(half, ax, BX_FMA(half, ax, vel[2 * i]))
-        vy = BX_FMA(half, ay, BX_FMA(half, ay, vel[2 * i + 1]))
+        vx = BX_FMA(half, ax, BX_FMA(half, ax, vx))
+        vy = BX_FMA(half, ay, BX_FMA(half, ay, vy))
         omega[i] = BX_FMA(half, al, BX_FMA(half, al, omega[i]))
-        vel[2 * i] = vx
-        vel[2 * i + 1] = vy
-        x = BX_FMA(lam0, pos[2 * i], dt * vx)
-        y = BX_FMA(lam1, pos[2 * i + 1], dt * vy)
-        pos[2 * i] = x
-        pos[2 * i + 1] = y
-        rx = ref[2 * i] * lam0
-        ry = ref[2 * i + 1] * lam1
-        ref[2 * i] = rx
-        ref[2 * i + 1] = ry
+        x = BX_FMA(lam0, x0, dt * vx)
+        y = BX_FMA(lam1, y0, dt * vy)
         if fi != NULL:
             packed[4 * i] = x
             packed[4 * i + 1] = y
             packed[4 * i + 2] = vx
             packed[4 * i + 3] = vy
+        else:
+            vel[2 * i] = vx
+            vel[2 * i + 1] = vy
+            pos[2 * i] = x
+            pos[2 * i + 1] = y
+        rx = ref[2 * i] * lam0
+        ry = ref[2 * i + 1] * lam1
+        ref[2 * i] = rx
+        ref[2 * i + 1] = ry
         dx = x - rx
         dy = y - ry
         d2 = BX_FMA(dx, dx, dy * dy)
@@ -2301,8 +2376,9 @@ cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law,
 
     ``prep`` (the vector walk, see ``advance``): the sweep zeroes the
     walk's accumulators for the next walk and writes its records;
-    ``add_own`` (one range only): the walk left its own sums in
-    ``W.scratch`` (and ``W.torque_i``) and the sweep adds them.
+    ``add_own``: the walk left its own sums in ``W.scratch`` (and
+    ``W.torque_i``) and the sweep adds them (zero where a split walk's
+    halo merge added them already).
 
     ``P.acc`` and ``P.alpha`` are not written: within a call nothing reads
     them (only the opening half kick of a step that no sweep started does,
@@ -2333,11 +2409,11 @@ cdef double finish_and_start(Particles P, Workspace W, const contact_law_t* law,
                                        lam1, dt, 0, n)
     for c in prange(nchunks, schedule="static"):
         if law.friction:
-            md2_c[c] = _finish_and_start_friction(pos, vel, ref, force, fi, packed, 0, invm, omega,
+            md2_c[c] = _finish_and_start_friction(pos, vel, ref, force, fi, packed, add_own, invm, omega,
                                                   torque, ti, radius, gamma_b, gamma_r, half, lam0, lam1, dt,
                                                   _chunk_start(n, nchunks, c), _chunk_start(n, nchunks, c + 1))
         else:
-            md2_c[c] = _finish_and_start_range(pos, vel, ref, force, fi, packed, 0, invm, gamma_b, half, lam0,
+            md2_c[c] = _finish_and_start_range(pos, vel, ref, force, fi, packed, add_own, invm, gamma_b, half, lam0,
                                                lam1, dt, _chunk_start(n, nchunks, c),
                                                _chunk_start(n, nchunks, c + 1))
     for c in range(nchunks):
@@ -2439,12 +2515,14 @@ def advance(Particles particles not None,  # INOUT
     cdef double md2_c[MAX_CHUNKS]
     # the vector walk shares its bookkeeping with the sweep that follows it
     # (finish_and_start): the sweep zeroes the walk's accumulators and writes
-    # its records (``ready``: they are, no rebuild since); with one range the
-    # walk also leaves its own sums for the sweep to add (``defer``); same
-    # operations in the same order, same bits
+    # its records (``ready``: they are, no rebuild since); the walk also leaves
+    # its own sums for the sweep to add (``defer``; a split walk adds them itself
+    # where a halo follows, see contact_forces); same operations in the same
+    # order, same bits
     cdef int prep = BX_HAVE_AVX2 and _vector_walk_on
-    cdef int defer = prep and nchunks <= 1
+    cdef int defer = prep
     cdef int ready = 0
+    cdef int stale = 0  # the records hold the state, pos and vel are behind (see _unpack_records)
     with nogil:
         if force_rebuild and count[I_PENDING] == 0:
             status = build_list(particles, pairs, box, work, st, count, friction)
@@ -2516,6 +2594,9 @@ def advance(Particles particles not None,  # INOUT
             count[I_PENDING] = 0
             if rebuild:
                 ready = 0  # the reorder makes the records stale and uses the scratch rows
+                if stale:
+                    _unpack_records(&work.packed[0, 0], &pos[0, 0], &vel[0, 0], n)
+                    stale = 0
                 status = build_list(particles, pairs, box, work, st, count, friction)
                 if status == STATUS_LIST_OVERFLOW:
                     count[I_PENDING] = 1
@@ -2537,8 +2618,12 @@ def advance(Particles particles not None,  # INOUT
                 box_advance(bv, ctrl, (count[I_STEP] + 1) * dt, dt, half, lam)
                 md2 = finish_and_start(particles, work, cl, half, dt, lam, prep, defer)
                 ready = prep
+                stale = prep
                 started = 1
                 continue
+            if stale:
+                _unpack_records(&work.packed[0, 0], &pos[0, 0], &vel[0, 0], n)
+                stale = 0
             if defer:
                 _merge_own_sums(work, n, friction)
             accelerate(particles, work, cl, half, 1)
@@ -2552,6 +2637,8 @@ def advance(Particles particles not None,  # INOUT
                 status = STATUS_NONFINITE
                 count[I_FAIL_STEP] = count[I_STEP]
                 break
+        if stale:  # a break before the write-back (a non-finite displacement)
+            _unpack_records(&work.packed[0, 0], &pos[0, 0], &vel[0, 0], n)
     return status
 
 

@@ -149,13 +149,15 @@ def test_large_against_small_alternating():
 
 
 def test_large_against_reference_paired(tmp_path):
-    """This tree / BIAXDEM_REF on the LARGE tiling, frictionless, one thread,
-    paired chunks: the A/B of a change aimed at the large packing."""
+    """This tree / BIAXDEM_REF on the LARGE tiling, frictionless (``MU`` sets
+    the friction coefficient), one thread, paired chunks: the A/B of a change
+    aimed at the large packing."""
     ref = reference_tree()
     if ref is None:
         pytest.skip("set BIAXDEM_REF to a built tree to compare against")
     tiles = round((LARGE / 1000) ** 0.5)
-    runs = {"this tree": (ROOT, 0.0), "reference": (ref, 0.0)}
+    mu = float(os.environ.get("MU", "0"))
+    runs = {"this tree": (ROOT, mu), "reference": (ref, mu)}
     loads = [machine_load()]
     with PairedShear(runs, packed_dump(tmp_path), steps=10**6, tiles=tiles) as ps:
         ps.rounds(2, LARGE_CHUNK)  # warm-up
@@ -163,7 +165,7 @@ def test_large_against_reference_paired(tmp_path):
         n = ps.n
     loads.append(machine_load())
     print(f"\n{cpu_name()}; core {PAIRED_CPU}, one thread; N = {n} ({tiles} x {tiles} tiles of the benchmark "
-          f"packing); {PAIRED_ROUNDS} paired rounds of {LARGE_CHUNK} steps; {'; '.join(loads)}")
+          f"packing), mu = {mu}; {PAIRED_ROUNDS} paired rounds of {LARGE_CHUNK} steps; {'; '.join(loads)}")
     for name in runs:
         print(f"{name:10s}: {1e9 / rate(walls[name], n, LARGE_CHUNK):.2f} ns per particle-step over all its chunks")
     med, lo, hi = paired_ratio(walls, "this tree", "reference")

@@ -1007,7 +1007,9 @@ cdef inline int _normal_forces_range(const double* pos, const double* vel, const
 cdef void _pack_range(const double* pos, const double* vel, double* packed, Py_ssize_t i0,
                       Py_ssize_t i1) noexcept nogil:
     """The (x, y, v_x, v_y) record of particles i0 .. i1-1, one 32-byte row
-    each, for the vector walk (copies: the state arrays stay the truth)."""
+    each, for the vector walk, from the state arrays (within a run of walks in
+    ``advance`` the sweep keeps the records and they are the state until
+    ``_unpack_records`` writes the arrays back)."""
     cdef Py_ssize_t i
     for i in range(i0, i1):
         packed[4 * i] = pos[2 * i]
@@ -2143,9 +2145,11 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* ref, doubl
     ``finish_and_start``).
 
     ``fi`` not NULL (the vector walk, see ``advance``): ``force`` and ``fi``
-    are zeroed for the next walk and its records go to ``packed``; with
-    ``add_own`` (one range) the force is ``force + fi``, the walk's
-    reactions plus its own sums, added as the walk's closing pass adds them."""
+    are zeroed for the next walk, and the state is read from and written to
+    the records in ``packed`` alone (``pos`` and ``vel`` are behind until
+    ``advance`` writes them back); with ``add_own`` the force is
+    ``force + fi``, the walk's reactions plus its own sums, added as the
+    walk's closing pass adds them."""
     cdef Py_ssize_t i, start = i0
     cdef double ax, ay, vx, vy, x, y, x0, y0, rx, ry, dx, dy, d2, md2 = 0.0, fx, fy
     if BX_HAVE_AVX2 and _vector_walk_on:

@@ -2130,6 +2130,37 @@ cdef extern from *:
                          double lam1, double dt, Py_ssize_t i0, Py_ssize_t i1, Py_ssize_t* done) noexcept nogil
 
 
+cdef inline void _load_state(int records, const double* packed, const double* pos, const double* vel,
+                             Py_ssize_t i, double* x, double* y, double* vx, double* vy) noexcept nogil:
+    """Particle i's position and velocity from its record (``records``: within
+    a run of vector walks, where the records are the state) or from the arrays."""
+    if records:
+        x[0] = packed[4 * i]
+        y[0] = packed[4 * i + 1]
+        vx[0] = packed[4 * i + 2]
+        vy[0] = packed[4 * i + 3]
+    else:
+        x[0] = pos[2 * i]
+        y[0] = pos[2 * i + 1]
+        vx[0] = vel[2 * i]
+        vy[0] = vel[2 * i + 1]
+
+
+cdef inline void _store_state(int records, double* packed, double* pos, double* vel, Py_ssize_t i,
+                              double x, double y, double vx, double vy) noexcept nogil:
+    """The counterpart of ``_load_state``: into the record or into the arrays."""
+    if records:
+        packed[4 * i] = x
+        packed[4 * i + 1] = y
+        packed[4 * i + 2] = vx
+        packed[4 * i + 3] = vy
+    else:
+        pos[2 * i] = x
+        pos[2 * i + 1] = y
+        vel[2 * i] = vx
+        vel[2 * i + 1] = vy
+
+
 cdef double _finish_and_start_range(double* pos, double* vel, double* ref, double* force,
                                     double* fi, double* packed, int add_own, const double* invm, double gamma_b,
                                     double half, double lam0, double lam1, double dt, Py_ssize_t i0,
@@ -2166,32 +2197,15 @@ cdef double _finish_and_start_range(double* pos, double* vel, double* ref, doubl
             force[2 * i + 1] = 0.0
             fi[2 * i] = 0.0
             fi[2 * i + 1] = 0.0
-        if fi != NULL:  # the records are the state within a run of vector walks (``advance``)
-            x0 = packed[4 * i]
-            y0 = packed[4 * i + 1]
-            vx = packed[4 * i + 2]
-            vy = packed[4 * i + 3]
-        else:
-            x0 = pos[2 * i]
-            y0 = pos[2 * i + 1]
-            vx = vel[2 * i]
-            vy = vel[2 * i + 1]
+        # the records are the state within a run of vector walks (``fi`` not NULL, ``advance``)
+        _load_state(fi != NULL, packed, pos, vel, i, &x0, &y0, &vx, &vy)
         ax = BX_FMA(-gamma_b, vx, fx) * invm[i]
         ay = BX_FMA(-gamma_b, vy, fy) * invm[i]
         vx = BX_FMA(half, ax, BX_FMA(half, ax, vx))
         vy = BX_FMA(half, ay, BX_FMA(half, ay, vy))
         x = BX_FMA(lam0, x0, dt * vx)
         y = BX_FMA(lam1, y0, dt * vy)
-        if fi != NULL:
-            packed[4 * i] = x
-            packed[4 * i + 1] = y
-            packed[4 * i + 2] = vx
-            packed[4 * i + 3] = vy
-        else:
-            vel[2 * i] = vx
-            vel[2 * i + 1] = vy
-            pos[2 * i] = x
-            pos[2 * i + 1] = y
+        _store_state(fi != NULL, packed, pos, vel, i, x, y, vx, vy)
         rx = ref[2 * i] * lam0
         ry = ref[2 * i + 1] * lam1
         ref[2 * i] = rx
@@ -2232,16 +2246,8 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* ref, do
             fi[2 * i + 1] = 0.0
             torque[i] = 0.0
             ti[i] = 0.0
-        if fi != NULL:  # the records are the state within a run of vector walks (``advance``)
-            x0 = packed[4 * i]
-            y0 = packed[4 * i + 1]
-            vx = packed[4 * i + 2]
-            vy = packed[4 * i + 3]
-        else:
-            x0 = pos[2 * i]
-            y0 = pos[2 * i + 1]
-            vx = vel[2 * i]
-            vy = vel[2 * i + 1]
+        # the records are the state within a run of vector walks (``fi`` not NULL, ``advance``)
+        _load_state(fi != NULL, packed, pos, vel, i, &x0, &y0, &vx, &vy)
         ax = BX_FMA(-gamma_b, vx, fx) * invm[i]
         ay = BX_FMA(-gamma_b, vy, fy) * invm[i]
         inv_inertia = (2.0 * invm[i]) / (radius[i] * radius[i])
@@ -2251,16 +2257,7 @@ cdef double _finish_and_start_friction(double* pos, double* vel, double* ref, do
         omega[i] = BX_FMA(half, al, BX_FMA(half, al, omega[i]))
         x = BX_FMA(lam0, x0, dt * vx)
         y = BX_FMA(lam1, y0, dt * vy)
-        if fi != NULL:
-            packed[4 * i] = x
-            packed[4 * i + 1] = y
-            packed[4 * i + 2] = vx
-            packed[4 * i + 3] = vy
-        else:
-            vel[2 * i] = vx
-            vel[2 * i + 1] = vy
-            pos[2 * i] = x
-            pos[2 * i + 1] = y
+        _store_state(fi != NULL, packed, pos, vel, i, x, y, vx, vy)
         rx = ref[2 * i] * lam0
         ry = ref[2 * i + 1] * lam1
         ref[2 * i] = rx

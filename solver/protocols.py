@@ -86,14 +86,19 @@ def preparation_control(config: PrepareConfig, mass: np.ndarray) -> BoxControl:
 
 def prepare(config: PrepareConfig = PrepareConfig(),
             progress: Optional[Callable[[float], None]] = None,
-            cancel: Optional[Callable[[], bool]] = None) -> Packing:
+            cancel: Optional[Callable[[], bool]] = None,
+            on_check: Optional[Callable[[dict], None]] = None) -> Packing:
     """Prepare an isotropic packing at pressure p0.
 
     A seeded random gas is compressed by the box dynamics of eqs. 7-8 on both
     axes (target p0, box mass m_L, damping gamma_L) with particle and
     background damping, until the tolerances of ``PrepareConfig`` hold at a
     check; the box velocity is then zeroed.  Progress is reported as the
-    fraction of ``max_time`` used (an upper bound).
+    fraction of ``max_time`` used (an upper bound).  ``on_check``, if given,
+    receives at every check a dict of ``step`` and the values the tolerances
+    are checked on (``sigma_xx``, ``sigma_yy``, ``pressure``,
+    ``pressure_error``, ``isotropy_error``, ``kinetic_ratio``): the
+    convergence history, e.g. of a large preparation.
 
     Returns
     -------
@@ -130,6 +135,8 @@ def prepare(config: PrepareConfig = PrepareConfig(),
             "isotropy_error": abs(sxx - syy) / p0,
             "kinetic_ratio": e_kin / e_el if e_el > 0 else math.inf,
         }
+        if on_check is not None:
+            on_check(dict(diag, step=state.step))
         if diag["pressure_error"] <= config.pressure_rtol and diag["kinetic_ratio"] <= config.kinetic_rtol:
             break
         if state.step >= max_steps:

@@ -12,6 +12,8 @@ interleaved and the median printed.
     SIZES=1000,1024000 REPEATS=3 python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py::test_cost_per_particle_step_is_flat
     PREPARE_SIZES=1000,4000,16000,64000 python -m pytest -m benchmark -s \\
         tests/benchmarks/bench_scaling.py::test_preparation_steps_against_n
+    [SEEDS=40 UNTIL=120000 RELAX_N=64000] python -m pytest -m benchmark -s \\
+        tests/benchmarks/bench_scaling.py::test_preparation_relaxation_against_small_ensemble
     python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py::test_large_against_small_alternating
 
 The last shears the 1,024,000-disk tiling (``LARGE``) and N = 1000 in one
@@ -47,6 +49,9 @@ PREPARE_SIZES = [int(n) for n in os.environ.get("PREPARE_SIZES", "1000,4000,1600
 CPU = os.environ.get("CPU", "0")
 PAIRED_ROUNDS = int(os.environ.get("PAIRED_ROUNDS", "30"))
 LARGE_CHUNK = int(os.environ.get("LARGE_CHUNK", "100"))
+SEEDS = int(os.environ.get("SEEDS", "40"))
+UNTIL = int(os.environ.get("UNTIL", "120000"))
+RELAX_N = int(os.environ.get("RELAX_N", "64000"))
 
 SHEAR = """
 import json, sys
@@ -71,6 +76,30 @@ d["total_seconds"] = time.perf_counter() - t
 d["vm_hwm_bytes"] = next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
                          if line.startswith("VmHWM"))
 print(json.dumps(d))
+"""
+
+RELAX = """
+import json, sys
+from solver import _core
+from solver.config import PrepareConfig
+from solver.errors import SimulationError
+from solver.protocols import prepare
+_core.set_num_threads(1)
+n, seeds, until = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+runs = []
+for seed in range(seeds):
+    config = PrepareConfig(n_particles=n, seed=seed)
+    rows = []
+    if until:  # past the tolerances, to the step `until` (the preparation's failure at max_time ends it)
+        dt = config.numerics.time_step(config.material)
+        config = config.model_copy(update={"kinetic_rtol": 1e-300, "max_time": (until - 0.5) * dt})
+    try:
+        prepare(config, on_check=rows.append)
+    except SimulationError:
+        if not until:
+            raise
+    runs.append([[r["step"], r["pressure_error"], r["kinetic_ratio"]] for r in rows])
+print(json.dumps(runs))
 """
 
 ALTERNATING = """
@@ -137,6 +166,44 @@ def test_preparation_steps_against_n():
         print(f"{n:8d}   {d['steps']:6d}   {d['steps'] / base:8.2f}   {d['total_seconds']:11.1f}   "
               f"{1e9 * d['wall_seconds'] / (n * d['steps']):16.1f}   {d['box_mass']:13.3g}   "
               f"{d['vm_hwm_bytes'] / n:14.0f}")
+
+
+def _stop(rows, config) -> int:
+    """The step at which ``prepare`` with ``config``'s tolerances stops."""
+    return next(step for step, pe, kr in rows if pe <= config.pressure_rtol and kr <= config.kinetic_rtol)
+
+
+def test_preparation_relaxation_against_small_ensemble():
+    """Is a large preparation's wait the sum of independent small regions?
+
+    Kinetic / elastic energy at each check of the preparation: for ``SEEDS``
+    1000-disk preparations, run on past their tolerances to ``UNTIL`` steps,
+    their mean over the seeds; and for one ``RELAX_N``-disk preparation (seed
+    0, defaults) to its end.  The ratio is an intensive average: were a large
+    packing a sum of independent 1000-disk regions, its ratio would follow the
+    small ensemble's mean, and it would stop where that mean crosses the
+    tolerance.  A large packing far above the mean relaxes collectively, on
+    scales a 1000-disk box does not hold (docs/performance.md, the
+    preparation's step count)."""
+    from solver.config import PrepareConfig
+
+    config = PrepareConfig()
+    small = _run(RELAX, 1000, SEEDS, UNTIL)
+    large = _run(RELAX, RELAX_N, 1, 0)[0]
+    stops = [_stop(rows, config) for rows in small]
+    steps = [row[0] for row in small[0]]
+    mean = [statistics.fmean(rows[k][2] for rows in small) for k in range(len(steps))]
+    print(f"\n{cpu_name()}; core {CPU}, one thread; {machine_load()}")
+    print(f"N = 1000, seeds 0-{SEEDS - 1}: stops at {min(stops)}-{max(stops)} steps "
+          f"(mean {statistics.fmean(stops):.0f}, median {statistics.median(stops):.0f})")
+    crossing = next((s for s, m in zip(steps, mean) if m <= config.kinetic_rtol), None)
+    print(f"their mean kinetic / elastic energy crosses {config.kinetic_rtol:g} at step {crossing}")
+    print(f"N = {RELAX_N}, seed 0: stops at {_stop(large, config)} steps")
+    print("   step   mean over N = 1000   N = %d   ratio" % RELAX_N)
+    large_at = {row[0]: row[2] for row in large}
+    for k, step in enumerate(steps):
+        if step % 10000 == 0 and step in large_at:
+            print(f"{step:7d}   {mean[k]:18.3g}   {large_at[step]:9.3g}   {large_at[step] / mean[k]:8.3g}")
 
 
 def test_large_against_small_alternating():

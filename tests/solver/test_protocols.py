@@ -199,3 +199,20 @@ def test_box_dynamics_of_the_preparation_do_not_depend_on_n(small_packing):
     small, large = strains
     assert small[-1] > 1e-4  # the box followed the raised target
     assert np.abs(small - large).max() <= 1e-9 * np.abs(small).max()
+
+
+def test_preparation_reports_every_check_and_stops_at_the_first_that_holds():
+    """``on_check`` sees each check's step and the values the tolerances are
+    checked on; the preparation ends at the first check where both hold, and
+    watching it changes nothing."""
+    cfg = PrepareConfig(n_particles=100, seed=11)
+    rows = []
+    watched, plain = prepare(cfg, on_check=rows.append), prepare(cfg)
+    assert np.array_equal(watched.state.pos, plain.state.pos)
+    d = watched.provenance["diagnostics"]
+    assert [r["step"] for r in rows] == list(range(cfg.check_every, d["steps"] + 1, cfg.check_every))
+    holds = [r["pressure_error"] <= cfg.pressure_rtol and r["kinetic_ratio"] <= cfg.kinetic_rtol for r in rows]
+    assert holds[-1] and not any(holds[:-1])
+    for key in ("sigma_xx", "sigma_yy", "pressure_error", "kinetic_ratio"):
+        assert rows[-1][key] == d[key], key
+    assert rows[-1]["pressure"] == pytest.approx(0.5 * (rows[-1]["sigma_xx"] + rows[-1]["sigma_yy"]))

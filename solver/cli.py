@@ -60,7 +60,8 @@ def _read_config(path: Path) -> ExperimentConfig:
 
 def _cmd_prepare(args) -> int:
     material = validate(Material, **_fields(args, Material))
-    numerics = validate(Numerics, **_fields(args, Numerics))
+    # --dt-divisor is PrepareConfig's (the preparation's step only), not the packing's numerics
+    numerics = validate(Numerics, **{k: v for k, v in _fields(args, Numerics).items() if k != "dt_divisor"})
     config = validate(PrepareConfig, material=material, numerics=numerics,
                       **{k: v for k, v in _fields(args, PrepareConfig).items() if k not in ("material", "numerics")})
     bar = ProgressBar("prepare")
@@ -296,7 +297,8 @@ def _parser(commands: Mapping[str, Command] = MappingProxyType({})) -> argparse.
     sub = p.add_subparsers(dest="command", required=True)
 
     pp = sub.add_parser("prepare", help="prepare an isotropic packing at p0 and save it")
-    _model_options(pp, PrepareConfig, ("n_particles", "seed", "p0", "max_strain_rate", "gamma_L", "box_mass"),
+    _model_options(pp, PrepareConfig, ("n_particles", "seed", "p0", "max_strain_rate", "gamma_L", "box_mass",
+                                       "dt_divisor"),
                    flags={"n_particles": "--particles"})
     _model_options(pp, Material, MATERIAL_OPTIONS)
     _model_options(pp, Numerics, ("dt",))

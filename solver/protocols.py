@@ -93,9 +93,11 @@ def prepare(config: PrepareConfig = PrepareConfig(),
     A seeded random gas is compressed by the box dynamics of eqs. 7-8 on both
     axes (target p0, box mass m_L, damping gamma_L) with particle and
     background damping, until the tolerances of ``PrepareConfig`` hold at a
-    check; the box velocity is then zeroed.  Progress is reported as the
-    fraction of ``max_time`` used (an upper bound).  ``on_check``, if given,
-    receives at every check a dict of ``step`` and the values the tolerances
+    check; the box velocity is then zeroed.  The steps are of
+    ``config.preparation_numerics()``; the packing keeps ``config.numerics``.
+    Progress is reported as the fraction of ``max_time`` used (an upper
+    bound).  ``on_check``, if given, receives at every check a dict of
+    ``step`` and the values the tolerances
     are checked on (``sigma_xx``, ``sigma_yy``, ``pressure``,
     ``pressure_error``, ``isotropy_error``, ``kinetic_ratio``): the
     convergence history, e.g. of a large preparation.
@@ -115,7 +117,7 @@ def prepare(config: PrepareConfig = PrepareConfig(),
     mass = m.rho * math.pi * radius**2
     vel = rng.normal(0.0, config.initial_speed / math.sqrt(2.0), size=pos.shape) if config.initial_speed else None
     state = State.new(pos, radius, mass, L, L, velocities=vel)
-    kernel = Kernel(state, m, config.numerics)
+    kernel = Kernel(state, m, config.preparation_numerics())
     control = preparation_control(config, mass)
     box_mass = float(control.rows[0, C_MASS])
     max_steps = int(math.ceil(config.max_time / kernel.dt))

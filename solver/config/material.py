@@ -245,7 +245,7 @@ class PrepareConfig(_Frozen):
 
     n_particles: int = Field(
         1000, ge=2, le=MAX_PARTICLES,
-        description="number of disks N (the preparation needs about 0.43 kB of memory per disk: 426 MB for 1e6)",
+        description="number of disks N (the preparation needs about 0.8 kB of memory per disk: 796 MB measured for 1e6)",
     )
     seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of the radii, positions and velocities")
     p0: float = Field(100.0, gt=0, le=1e9, description="target pressure p0 [N/m]")
@@ -267,6 +267,13 @@ class PrepareConfig(_Frozen):
     kinetic_rtol: float = Field(1e-6, gt=0, le=1.0, description="tolerance on kinetic energy / elastic energy")
     check_every: int = Field(500, ge=1, le=10**7, description="steps between convergence checks")
     max_time: float = Field(30.0, gt=0, le=1e4, description="simulated time [s] after which the preparation fails")
+    dt_divisor: Optional[float] = Field(
+        None, ge=10.0, le=1e6,
+        description="t_c/dt of the preparation only; default: the time step of numerics (t_c/50), which the "
+                    "packing keeps for the tests that follow.  10, the largest step numerics allows, prepares in "
+                    "about a fifth of the steps (1000 disks: 10,000-13,000 against 46,000-66,000; 64,000: 17,500 "
+                    "against 92,000) other packings at the same p0",
+    )
     material: Material = Field(default_factory=Material)
     numerics: Numerics = Field(default_factory=Numerics)
 
@@ -294,5 +301,18 @@ class PrepareConfig(_Frozen):
         strain = math.log(0.85 / self.gas_packing_fraction)
         return min(self.max_time, 2.0 * strain / min(rates))
 
+    def preparation_numerics(self) -> "Numerics":
+        """The numerics the preparation steps with: ``numerics``, its time step
+        t_c/``dt_divisor`` where that is given."""
+        if self.dt_divisor is None:
+            return self.numerics
+        return self.numerics.model_copy(update={"dt": None, "dt_divisor": self.dt_divisor})
+
     def model_post_init(self, __context) -> None:
         self.numerics.check(self.material)
+        if self.dt_divisor is not None:
+            try:
+                self.preparation_numerics().check(self.material)
+            except ConfigError as exc:
+                raise ConfigError(f"prepare.dt_divisor = {self.dt_divisor:g} is too small for this material: {exc}; "
+                                  "raise prepare.dt_divisor") from None

@@ -10,7 +10,7 @@ interleaved and the median printed.
 
     python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py
     SIZES=1000,1024000 REPEATS=3 python -m pytest -m benchmark -s tests/benchmarks/bench_scaling.py::test_cost_per_particle_step_is_flat
-    PREPARE_SIZES=1000,4000,16000,64000 python -m pytest -m benchmark -s \\
+    [PREPARE_DT_DIVISOR=10] PREPARE_SIZES=1000,4000,16000,64000 python -m pytest -m benchmark -s \\
         tests/benchmarks/bench_scaling.py::test_preparation_steps_against_n
     [SEEDS=40 UNTIL=120000 RELAX_N=64000] python -m pytest -m benchmark -s \\
         tests/benchmarks/bench_scaling.py::test_preparation_relaxation_against_small_ensemble
@@ -52,6 +52,7 @@ LARGE_CHUNK = int(os.environ.get("LARGE_CHUNK", "100"))
 SEEDS = int(os.environ.get("SEEDS", "40"))
 UNTIL = int(os.environ.get("UNTIL", "120000"))
 RELAX_N = int(os.environ.get("RELAX_N", "64000"))
+PREPARE_DT_DIVISOR = os.environ.get("PREPARE_DT_DIVISOR")  # PrepareConfig.dt_divisor of test_preparation_steps_against_n
 
 SHEAR = """
 import json, sys
@@ -70,8 +71,9 @@ from solver.config import PrepareConfig
 from solver.protocols import prepare
 _core.set_num_threads(1)
 n, seed = int(sys.argv[1]), int(sys.argv[2])
+dt_divisor = float(sys.argv[3]) if sys.argv[3] != "-" else None
 t = time.perf_counter()
-d = prepare(PrepareConfig(n_particles=n, seed=seed)).provenance["diagnostics"]
+d = prepare(PrepareConfig(n_particles=n, seed=seed, dt_divisor=dt_divisor)).provenance["diagnostics"]
 d["total_seconds"] = time.perf_counter() - t
 d["vm_hwm_bytes"] = next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
                          if line.startswith("VmHWM"))
@@ -91,7 +93,7 @@ for seed in range(seeds):
     config = PrepareConfig(n_particles=n, seed=seed)
     rows = []
     if until:  # past the tolerances, to the step `until` (the preparation's failure at max_time ends it)
-        dt = config.numerics.time_step(config.material)
+        dt = config.preparation_numerics().time_step(config.material)
         config = config.model_copy(update={"kinetic_rtol": 1e-300, "max_time": (until - 0.5) * dt})
     try:
         prepare(config, on_check=rows.append)
@@ -155,11 +157,13 @@ def test_cost_per_particle_step_is_flat():
 
 
 def test_preparation_steps_against_n():
-    """Steps and wall of ``prepare`` from the gas (seed 0, defaults) against N.
+    """Steps and wall of ``prepare`` from the gas (seed 0, defaults but
+    ``PREPARE_DT_DIVISOR``) against N.
     The step count varies from seed to seed (at N = 1000: 46,000-67,500 over
     seeds 0-3), so read a trend, not one row."""
-    runs = {n: _run(PREPARE, n, 0) for n in PREPARE_SIZES}
-    print(f"\n{cpu_name()}; core {CPU}, one thread; {machine_load()}")
+    runs = {n: _run(PREPARE, n, 0, PREPARE_DT_DIVISOR or "-") for n in PREPARE_SIZES}
+    print(f"\n{cpu_name()}; core {CPU}, one thread; prepare.dt_divisor {PREPARE_DT_DIVISOR or 'default'}; "
+          f"{machine_load()}")
     print("       N    steps   vs first   prepare [s]   ns/particle-step   box mass [kg]   bytes/particle")
     base = runs[PREPARE_SIZES[0]]["steps"]
     for n, d in runs.items():

@@ -149,3 +149,11 @@ def test_bench_is_a_one_thread_figure_unless_asked(tmp_path):
             assert run_bench(100, 50, threads=2)["threads"] == 2
     finally:
         _core.set_num_threads(before)
+
+
+def test_prepare_dt_divisor_is_the_preparations_only(tmp_path):
+    out = tmp_path / "fast.npz"
+    biaxdem("prepare", "--particles", 100, "--seed", 3, "--dt-divisor", 10, "--out", out, cwd=tmp_path)
+    packing = load_packing(out)
+    assert packing.provenance["prepare"]["dt_divisor"] == 10.0
+    assert packing.numerics.dt_divisor == 50.0 and packing.numerics.dt is None

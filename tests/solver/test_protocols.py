@@ -216,3 +216,24 @@ def test_preparation_reports_every_check_and_stops_at_the_first_that_holds():
     for key in ("sigma_xx", "sigma_yy", "pressure_error", "kinetic_ratio"):
         assert rows[-1][key] == d[key], key
     assert rows[-1]["pressure"] == pytest.approx(0.5 * (rows[-1]["sigma_xx"] + rows[-1]["sigma_yy"]))
+
+
+def test_preparation_time_step_is_the_preparations_only(small_packing):
+    """``dt_divisor``: the preparation steps at t_c/10, the packing keeps the
+    config's numerics (t_c/50) for the tests that follow; the tolerances hold
+    and the stress, measured again, is p0; about a fifth of the steps of the
+    same gas at t_c/50 (``small_packing``: 200 disks, seed 7)."""
+    from pydantic import ValidationError
+    from solver.config import contact_time
+
+    cfg = PrepareConfig(n_particles=200, seed=7, dt_divisor=10.0)
+    packing = prepare(cfg)
+    d = packing.provenance["diagnostics"]
+    assert packing.numerics == cfg.numerics and packing.numerics.dt_divisor == 50.0
+    assert d["time"] == pytest.approx(d["steps"] * contact_time(cfg.material) / 10.0, rel=1e-12)
+    assert d["pressure_error"] <= cfg.pressure_rtol and d["kinetic_ratio"] <= cfg.kinetic_rtol
+    c = run_test(packing, TestConfig(test="isotropic", strain=1e-9, duration=1e-4, n_records=1))
+    assert c["sigma_v"][0] == pytest.approx(cfg.p0, rel=2 * cfg.pressure_rtol)
+    assert d["steps"] < 0.5 * small_packing.provenance["diagnostics"]["steps"]
+    with pytest.raises(ValidationError, match="dt_divisor"):
+        PrepareConfig(dt_divisor=5.0)

@@ -97,10 +97,9 @@ def prepare(config: PrepareConfig = PrepareConfig(),
     ``config.preparation_numerics()``; the packing keeps ``config.numerics``.
     Progress is reported as the fraction of ``max_time`` used (an upper
     bound).  ``on_check``, if given, receives at every check a dict of
-    ``step`` and the values the tolerances
-    are checked on (``sigma_xx``, ``sigma_yy``, ``pressure``,
-    ``pressure_error``, ``isotropy_error``, ``kinetic_ratio``): the
-    convergence history, e.g. of a large preparation.
+    ``step`` and the values the tolerances are checked on (``sigma_xx``,
+    ``sigma_yy``, ``pressure``, ``pressure_error``, ``isotropy_error``,
+    ``kinetic_ratio``): the convergence history, e.g. of a large preparation.
 
     Returns
     -------
